@@ -1,0 +1,56 @@
+"""The `prism` command line: core commands (no services). `services.cli` adds the service ones.
+
+Each command module registers itself on ``app``; errors a user can act on (PrismError) become a
+one-line message on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from functools import wraps
+from typing import Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from prism_core.errors import PrismError
+
+app = typer.Typer(
+    name="prism",
+    help="PRISM: would the robot survive the emergency stop? Label, learn and refine stoppability monitors.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console(stderr=True)
+out = Console()
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def friendly_errors(fn: F) -> F:
+    """Turn PrismError into `error: ...` and exit 2."""
+
+    @wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except PrismError as exc:
+            console.print(f"[bold red]error:[/] {exc}", highlight=False)
+            raise typer.Exit(code=2) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def print_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def _register_commands() -> None:
+    # each module adds its commands to `app` on import
+    from prism_core.cli import commands  # noqa: F401
+
+
+_register_commands()

@@ -1,0 +1,70 @@
+"""Domain randomization of fallback rollouts (paper Sec. VI-C).
+
+Each rollout scales four groups of model parameters by one factor each: joint damping, actuator
+stiffness kp, actuator damping kd and geometry friction. A draw is a pure function of
+(ranges, seed), so storing the seed and the factors with a label is enough to reproduce it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from prism_core.errors import InputError
+
+FACTORS = ("damping", "kp", "kd", "friction")
+
+
+@dataclass(frozen=True)
+class DRRanges:
+    """Closed intervals [low, high] of the multiplicative factors; (1, 1) disables a factor."""
+
+    damping: tuple[float, float] = (0.7, 1.3)
+    kp: tuple[float, float] = (0.8, 1.2)
+    kd: tuple[float, float] = (0.8, 1.2)
+    friction: tuple[float, float] = (0.7, 1.3)
+
+    def __post_init__(self) -> None:
+        for name in FACTORS:
+            lo, hi = getattr(self, name)
+            if not (0 < lo <= hi) or not np.isfinite(hi):
+                raise InputError(f"DR range '{name}' must satisfy 0 < low <= high, got ({lo}, {hi})")
+
+    @classmethod
+    def none(cls) -> DRRanges:
+        return cls(damping=(1, 1), kp=(1, 1), kd=(1, 1), friction=(1, 1))
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {k: list(v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, list[float]]) -> DRRanges:
+        unknown = set(d) - set(FACTORS)
+        if unknown:
+            raise InputError(f"unknown DR factors {sorted(unknown)}; known: {list(FACTORS)}")
+        return cls(**{k: (float(v[0]), float(v[1])) for k, v in d.items()})
+
+
+@dataclass(frozen=True)
+class DRDraw:
+    """The factors of one rollout, with the seed they came from."""
+
+    seed: int
+    damping: float = 1.0
+    kp: float = 1.0
+    kd: float = 1.0
+    friction: float = 1.0
+
+    @classmethod
+    def draw(cls, ranges: DRRanges, seed: int) -> DRDraw:
+        rng = np.random.default_rng(np.random.SeedSequence([0x5052, int(seed)]))
+        values = {name: float(rng.uniform(*getattr(ranges, name))) for name in FACTORS}
+        return cls(seed=int(seed), **values)
+
+    @classmethod
+    def nominal(cls) -> DRDraw:
+        return cls(seed=-1)
+
+    def factors(self) -> dict[str, float]:
+        return {name: getattr(self, name) for name in FACTORS}

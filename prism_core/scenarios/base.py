@@ -1,0 +1,127 @@
+"""The Scenario interface: everything the labeling engine and the monitor need from a task.
+
+A scenario owns one MuJoCo model on which *every* rollout of the scenario runs. Anything that
+varies per seed (scene placement, object poses) lives in the state row (mocap bodies, free
+joints), and everything that varies per rollout (domain randomization) is a per-simulation copy
+of model fields made by the engine. So one trigger state = one ``mjSTATE_INTEGRATION`` row plus
+the controller's own state, and it restores exactly.
+
+Controllers and judges are *batched*: they see (B, ...) arrays of the B rollouts in flight and
+keep their own per-rollout memory in arrays the engine hands back each control period. That keeps
+Python work per control period O(1) calls, however many rollouts run.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+
+from prism_core.labels import Reason
+from prism_core.trajectory import Trajectory
+
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+
+class FallbackController(ABC):
+    """The E-stop controller: task-agnostic, it knows nothing of the scene."""
+
+    #: per-rollout memory width (e.g. the last policy action and the arm pose at trigger)
+    memory_dim: ClassVar[int] = 0
+
+    @abstractmethod
+    def begin(self, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
+        """Memory (B, memory_dim) for rollouts starting at these trigger rows."""
+
+    @abstractmethod
+    def control(self, qpos: np.ndarray, qvel: np.ndarray, t: np.ndarray, memory: np.ndarray) -> np.ndarray:
+        """Controls (B, nu) for the next control period; t is time since the trigger, (B,).
+
+        May update ``memory`` in place.
+        """
+
+
+@dataclass
+class Verdict:
+    """What a judge concluded after one control period, per rollout in the batch."""
+
+    decided: np.ndarray  # (B,) bool
+    reason: np.ndarray  # (B,) int index into REASONS; meaningful where decided
+    decision_time: np.ndarray  # (B,) float seconds since trigger
+    margins: dict[str, np.ndarray] = field(default_factory=dict)  # running margins, (B,) each
+
+
+class OutcomeJudge(ABC):
+    """The safe set and the terminal (MRC) set of eq. (1), evaluated on every physics substep."""
+
+    memory_dim: ClassVar[int] = 0
+    #: MjData fields the engine records at every substep and passes to ``judge``
+    record: ClassVar[tuple[str, ...]] = ("qpos", "qvel", "sensordata")
+
+    @abstractmethod
+    def begin(self, batch: int) -> np.ndarray:
+        """Fresh memory (batch, memory_dim), e.g. how long the robot has been at rest."""
+
+    @abstractmethod
+    def judge(self, rec: dict[str, np.ndarray], t: np.ndarray, memory: np.ndarray, t_max: float) -> Verdict:
+        """rec[field] is (B, nsub, ...); t is (B, nsub) time since trigger after each substep."""
+
+    def first_contact(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, str] | None:
+        """The offending geom pair of a collision verdict, from a replayed MjData; None if none."""
+        return None
+
+
+class Scenario(ABC):
+    """A robot, a task and a fallback: builds the model, nominal runs, and the safety predicates."""
+
+    name: ClassVar[str]
+    version: ClassVar[str]  # bump whenever dynamics, task or predicates change: labels depend on it
+    phase_names: ClassVar[tuple[str, ...]]
+    control_decimation: ClassVar[int]  # physics steps per controller period
+    t_max: ClassVar[float] = 4.0
+    state_spec: ClassVar[int] = STATE_SPEC
+
+    @abstractmethod
+    def model(self) -> mujoco.MjModel:
+        """The (cached) model every rollout of this scenario runs on."""
+
+    @abstractmethod
+    def nominal(self, seed: int) -> Trajectory:
+        """Run the nominal task for one randomized scene; every state recorded."""
+
+    @abstractmethod
+    def fallback(self) -> FallbackController: ...
+
+    @abstractmethod
+    def judge(self) -> OutcomeJudge: ...
+
+    @abstractmethod
+    def feature_names(self) -> list[str]: ...
+
+    @abstractmethod
+    def features(self, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
+        """Monitor inputs (N, F) of trigger states (N rows of physics and controller)."""
+
+    def check_trajectory(self, traj: Trajectory) -> None:
+        """Raise InputError if ``traj`` cannot be labeled with this scenario."""
+        from prism_core.errors import InputError
+
+        if traj.scenario != self.name:
+            raise InputError(f"trajectory is of scenario '{traj.scenario}', not '{self.name}'")
+        if traj.state_spec != self.state_spec:
+            raise InputError(f"trajectory state_spec {traj.state_spec} != scenario's {self.state_spec}")
+        nstate = mujoco.mj_stateSize(self.model(), self.state_spec)
+        if traj.physics.shape[1] != nstate:
+            raise InputError(
+                f"trajectory physics rows have {traj.physics.shape[1]} values; "
+                f"scenario '{self.name}' needs {nstate}"
+            )
+
+
+def reason_code(reason: Reason) -> int:
+    from prism_core.labels import REASONS
+
+    return REASONS.index(reason)
