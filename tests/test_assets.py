@@ -1,0 +1,110 @@
+"""Asset location, verification and fetch errors, on tmp copies of the offline mirror."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from prism_core import assets
+from prism_core.cli import app
+from prism_core.errors import AssetError
+
+MIRROR = Path(__file__).resolve().parents[2] / "shared" / "assets"
+
+
+@pytest.fixture
+def mirror_copy(tmp_path, monkeypatch):
+    src = Path(os.environ.get("PRISM_ASSETS") or MIRROR) / assets.G1_DIRNAME
+    if not src.is_dir():
+        pytest.fail(f"the offline mirror is needed for these tests: {src}")
+    dst = tmp_path / "mirror" / assets.G1_DIRNAME
+    shutil.copytree(src, dst)
+    for p in dst.rglob("*"):  # the mirror is read-only; the copy must be writable to corrupt it
+        p.chmod(0o755 if p.is_dir() else 0o644)
+    dst.chmod(0o755)
+    monkeypatch.setenv(assets.ENV_MIRROR, str(dst.parent))
+    assets._verified.cache_clear()
+    yield dst
+    assets._verified.cache_clear()
+
+
+def test_manifest_covers_model_meshes_and_policy():
+    paths = {f.path for f in assets.G1_FILES}
+    assert {"g1.xml", "policy/policy.onnx", "policy/policy.onnx.data", "policy/deploy.yaml"} <= paths
+    assert sum(p.startswith("assets/") and p.endswith(".STL") for p in paths) == 35
+    onnx = next(f for f in assets.G1_FILES if f.path == "policy/policy.onnx")
+    assert onnx.url == (
+        "https://raw.githubusercontent.com/unitreerobotics/unitree_rl_mjlab/"
+        f"{assets.UPSTREAM_COMMIT}/deploy/robots/g1/config/policy/velocity/v0/exported/policy.onnx"
+    )
+
+
+def test_good_mirror_verifies(mirror_copy):
+    assert assets.g1_asset_dir() == mirror_copy.resolve()
+    assert assets.problems(mirror_copy) == []
+
+
+def test_missing_file_is_a_clear_error(mirror_copy):
+    (mirror_copy / "policy" / "policy.onnx.data").unlink()
+    with pytest.raises(AssetError, match=r"missing policy/policy.onnx.data"):
+        assets.g1_asset_dir()
+
+
+def test_corrupted_file_is_a_clear_error(mirror_copy):
+    xml = mirror_copy / "g1.xml"
+    xml.write_bytes(xml.read_bytes().replace(b"0.79", b"0.80", 1))
+    with pytest.raises(AssetError, match=r"checksum mismatch g1.xml"):
+        assets.g1_asset_dir()
+
+
+def test_mirror_without_g1_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv(assets.ENV_MIRROR, str(tmp_path))
+    assets._verified.cache_clear()
+    with pytest.raises(AssetError, match="G1 assets not found in the PRISM_ASSETS mirror"):
+        assets.g1_asset_dir()
+    with pytest.raises(AssetError, match="does not contain unitree_g1"):
+        assets.fetch()
+
+
+def test_empty_cache_without_mirror_names_the_fix(tmp_path, monkeypatch):
+    monkeypatch.delenv(assets.ENV_MIRROR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assets._verified.cache_clear()
+    with pytest.raises(AssetError, match=r"prism assets fetch"):
+        assets.g1_asset_dir()
+
+
+def test_fetch_without_network_is_a_clear_error(tmp_path, monkeypatch):
+    # the download target is unreachable here (no network; a closed local port keeps it fast)
+    monkeypatch.delenv(assets.ENV_MIRROR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(assets, "RAW_URL", "https://127.0.0.1:9/{repo}/{commit}/{path}")
+    with pytest.raises(AssetError, match=r"cannot download .*set PRISM_ASSETS"):
+        assets.fetch(timeout=2)
+    assert not list(tmp_path.rglob("*.part"))  # no half-written file left in the cache
+
+
+def test_fetch_reuses_good_cached_files(mirror_copy, tmp_path, monkeypatch):
+    # a cache that already holds every good file needs no network at all
+    cache = tmp_path / "xdg"
+    monkeypatch.delenv(assets.ENV_MIRROR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(cache))
+    shutil.copytree(mirror_copy, assets.cache_root() / assets.G1_DIRNAME)
+    seen = []
+    assert assets.fetch(on_file=lambda f, s: seen.append(s)) == assets.cache_root() / assets.G1_DIRNAME
+    assert seen == ["ok"] * len(assets.G1_FILES)
+
+
+def test_cli_verify_and_path(mirror_copy):
+    runner = CliRunner()
+    res = runner.invoke(app, ["assets", "path"])
+    assert res.exit_code == 0 and str(mirror_copy.resolve()) in res.output.replace("\n", "")
+    (mirror_copy / "assets" / "pelvis.STL").write_bytes(b"solid broken\n")
+    assets._verified.cache_clear()
+    res = runner.invoke(app, ["assets", "verify"])
+    assert res.exit_code == 2
+    assert "checksum mismatch assets/pelvis.STL" in res.output.replace("\n", "")
