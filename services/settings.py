@@ -1,0 +1,72 @@
+"""Service settings, read from environment variables prefixed ``PRISM_`` (see the README)."""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from prism_core.errors import InputError
+
+SCOPES = ("read", "write")
+
+
+class Settings(BaseSettings):
+    """Every knob of the API, worker and trainer; one object so the three cannot disagree."""
+
+    model_config = SettingsConfigDict(env_prefix="PRISM_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("prism-data"), description="local state: SQLite file, generated key")
+    database_url: str = Field(default="", description="SQLAlchemy URL; empty = SQLite file in data_dir")
+    redis_url: str = "redis://127.0.0.1:6379/0"
+    queue_name: str = "prism"
+    api_keys: str = Field(
+        default="", description="comma-separated key:scope[+scope] list, e.g. k1:read,k2:write"
+    )
+    max_request_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
+    chunk_size: int = Field(default=16, gt=0, description="rollouts per labeling job")
+    job_timeout: int = Field(default=600, gt=0, description="seconds before RQ kills a job")
+    job_retries: int = Field(default=3, ge=0)
+    chunk_max_attempts: int = Field(
+        default=6, gt=0, description="re-queues by the reconciler before a chunk fails"
+    )
+    trainer_poll: float = Field(default=0.5, gt=0, description="seconds between trainer passes")
+    page_limit_max: int = 1000
+
+    @field_validator("data_dir")
+    @classmethod
+    def _expand(cls, v: Path) -> Path:
+        return v.expanduser()
+
+    @property
+    def db_url(self) -> str:
+        return self.database_url or f"sqlite:///{(self.data_dir / 'prism.db').resolve()}"
+
+    def parsed_keys(self) -> dict[str, frozenset[str]]:
+        return parse_api_keys(self.api_keys)
+
+
+def parse_api_keys(text: str) -> dict[str, frozenset[str]]:
+    """``key:read,key2:read+write`` -> {key: {read}, key2: {read, write}}; write implies read."""
+    keys: dict[str, frozenset[str]] = {}
+    for item in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, scopes = item.partition(":")
+        if not sep or not key:
+            raise InputError(f"PRISM_API_KEYS entry {item!r} must look like key:scope")
+        wanted = set(filter(None, scopes.replace("+", " ").split()))
+        bad = wanted - set(SCOPES)
+        if bad or not wanted:
+            raise InputError(
+                f"PRISM_API_KEYS entry for {key[:4]}…: scopes must be among {SCOPES}, got {scopes!r}"
+            )
+        if "write" in wanted:
+            wanted.add("read")
+        keys[key] = frozenset(wanted)
+    return keys
+
+
+@cache
+def get_settings() -> Settings:
+    return Settings()

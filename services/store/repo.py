@@ -1,0 +1,171 @@
+"""Small store operations shared by the API, the worker and the trainer."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import func, select, update
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session
+
+from prism_core.labels import Label
+from prism_core.trajectory import Trajectory
+from services.store.blobs import content_key, row_to_bytes, trajectory_to_bytes
+from services.store.models import (
+    ChunkKind,
+    ChunkRow,
+    ChunkStatus,
+    LabelRow,
+    ScenarioRow,
+    TrajectoryRow,
+    TriggerStateRow,
+    utcnow,
+)
+
+
+def scenario_id(session: Session, name: str, version: str) -> int:
+    found = session.scalar(
+        select(ScenarioRow.id).where(ScenarioRow.name == name, ScenarioRow.version == version)
+    )
+    if found is not None:
+        return found
+    row = ScenarioRow(name=name, version=version)
+    session.add(row)
+    session.flush()
+    return row.id
+
+
+def add_trajectory(
+    session: Session, traj: Trajectory, *, key: str | None = None, campaign_id: int | None = None
+) -> tuple[TrajectoryRow, bool]:
+    """Store ``traj`` under ``key`` (content hash for uploads); returns (row, created)."""
+    key = key or content_key(traj)
+    existing = session.scalar(select(TrajectoryRow).where(TrajectoryRow.key == key))
+    if existing is not None:
+        return existing, False
+    row = TrajectoryRow(
+        key=key,
+        scenario_id=scenario_id(session, traj.scenario, traj.scenario_version),
+        campaign_id=campaign_id,
+        source=traj.source,
+        seed=traj.seed,
+        n_states=len(traj),
+        rate_hz=traj.rate_hz,
+        meta=traj.meta(),
+        data=trajectory_to_bytes(traj),
+    )
+    session.add(row)
+    session.flush()
+    return row, True
+
+
+def ensure_states(
+    session: Session, campaign_id: int, traj_row: TrajectoryRow, traj: Trajectory, indices: Iterable[int]
+) -> dict[int, int]:
+    """Trigger-state rows for these indices of one trajectory (created once); index -> state id."""
+    wanted = sorted(set(int(i) for i in indices))
+    have = dict(
+        session.execute(
+            select(TriggerStateRow.state_index, TriggerStateRow.id).where(
+                TriggerStateRow.campaign_id == campaign_id,
+                TriggerStateRow.trajectory_id == traj_row.id,
+                TriggerStateRow.state_index.in_(wanted),
+            )
+        ).all()
+    )
+    phases = traj.phase_labels
+    new = [
+        TriggerStateRow(
+            campaign_id=campaign_id,
+            trajectory_id=traj_row.id,
+            state_index=i,
+            phase=phases[i],
+            physics=row_to_bytes(traj.physics[i]),
+            controller=row_to_bytes(traj.controller[i]),
+        )
+        for i in wanted
+        if i not in have
+    ]
+    session.add_all(new)
+    session.flush()
+    have.update({r.state_index: r.id for r in new})
+    return have
+
+
+def _insert(session: Session, table: Any) -> Any:
+    dialect = session.get_bind().dialect.name
+    return (postgresql if dialect == "postgresql" else sqlite).insert(table)
+
+
+def insert_labels(
+    session: Session,
+    campaign_id: int,
+    iteration: int,
+    chunk_id: int | None,
+    pairs: Sequence[tuple[int, Label]],
+) -> int:
+    """Insert-or-ignore on (state_id, dr_seed); returns how many were new."""
+    if not pairs:
+        return 0
+    rows = [
+        {
+            "state_id": state_id,
+            "dr_seed": lab.dr_seed,
+            "campaign_id": campaign_id,
+            "iteration": iteration,
+            "chunk_id": chunk_id,
+            "safe": bool(lab.safe),
+            "reason": str(lab.reason),
+            "decision_time": float(lab.decision_time),
+            "steps": int(lab.steps),
+            "contact": list(lab.contact) if lab.contact else None,
+            "margins": {k: float(v) for k, v in lab.margins.items()},
+            "dr_factors": {k: float(v) for k, v in lab.dr_factors.items()},
+            "created_at": utcnow(),
+        }
+        for state_id, lab in pairs
+    ]
+    stmt = _insert(session, LabelRow).on_conflict_do_nothing(index_elements=["state_id", "dr_seed"])
+    result = session.execute(stmt, rows)
+    return max(int(result.rowcount or 0), 0)
+
+
+def new_chunks(
+    session: Session, campaign_id: int, iteration: int, kind: ChunkKind, items: Sequence[Any], size: int
+) -> list[ChunkRow]:
+    chunks = [
+        ChunkRow(
+            campaign_id=campaign_id,
+            iteration=iteration,
+            kind=kind,
+            items=list(items[i : i + size]),
+            status=ChunkStatus.QUEUED,
+            attempts=0,
+        )
+        for i in range(0, len(items), size)
+    ]
+    session.add_all(chunks)
+    session.flush()
+    return chunks
+
+
+def chunk_counts(session: Session, campaign_id: int, iteration: int | None = None) -> dict[str, int]:
+    q = select(ChunkRow.status, func.count()).where(ChunkRow.campaign_id == campaign_id)
+    if iteration is not None:
+        q = q.where(ChunkRow.iteration == iteration)
+    got = {str(s): int(n) for s, n in session.execute(q.group_by(ChunkRow.status)).all()}
+    return {s.value: got.get(s.value, 0) for s in ChunkStatus}
+
+
+def mark_chunk(session: Session, chunk_id: int, status: ChunkStatus, error: str | None = None) -> None:
+    now: datetime = utcnow()
+    values: dict[str, Any] = {"status": status}
+    if status is ChunkStatus.STARTED:
+        values["started_at"] = now
+    elif status in (ChunkStatus.FINISHED, ChunkStatus.FAILED):
+        values["finished_at"] = now
+    if error is not None:
+        values["error"] = error[-2000:]
+    session.execute(update(ChunkRow).where(ChunkRow.id == chunk_id).values(**values))

@@ -1,0 +1,83 @@
+"""Real PostgreSQL and Redis for the service tests, isolated per test session.
+
+PostgreSQL: a uniquely named database created through the `test` database (trust auth) and
+dropped at the end. Redis: a db index claimed with SET NX (so concurrent runs on the shared
+server never share one) and flushed only at the end; nothing else on the server is touched.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Iterator
+
+import psycopg
+import pytest
+import redis
+from sqlalchemy import text
+
+from services.store.db import make_engine
+from services.store.migrate import upgrade
+from services.store.models import Base
+
+PG_HOST = os.environ.get("PRISM_TEST_PG_HOST", "127.0.0.1")
+REDIS_PORT = int(os.environ.get("PRISM_TEST_REDIS_PORT", "6379"))
+CLAIM_KEY = "prism:test:claim"
+
+
+def _admin() -> psycopg.Connection:
+    return psycopg.connect(host=PG_HOST, dbname="test", autocommit=True)
+
+
+@pytest.fixture(scope="session")
+def pg_url() -> Iterator[str]:
+    name = f"prism_t_{uuid.uuid4().hex[:12]}"
+    with _admin() as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    url = f"postgresql+psycopg://{PG_HOST}/{name}"
+    upgrade(url)
+    try:
+        yield url
+    finally:
+        with _admin() as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def _claim_redis_db() -> int:
+    token = uuid.uuid4().hex
+    for index in range(15, 0, -1):
+        r = redis.Redis(host="127.0.0.1", port=REDIS_PORT, db=index)
+        if r.set(CLAIM_KEY, token, nx=True, ex=3600):
+            return index
+    raise RuntimeError("every Redis db index 1..15 is claimed by another test run")
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> Iterator[str]:
+    index = _claim_redis_db()
+    conn = redis.Redis(host="127.0.0.1", port=REDIS_PORT, db=index)
+    try:
+        yield f"redis://127.0.0.1:{REDIS_PORT}/{index}"
+    finally:
+        conn.flushdb()  # only our own index; this also drops the claim
+        conn.close()
+
+
+def _truncate(url: str) -> None:
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        names = ", ".join(t.name for t in Base.metadata.sorted_tables)
+        conn.execute(text(f"TRUNCATE {names} RESTART IDENTITY CASCADE"))
+    engine.dispose()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def db_url(request: pytest.FixtureRequest, tmp_path) -> str:
+    """A migrated, empty database of each backend."""
+    if request.param == "sqlite":
+        url = f"sqlite:///{tmp_path / 'prism.db'}"
+        upgrade(url)
+        return url
+    url = request.getfixturevalue("pg_url")
+    _truncate(url)
+    return url
