@@ -1,0 +1,414 @@
+"""The stoppability monitor V̂(x) ∈ [0, 1] = P(safe | x): a small MLP on standardized features.
+
+Training minimises the class-weighted binary cross-entropy of eq. (4): every sample of class c
+weighs n / (2 n_c), so both classes carry the same total weight however rare unsafe states are.
+A held-out split (stratified, seeded) stops training when its weighted loss has not improved for
+``patience`` epochs; the best weights are kept. Same data + same seed -> the same monitor (torch
+runs single-threaded with deterministic kernels).
+
+An ensemble of ``members`` nets, each with its own init and shuffling seed, may be trained; V̂ is
+their mean and their spread is the label-free "disagreement" acquisition score of the sampler.
+
+The saved file (``torch.save`` of plain tensors/str/float only, loadable with weights_only=True)
+holds everything needed to run the monitor: weights, feature names, scenario name and version,
+the standardizer, α and the metrics recorded at training time. ``export_onnx`` writes one graph
+with the standardizer, the nets, the sigmoid and the ensemble mean inside, batch dimension dynamic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from prism_core.errors import InputError
+
+FILE_FORMAT = "prism-monitor"
+FILE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Hyper-parameters of monitor training; defaults train a few thousand samples in seconds."""
+
+    hidden: tuple[int, ...] = (64, 64)
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    batch_size: int = 256
+    max_epochs: int = 200
+    patience: int = 20
+    holdout: float = 0.2
+    members: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise InputError(f"monitor hidden sizes must be positive, got {self.hidden}")
+        if not 0.0 < self.holdout < 0.9:
+            raise InputError(f"monitor holdout fraction must be in (0, 0.9), got {self.holdout}")
+        if self.members < 1:
+            raise InputError(f"monitor members must be >= 1, got {self.members}")
+        for name in ("lr", "batch_size", "max_epochs", "patience"):
+            if getattr(self, name) <= 0:
+                raise InputError(f"monitor {name} must be positive, got {getattr(self, name)}")
+
+
+@dataclass
+class Standardizer:
+    """x -> (x - mean) / scale, fitted on training data; constant features get scale 1."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+
+    @classmethod
+    def fit(cls, x: np.ndarray) -> Standardizer:
+        mean = x.mean(axis=0)
+        std = x.std(axis=0)
+        return cls(mean=mean, scale=np.where(std > 1e-8, std, 1.0))
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.mean) / self.scale
+
+
+def _mlp(n_in: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    width = n_in
+    for h in hidden:
+        layers += [nn.Linear(width, h), nn.Tanh()]
+        width = h
+    layers.append(nn.Linear(width, 1))  # a logit; the sigmoid is applied by the caller / ONNX graph
+    return nn.Sequential(*layers)
+
+
+def class_weights(y: np.ndarray) -> np.ndarray:
+    """ω(y) of eq. (4): n / (2 n_class), so each present class has total weight n/2."""
+    y = np.asarray(y, dtype=bool)
+    n, n_safe = y.size, int(y.sum())
+    n_unsafe = n - n_safe
+    w_safe = n / (2 * n_safe) if n_safe else 0.0
+    w_unsafe = n / (2 * n_unsafe) if n_unsafe else 0.0
+    return np.where(y, w_safe, w_unsafe).astype(np.float64)
+
+
+def bce(v_hat: np.ndarray, y: np.ndarray, eps: float = 1e-7) -> np.ndarray:
+    """Per-sample binary cross-entropy ℓ(V̂, y), y = 1 for safe: the residual of Alg. 1."""
+    p = np.clip(np.asarray(v_hat, dtype=np.float64), eps, 1 - eps)
+    y = np.asarray(y, dtype=np.float64)
+    return -(y * np.log(p) + (1 - y) * np.log(1 - p))
+
+
+@dataclass
+class Monitor:
+    """A trained monitor: predict V̂ and decide stoppable iff V̂ ≥ α."""
+
+    feature_names: list[str]
+    scenario: str
+    scenario_version: str
+    standardizer: Standardizer
+    nets: list[nn.Sequential]
+    hidden: tuple[int, ...]
+    alpha: float = 0.5
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    # -- inference ---------------------------------------------------------------------------
+
+    def _check(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim == 1:
+            x = x[None, :]
+        if x.ndim != 2 or x.shape[1] != len(self.feature_names):
+            raise InputError(
+                f"monitor expects features of shape (N, {len(self.feature_names)}), got {x.shape}"
+            )
+        if not np.isfinite(x).all():
+            raise InputError("monitor features contain NaN or infinite values")
+        return x
+
+    def member_scores(self, x: np.ndarray) -> np.ndarray:
+        """(members, N) V̂ of every ensemble member."""
+        z = torch.as_tensor(self.standardizer(self._check(x)), dtype=torch.float32)
+        with torch.no_grad():
+            return np.stack([torch.sigmoid(net(z)).squeeze(1).double().numpy() for net in self.nets])
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """V̂(x) ∈ [0, 1] for N feature rows."""
+        return self.member_scores(x).mean(axis=0)
+
+    def disagreement(self, x: np.ndarray) -> np.ndarray:
+        """Std of the members' V̂ (0 for a single net)."""
+        return self.member_scores(x).std(axis=0)
+
+    def decide(self, x: np.ndarray, alpha: float | None = None) -> np.ndarray:
+        """True where the state is judged stoppable (V̂ ≥ α)."""
+        return self.predict(x) >= (self.alpha if alpha is None else alpha)
+
+    # -- persistence -------------------------------------------------------------------------
+
+    def to_payload(self) -> dict[str, Any]:
+        return {
+            "format": FILE_FORMAT,
+            "format_version": FILE_VERSION,
+            "feature_names": list(self.feature_names),
+            "scenario": self.scenario,
+            "scenario_version": self.scenario_version,
+            "mean": torch.as_tensor(self.standardizer.mean, dtype=torch.float64),
+            "scale": torch.as_tensor(self.standardizer.scale, dtype=torch.float64),
+            "hidden": list(self.hidden),
+            "alpha": float(self.alpha),
+            "metrics": self.metrics,
+            "nets": [net.state_dict() for net in self.nets],
+        }
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".part")
+        torch.save(self.to_payload(), tmp)
+        tmp.replace(path)
+        return path
+
+    def to_bytes(self) -> bytes:
+        import io
+
+        buf = io.BytesIO()
+        torch.save(self.to_payload(), buf)
+        return buf.getvalue()
+
+    @classmethod
+    def from_payload(cls, p: dict[str, Any], origin: str = "monitor") -> Monitor:
+        if p.get("format") != FILE_FORMAT:
+            raise InputError(f"{origin} is not a PRISM monitor (format={p.get('format')!r})")
+        if p.get("format_version") != FILE_VERSION:
+            raise InputError(f"{origin}: unsupported monitor format_version {p.get('format_version')!r}")
+        hidden = tuple(int(h) for h in p["hidden"])
+        n_in = len(p["feature_names"])
+        nets = []
+        for sd in p["nets"]:
+            net = _mlp(n_in, hidden)
+            net.load_state_dict(sd)
+            net.eval()
+            nets.append(net)
+        return cls(
+            feature_names=list(p["feature_names"]),
+            scenario=p["scenario"],
+            scenario_version=p["scenario_version"],
+            standardizer=Standardizer(mean=p["mean"].numpy(), scale=p["scale"].numpy()),
+            nets=nets,
+            hidden=hidden,
+            alpha=float(p["alpha"]),
+            metrics=dict(p.get("metrics", {})),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> Monitor:
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"monitor file not found: {path}")
+        try:
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises many types for a foreign file
+            raise InputError(f"{path} is not a PRISM monitor file: {exc}") from exc
+        if not isinstance(payload, dict):
+            raise InputError(f"{path} is not a PRISM monitor file")
+        return cls.from_payload(payload, origin=str(path))
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> Monitor:
+        import io
+
+        try:
+            payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise InputError(f"bytes are not a PRISM monitor: {exc}") from exc
+        return cls.from_payload(payload)
+
+    # -- ONNX --------------------------------------------------------------------------------
+
+    def export_onnx(self, path: str | Path) -> Path:
+        """One graph: features (N, F) float32 -> V̂ (N, 1) float32, standardizer and sigmoid inside."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        model = _onnx_graph(self)
+        path.write_bytes(model.SerializeToString())
+        return path
+
+    def check_onnx(self, path: str | Path, x: np.ndarray, atol: float = 1e-5) -> float:
+        """Run the ONNX file on x with onnxruntime; raise if it differs from torch by > atol."""
+        import onnxruntime as ort
+
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        x = self._check(x)
+        got = sess.run(None, {"features": x.astype(np.float32)})[0][:, 0]
+        diff = float(np.max(np.abs(got - self.predict(x)))) if len(x) else 0.0
+        if diff > atol:
+            raise InputError(f"ONNX output differs from torch by {diff:.2e} (> {atol:.0e})")
+        return diff
+
+
+def _split(y: np.ndarray, holdout: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Stratified train / held-out index split; each class keeps >= 1 sample in training."""
+    tr, ho = [], []
+    for cls in (False, True):
+        idx = np.flatnonzero(y == cls)
+        rng.shuffle(idx)
+        k = round(holdout * idx.size) if idx.size > 1 else 0
+        ho.append(idx[:k])
+        tr.append(idx[k:])
+    return np.sort(np.concatenate(tr)), np.sort(np.concatenate(ho))
+
+
+def _fit_net(
+    z: np.ndarray, y: np.ndarray, w: np.ndarray, cfg: MonitorConfig, seed: int
+) -> tuple[nn.Sequential, dict[str, float]]:
+    rng = np.random.default_rng(seed)
+    tr, ho = _split(y, cfg.holdout, rng)
+    torch.manual_seed(seed)
+    net = _mlp(z.shape[1], cfg.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    zt = torch.as_tensor(z, dtype=torch.float32)
+    yt = torch.as_tensor(y, dtype=torch.float32)
+    wt = torch.as_tensor(w, dtype=torch.float32)
+    lossf = nn.BCEWithLogitsLoss(reduction="none")
+
+    def held_out_loss() -> float:
+        if ho.size == 0:
+            return math.nan
+        with torch.no_grad():
+            out = net(zt[ho]).squeeze(1)
+            return float((lossf(out, yt[ho]) * wt[ho]).sum() / wt[ho].sum())
+
+    best, best_state, best_epoch, since = math.inf, None, 0, 0
+    epoch = 0
+    for epoch in range(1, cfg.max_epochs + 1):
+        net.train()
+        order = tr[rng.permutation(tr.size)]
+        for start in range(0, order.size, cfg.batch_size):
+            b = torch.as_tensor(order[start : start + cfg.batch_size])
+            opt.zero_grad()
+            loss = (lossf(net(zt[b]).squeeze(1), yt[b]) * wt[b]).sum() / wt[b].sum()
+            loss.backward()
+            opt.step()
+        net.eval()
+        val = held_out_loss()
+        if ho.size == 0:  # nothing to stop on: train the full budget
+            continue
+        if val < best - 1e-6:
+            best, best_epoch, since = val, epoch, 0
+            best_state = {k: v.clone() for k, v in net.state_dict().items()}
+        else:
+            since += 1
+            if since >= cfg.patience:
+                break
+    if best_state is not None:
+        net.load_state_dict(best_state)
+    net.eval()
+    return net, {"epochs": float(epoch), "best_epoch": float(best_epoch), "holdout_loss": float(best)}
+
+
+def train_monitor(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    feature_names: list[str],
+    scenario: str,
+    scenario_version: str,
+    config: MonitorConfig | None = None,
+    alpha: float = 0.5,
+) -> Monitor:
+    """Fit the standardizer and the net(s) on (x, y) (y True = safe); deterministic in config.seed."""
+    cfg = config or MonitorConfig()
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=bool)
+    if x.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[1] != len(feature_names):
+        raise InputError(
+            f"training data must be features (N, {len(feature_names)}) and labels (N,), "
+            f"got {x.shape} and {y.shape}"
+        )
+    if x.shape[0] < 4:
+        raise InputError(f"need at least 4 labeled states to train a monitor, got {x.shape[0]}")
+    if not np.isfinite(x).all():
+        raise InputError("training features contain NaN or infinite values")
+    if not 0.0 < alpha < 1.0:
+        raise InputError(f"alpha must be in (0, 1), got {alpha}")
+    _deterministic_torch()
+    std = Standardizer.fit(x)
+    z = std(x)
+    w = class_weights(y)
+    nets, stats = [], []
+    for m in range(cfg.members):
+        net, st = _fit_net(z, y, w, cfg, seed=cfg.seed * 1000 + m)
+        nets.append(net)
+        stats.append(st)
+    metrics: dict[str, Any] = {
+        "n_train": int(x.shape[0]),
+        "n_unsafe": int((~y).sum()),
+        "epochs": [s["epochs"] for s in stats],
+        "holdout_loss": [s["holdout_loss"] for s in stats],
+        "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()},
+    }
+    return Monitor(
+        feature_names=list(feature_names),
+        scenario=scenario,
+        scenario_version=scenario_version,
+        standardizer=std,
+        nets=nets,
+        hidden=tuple(cfg.hidden),
+        alpha=alpha,
+        metrics=metrics,
+    )
+
+
+def _deterministic_torch() -> None:
+    # 2 cores are shared by the labeling workers; one intra-op thread keeps results bit-identical
+    torch.set_num_threads(1)
+    torch.use_deterministic_algorithms(True)
+
+
+def _onnx_graph(mon: Monitor):
+    """Build the ONNX graph by hand: Sub/Div (standardizer), Gemm+Tanh layers, Sigmoid, Mean."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    inits = [
+        numpy_helper.from_array(mon.standardizer.mean.astype(np.float32), "mean"),
+        numpy_helper.from_array(mon.standardizer.scale.astype(np.float32), "scale"),
+    ]
+    nodes = [helper.make_node("Sub", ["features", "mean"], ["centered"]),
+             helper.make_node("Div", ["centered", "scale"], ["z"])]
+    outs = []
+    for m, net in enumerate(mon.nets):
+        cur = "z"
+        linears = [layer for layer in net if isinstance(layer, nn.Linear)]
+        for i, lin in enumerate(linears):
+            w, b = f"m{m}_w{i}", f"m{m}_b{i}"
+            inits.append(numpy_helper.from_array(lin.weight.detach().numpy().astype(np.float32), w))
+            inits.append(numpy_helper.from_array(lin.bias.detach().numpy().astype(np.float32), b))
+            nxt = f"m{m}_h{i}"
+            nodes.append(helper.make_node("Gemm", [cur, w, b], [nxt], transB=1))
+            cur = nxt
+            if i < len(linears) - 1:
+                nodes.append(helper.make_node("Tanh", [cur], [cur + "_t"]))
+                cur += "_t"
+        nodes.append(helper.make_node("Sigmoid", [cur], [f"m{m}_v"]))
+        outs.append(f"m{m}_v")
+    nodes.append(helper.make_node("Mean", outs, ["v_hat"]))
+    graph = helper.make_graph(
+        nodes,
+        "prism_monitor",
+        [helper.make_tensor_value_info("features", TensorProto.FLOAT, ["batch", len(mon.feature_names)])],
+        [helper.make_tensor_value_info("v_hat", TensorProto.FLOAT, ["batch", 1])],
+        inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    meta = {"scenario": mon.scenario, "scenario_version": mon.scenario_version,
+            "alpha": str(mon.alpha), "feature_names": ",".join(mon.feature_names)}
+    for k, v in meta.items():
+        model.metadata_props.add(key=k, value=v)
+    onnx.checker.check_model(model)
+    return model

@@ -1,0 +1,101 @@
+"""Monitor: learns a known boundary, is deterministic, saves/loads, exports an equal ONNX graph."""
+
+import numpy as np
+import pytest
+
+from prism_core.errors import InputError
+from prism_core.metrics import evaluate
+from prism_core.monitor import Monitor, MonitorConfig, bce, class_weights, train_monitor
+
+NAMES = ["a", "b", "c"]
+
+
+def _data(n: int, seed: int, unsafe_frac: float = 0.15):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 3)) * np.array([1.0, 2.0, 50.0]) + np.array([0, 0, 300.0])
+    # unsafe: a disc in (a, b); c is an irrelevant feature with a large offset and scale
+    r = np.quantile(np.hypot(x[:, 0], x[:, 1] / 2), unsafe_frac)
+    y = np.hypot(x[:, 0], x[:, 1] / 2) > r
+    return x, y
+
+
+def _train(seed=0, members=1, n=1500):
+    x, y = _data(n, 1)
+    return train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1",
+                         config=MonitorConfig(seed=seed, members=members))
+
+
+def test_class_weights_balance_the_classes():
+    y = np.array([True] * 9 + [False])
+    w = class_weights(y)
+    assert w[y].sum() == pytest.approx(w[~y].sum()) == pytest.approx(5.0)
+
+
+def test_bce_is_the_per_state_residual():
+    assert bce(np.array([0.5]), np.array([1]))[0] == pytest.approx(np.log(2))
+    assert bce(np.array([0.99]), np.array([1]))[0] < bce(np.array([0.99]), np.array([0]))[0]
+
+
+def test_learns_a_rare_unsafe_region_on_fresh_data():
+    mon = _train()
+    x, y = _data(3000, 99)
+    m = evaluate(mon.predict(x), y, 0.5)
+    # the disc is learnable with a 64x64 MLP; class weights keep the rare class from being ignored
+    assert m.unsafe_acc > 0.85 and m.safe_acc > 0.85 and m.auroc > 0.95
+    v = mon.predict(x)
+    assert v.min() >= 0.0 and v.max() <= 1.0
+    assert np.array_equal(mon.decide(x), v >= 0.5)
+
+
+def test_same_seed_same_monitor_other_seed_other_monitor():
+    x, _ = _data(200, 5)
+    a, b, c = _train(0, n=400), _train(0, n=400), _train(1, n=400)
+    assert np.array_equal(a.predict(x), b.predict(x))
+    assert not np.array_equal(a.predict(x), c.predict(x))
+
+
+def test_save_load_roundtrip_keeps_everything(tmp_path):
+    mon = _train(members=2, n=400)
+    mon.alpha = 0.53
+    path = mon.save(tmp_path / "m.pt")
+    back = Monitor.load(path)
+    x, _ = _data(100, 3)
+    assert np.array_equal(back.predict(x), mon.predict(x))
+    assert back.feature_names == NAMES and back.scenario == "toy" and back.scenario_version == "1"
+    assert back.alpha == 0.53 and back.metrics["n_train"] == 400
+    assert np.array_equal(back.standardizer.mean, mon.standardizer.mean)
+    assert (back.disagreement(x) > 0).any()
+    assert np.array_equal(Monitor.from_bytes(mon.to_bytes()).predict(x), mon.predict(x))
+
+
+def test_onnx_export_matches_torch_with_dynamic_batch(tmp_path):
+    import onnxruntime as ort
+
+    mon = _train(members=2, n=400)
+    path = mon.export_onnx(tmp_path / "m.onnx")
+    x, _ = _data(37, 4)
+    assert mon.check_onnx(path, x) <= 1e-5
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    for n in (1, 5):
+        out = sess.run(None, {"features": x[:n].astype(np.float32)})[0]
+        assert out.shape == (n, 1)
+
+
+def test_bad_inputs_are_named():
+    mon = _train(n=200)
+    with pytest.raises(InputError, match=r"shape \(N, 3\)"):
+        mon.predict(np.zeros((2, 4)))
+    with pytest.raises(InputError, match="NaN"):
+        mon.predict(np.full((1, 3), np.nan))
+    with pytest.raises(InputError, match="at least 4"):
+        train_monitor(np.zeros((2, 3)), np.array([True, False]), feature_names=NAMES,
+                      scenario="toy", scenario_version="1")
+    with pytest.raises(InputError, match="hidden"):
+        MonitorConfig(hidden=())
+
+
+def test_load_rejects_a_foreign_file(tmp_path):
+    p = tmp_path / "x.pt"
+    p.write_bytes(b"not a monitor")
+    with pytest.raises(InputError, match="not a PRISM monitor"):
+        Monitor.load(p)
