@@ -1,0 +1,40 @@
+"""`prism api`: serve the coordinator with uvicorn."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from prism_core.cli import app, friendly_errors
+
+
+@app.command("api", help="Serve the PRISM coordinator (HTTP API) on HOST:PORT.")
+@friendly_errors
+def api_cmd(
+    host: Annotated[str, typer.Option(help="interface to bind")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(min=1, max=65535, help="TCP port")] = 8000,
+    migrate: Annotated[bool, typer.Option(help="apply database migrations first")] = True,
+    log_level: Annotated[str, typer.Option(help="uvicorn log level")] = "warning",
+) -> None:
+    import uvicorn
+
+    from services.api.app import create_app
+    from services.settings import Settings
+    from services.store.migrate import upgrade
+
+    settings = Settings()
+    if migrate:
+        upgrade(settings.db_url)
+    application = create_app(settings)
+    typer.echo(
+        f"PRISM coordinator on http://{host}:{port} (OpenAPI at /docs), database {_safe(settings.db_url)}",
+        err=True,
+    )
+    uvicorn.run(application, host=host, port=port, log_level=log_level)
+
+
+def _safe(url: str) -> str:
+    from sqlalchemy.engine import make_url
+
+    return make_url(url).render_as_string(hide_password=True)

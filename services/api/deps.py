@@ -1,0 +1,60 @@
+"""Annotated dependencies: settings, a database session per request, Redis, and API-key scopes."""
+
+from __future__ import annotations
+
+import hmac
+from collections.abc import Callable, Iterator
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from redis import Redis
+from sqlalchemy.orm import Session
+
+from services.settings import Settings
+
+bearer = HTTPBearer(auto_error=False, description="an API key from PRISM_API_KEYS (or data_dir/api_key)")
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    with request.app.state.sessions() as session:
+        yield session
+
+
+def get_redis(request: Request) -> Redis:
+    return request.app.state.redis
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+SessionDep = Annotated[Session, Depends(get_session)]
+RedisDep = Annotated[Redis, Depends(get_redis)]
+
+
+def require(scope: str) -> Callable[..., str]:
+    def check(request: Request, cred: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> str:
+        if cred is None or cred.scheme.lower() != "bearer":
+            raise HTTPException(
+                status.HTTP_401_UNAUTHORIZED,
+                "missing API key: send 'Authorization: Bearer <key>'",
+                headers={"WWW-Authenticate": "Bearer"},
+            )
+        keys: dict[str, frozenset[str]] = request.app.state.api_keys
+        # constant-time compare against every key, so timing does not reveal a prefix
+        scopes = next((s for k, s in keys.items() if hmac.compare_digest(k, cred.credentials)), None)
+        if scopes is None:
+            raise HTTPException(
+                status.HTTP_401_UNAUTHORIZED, "unknown API key", headers={"WWW-Authenticate": "Bearer"}
+            )
+        if scope not in scopes:
+            raise HTTPException(status.HTTP_403_FORBIDDEN, f"this API key lacks the '{scope}' scope")
+        return scope
+
+    return check
+
+
+ReadKey = Depends(require("read"))
+WriteKey = Depends(require("write"))

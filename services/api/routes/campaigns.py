@@ -1,0 +1,140 @@
+"""/v1/campaigns: create, list, inspect and cancel PRISM campaigns."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, status
+from sqlalchemy import func, select
+
+from prism_core.errors import InputError
+from prism_core.scenarios import get_scenario
+from services.api.deps import ReadKey, SessionDep, WriteKey
+from services.api.errors import Conflict, NotFound, responses
+from services.api.pagination import PageDep
+from services.api.schemas import CampaignDetail, CampaignIn, CampaignOut, ChunkCounts, IterationOut, Page
+from services.api.views import campaign_out, get_campaign, label_count
+from services.campaign_config import normalize_config
+from services.store.models import (
+    CampaignRow,
+    CampaignStatus,
+    CampaignTrajectoryRow,
+    IterationRow,
+    LabelRow,
+    ScenarioRow,
+    TrajectoryRow,
+)
+from services.store.repo import chunk_counts, scenario_id
+
+router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"])
+IdPath = Annotated[int, Path(ge=1, le=2**62)]
+IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=CampaignDetail,
+    dependencies=[WriteKey],
+    responses=responses(),
+    summary="Start a campaign on simulated seeds and/or uploaded trajectories",
+)
+def create_campaign(body: CampaignIn, session: SessionDep) -> CampaignDetail:
+    scenario = get_scenario(body.scenario)
+    if not body.seeds and not body.trajectory_ids:
+        raise InputError("a campaign needs nominal 'seeds' to simulate or uploaded 'trajectory_ids'")
+    if len(set(body.seeds)) != len(body.seeds):
+        raise InputError("'seeds' contains duplicates")
+    config = normalize_config(body.config)
+    sid = scenario_id(session, scenario.name, scenario.version)
+    uploads = []
+    for tid in dict.fromkeys(body.trajectory_ids):
+        row = session.get(TrajectoryRow, tid)
+        if row is None:
+            raise InputError(f"trajectory {tid} not found")
+        sc = session.get(ScenarioRow, row.scenario_id)
+        if sc is None or sc.name != scenario.name:
+            raise InputError(f"trajectory {tid} is not of scenario '{scenario.name}'")
+        uploads.append(row)
+    row = CampaignRow(
+        name=body.name or f"{scenario.name} campaign",
+        scenario_id=sid,
+        config={**config, "seeds": list(body.seeds)},
+        status=CampaignStatus.ACTIVE,
+        current_iteration=0,
+    )
+    session.add(row)
+    session.flush()
+    session.add_all(CampaignTrajectoryRow(campaign_id=row.id, trajectory_id=t.id) for t in uploads)
+    session.commit()
+    return _detail(session, row)
+
+
+@router.get("", response_model=Page[CampaignOut], dependencies=[ReadKey], responses=responses())
+def list_campaigns(session: SessionDep, page: PageDep) -> Page[CampaignOut]:
+    total = int(session.scalar(select(func.count()).select_from(CampaignRow)) or 0)
+    rows = session.scalars(select(CampaignRow).order_by(CampaignRow.id).limit(page.limit).offset(page.offset))
+    return Page(
+        items=[campaign_out(session, r) for r in rows], total=total, limit=page.limit, offset=page.offset
+    )
+
+
+@router.get("/{campaign_id}", response_model=CampaignDetail, dependencies=[ReadKey], responses=responses(404))
+def read_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignDetail:
+    return _detail(session, get_campaign(session, campaign_id))
+
+
+@router.get(
+    "/{campaign_id}/iterations/{k}",
+    response_model=IterationOut,
+    dependencies=[ReadKey],
+    responses=responses(404),
+)
+def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> IterationOut:
+    camp = get_campaign(session, campaign_id)
+    it = session.scalar(select(IterationRow).where(IterationRow.campaign_id == camp.id, IterationRow.k == k))
+    if it is None:
+        raise NotFound(f"campaign {campaign_id} has no iteration {k}")
+    safe = session.scalar(
+        select(func.count())
+        .select_from(LabelRow)
+        .where(LabelRow.campaign_id == camp.id, LabelRow.iteration == k, LabelRow.safe.is_(True))
+    )
+    return IterationOut(
+        campaign_id=camp.id,
+        k=k,
+        chunks=ChunkCounts(**chunk_counts(session, camp.id, k)),
+        labels=label_count(session, camp.id, k),
+        safe=int(safe or 0),
+        row=it.row or {},
+        finished_at=it.finished_at,
+    )
+
+
+@router.post(
+    "/{campaign_id}/cancel",
+    response_model=CampaignOut,
+    dependencies=[WriteKey],
+    responses=responses(404, 409),
+    summary="Stop a campaign: no new jobs are queued; queued chunks are skipped",
+)
+def cancel_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignOut:
+    row = get_campaign(session, campaign_id)
+    if row.status is not CampaignStatus.ACTIVE:
+        raise Conflict(f"campaign {campaign_id} is already {row.status}")
+    row.status = CampaignStatus.CANCELLED
+    session.commit()
+    return campaign_out(session, row)
+
+
+def _detail(session, row: CampaignRow) -> CampaignDetail:
+    its = session.scalars(
+        select(IterationRow).where(IterationRow.campaign_id == row.id).order_by(IterationRow.k)
+    ).all()
+    return CampaignDetail(
+        **campaign_out(session, row).model_dump(),
+        config=row.config,
+        labels=label_count(session, row.id),
+        chunks=ChunkCounts(**chunk_counts(session, row.id)),
+        iterations=[{"k": it.k, **(it.row or {})} for it in its],
+    )

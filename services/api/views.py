@@ -1,0 +1,61 @@
+"""Row -> response model conversions, kept out of the routers so each router stays short."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from services.api.errors import NotFound
+from services.api.schemas import CampaignOut, TrajectoryOut
+from services.store.models import CampaignRow, LabelRow, ScenarioRow, TrajectoryRow
+
+
+def scenario_of(session: Session, scenario_id: int) -> ScenarioRow:
+    row = session.get(ScenarioRow, scenario_id)
+    assert row is not None  # a foreign key guarantees it
+    return row
+
+
+def trajectory_out(session: Session, row: TrajectoryRow) -> TrajectoryOut:
+    sc = scenario_of(session, row.scenario_id)
+    return TrajectoryOut(
+        id=row.id,
+        key=row.key,
+        scenario=sc.name,
+        scenario_version=sc.version,
+        source=row.source,
+        seed=row.seed,
+        n_states=row.n_states,
+        rate_hz=row.rate_hz,
+        campaign_id=row.campaign_id,
+        created_at=row.created_at,
+    )
+
+
+def campaign_out(session: Session, row: CampaignRow) -> CampaignOut:
+    sc = scenario_of(session, row.scenario_id)
+    return CampaignOut(
+        id=row.id,
+        name=row.name,
+        scenario=sc.name,
+        scenario_version=sc.version,
+        status=str(row.status),
+        current_iteration=row.current_iteration,
+        error=row.error,
+        created_at=row.created_at,
+        updated_at=row.updated_at,
+    )
+
+
+def get_campaign(session: Session, campaign_id: int) -> CampaignRow:
+    row = session.get(CampaignRow, campaign_id)
+    if row is None:
+        raise NotFound(f"campaign {campaign_id} not found")
+    return row
+
+
+def label_count(session: Session, campaign_id: int, iteration: int | None = None) -> int:
+    q = select(func.count()).select_from(LabelRow).where(LabelRow.campaign_id == campaign_id)
+    if iteration is not None:
+        q = q.where(LabelRow.iteration == iteration)
+    return int(session.scalar(q) or 0)
