@@ -172,9 +172,7 @@ def _verified(g1_dir: str, where: str) -> Path:
         raise AssetError(f"{exc}; re-run `prism assets fetch` (from {where})") from None
 
 
-def fetch(
-    timeout: float = 30.0, on_file: Callable[[AssetFile, str], None] | None = None
-) -> Path:
+def fetch(timeout: float = 30.0, on_file: Callable[[AssetFile, str], None] | None = None) -> Path:
     """Make the verified asset directory available, downloading what the cache lacks.
 
     With PRISM_ASSETS set nothing is downloaded: the mirror is verified. ``on_file(file, status)``

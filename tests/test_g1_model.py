@@ -1,0 +1,91 @@
+"""The G1 built with MjSpec matches the training setup recorded in the asset README and deploy.yaml."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+import yaml
+
+from prism_core.robots.g1 import constants as C
+from prism_core.robots.g1.gravity import UpperBodyGravity
+from prism_core.robots.g1.model import build_g1_spec, default_qpos, robot_dof_index, robot_qpos_index
+from prism_core.robots.g1.policy import VelocityPolicy
+
+pytestmark = pytest.mark.g1
+
+
+def test_gains_match_deploy_yaml(g1_assets):
+    deploy = yaml.safe_load((g1_assets / "policy" / "deploy.yaml").read_text())
+    np.testing.assert_allclose(C.KP, deploy["stiffness"], atol=0.06)
+    np.testing.assert_allclose(C.KD, deploy["damping"], atol=0.06)
+    np.testing.assert_allclose(C.DEFAULT_POSE, deploy["default_joint_pos"])
+    scale = np.array(deploy["actions"]["JointPositionAction"]["scale"])
+    yaw = C.JOINT_NAMES.index("waist_yaw_joint")
+    keep = np.arange(C.NJ) != yaw  # deploy.yaml lists 0.35 for waist yaw; training used 0.5475
+    np.testing.assert_allclose(C.ACTION_SCALE[keep], scale[keep], atol=0.006)
+    assert C.ACTION_SCALE[yaw] == pytest.approx(0.5475, abs=1e-3)
+
+
+def test_model_structure_and_options(g1_assets):
+    m = build_g1_spec(g1_assets).compile()
+    assert (m.nq, m.nv, m.nu) == (36, 35, 29)
+    assert m.opt.timestep == 0.005 and m.opt.iterations == 10 and m.opt.ls_iterations == 20
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+    assert [m.joint(j).id for j in C.JOINT_NAMES] == list(range(1, 30))  # policy order = MJCF order
+    for i, name in enumerate(C.JOINT_NAMES):
+        a = m.actuator(name.removesuffix("_joint"))
+        assert a.gainprm[0] == pytest.approx(C.KP[i]) and a.biasprm[2] == pytest.approx(-C.KD[i])
+        assert a.forcerange[1] == C.EFFORT[i]
+        assert m.dof_armature[m.jnt_dofadr[m.joint(name).id]] == pytest.approx(C.ARMATURE[i])
+    for g in range(m.ngeom):
+        name = m.geom(g).name
+        if name in C.FOOT_GEOMS:
+            assert (m.geom_condim[g], m.geom_priority[g], m.geom_friction[g][0]) == (3, 1, 0.6)
+        elif name.endswith("_collision"):
+            assert m.geom_condim[g] == 1 and m.geom_contype[g] == 1
+
+
+def test_dropping_visual_meshes_keeps_dynamics(g1_assets):
+    lean = build_g1_spec(g1_assets).compile()
+    full = build_g1_spec(g1_assets, visual=True).compile()
+    assert lean.ngeom < full.ngeom
+    for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "dof_armature"):
+        np.testing.assert_array_equal(getattr(lean, f), getattr(full, f))
+    runs = []
+    for m in (lean, full):
+        d = mujoco.MjData(m)
+        d.qpos[:] = default_qpos(m)
+        d.ctrl[:] = 0.2
+        mujoco.mj_step(m, d, 200)
+        runs.append(d.qpos.copy())
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_gravity_torques_match_mujoco(g1_assets):
+    m = build_g1_spec(g1_assets).compile()
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(1)
+    qadr, dadr = robot_qpos_index(m), robot_dof_index(m)
+    qs, ref = [], []
+    for _ in range(4):
+        d.qpos[:] = default_qpos(m)
+        d.qpos[qadr] += rng.normal(0, 0.4, C.NJ)
+        quat = rng.normal(size=4)
+        d.qpos[3:7] = quat / np.linalg.norm(quat)
+        d.qvel[:] = 0
+        mujoco.mj_forward(m, d)
+        qs.append(d.qpos.copy())
+        ref.append(d.qfrc_bias[dadr].copy())
+    tau = UpperBodyGravity(m).torques(np.array(qs))
+    np.testing.assert_allclose(tau[:, 12:], np.array(ref)[:, 12:], atol=1e-9)
+
+
+def test_policy_is_batched_and_rowwise_identical(g1_assets):
+    pol = VelocityPolicy(g1_assets / "policy" / "policy.onnx")
+    obs = np.random.default_rng(0).normal(0, 0.3, (7, C.OBS_DIM))
+    batched = pol(obs)
+    assert batched.shape == (7, C.NJ)
+    rows = np.concatenate([pol(obs[i : i + 1]) for i in range(7)])
+    np.testing.assert_allclose(batched, rows, atol=1e-5)
