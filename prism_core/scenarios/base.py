@@ -15,13 +15,21 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import mujoco
 import numpy as np
 
 from prism_core.labels import Reason
 from prism_core.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from prism_core.dr_apply import DRPlan
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from prism_core.logs.model import PhaseMarker, RobotStates
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
@@ -52,6 +60,9 @@ class Verdict:
     reason: np.ndarray  # (B,) int index into REASONS; meaningful where decided
     decision_time: np.ndarray  # (B,) float seconds since trigger
     margins: dict[str, np.ndarray] = field(default_factory=dict)  # running margins, (B,) each
+    #: optional (B,) index of the deciding substep within the period (0-based); when None the
+    #: engine derives it from decision_time. Either way a label's ``steps`` is exact.
+    step: np.ndarray | None = None
 
 
 class OutcomeJudge(ABC):
@@ -105,6 +116,15 @@ class Scenario(ABC):
     def features(self, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
         """Monitor inputs (N, F) of trigger states (N rows of physics and controller)."""
 
+    def dr_plan(self) -> DRPlan:
+        """Which model elements each DR factor scales; the default reads them off the model.
+
+        Override to restrict or extend (see ``prism_core.dr_apply``).
+        """
+        from prism_core.dr_apply import DRPlan
+
+        return DRPlan.from_model(self.model())
+
     def check_trajectory(self, traj: Trajectory) -> None:
         """Raise InputError if ``traj`` cannot be labeled with this scenario."""
         from prism_core.errors import InputError
@@ -119,6 +139,28 @@ class Scenario(ABC):
                 f"trajectory physics rows have {traj.physics.shape[1]} values; "
                 f"scenario '{self.name}' needs {nstate}"
             )
+
+    # --- robot logs (optional): defaults use the adapter registered in prism_core.logs.adapters ---
+
+    def joint_names(self) -> list[str]:
+        """The robot's joint names in this scenario's order (logs are matched to it by name)."""
+        from prism_core.logs.adapters import adapter_for
+
+        return adapter_for(self).joint_names(self)
+
+    def robot_states(self, traj: Trajectory) -> RobotStates:
+        """Robot-level states (base pose/twist, joints) of every row of ``traj``."""
+        from prism_core.logs.adapters import adapter_for
+
+        return adapter_for(self).robot_states(self, traj)
+
+    def trajectory_from_robot_states(
+        self, states: RobotStates, scene: dict, rate_hz: float, phases: Sequence[PhaseMarker] = ()
+    ) -> Trajectory:
+        """Physics rows from robot-level states; everything else (objects, furniture) from ``scene``."""
+        from prism_core.logs.adapters import adapter_for
+
+        return adapter_for(self).trajectory_from_robot_states(self, states, scene, rate_hz, phases)
 
 
 def reason_code(reason: Reason) -> int:

@@ -1,0 +1,210 @@
+"""Labeling: trigger states in, reproducible safe/unsafe labels out (the public API).
+
+A label is a pure function of (trigger state, scenario version, DR draw); the DR draw is a pure
+function of (DR ranges, dr_seed), and ``derive_dr_seed`` makes the seed a stable hash of where the
+state came from, so any label can be recomputed from what is stored with it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from prism_core.errors import InputError
+from prism_core.labels import Label
+from prism_core.randomization import DRDraw, DRRanges
+from prism_core.rollout import EngineStats, RolloutEngine
+from prism_core.scenarios.base import Scenario
+from prism_core.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class StateRef:
+    """Where a trigger state came from (copied into its label)."""
+
+    trajectory: str | None
+    state_index: int
+    phase: str | None = None
+
+
+def derive_dr_seed(*parts: int | str) -> int:
+    """A stable 63-bit seed from e.g. (campaign seed, trajectory key, state index, repeat).
+
+    blake2b of a type-tagged encoding: independent of Python's hash randomization and platform,
+    and 1 != "1".
+    """
+    h = hashlib.blake2b(digest_size=8, person=b"prism-dr")
+    for p in parts:
+        if isinstance(p, bool) or not isinstance(p, int | str):
+            raise TypeError(f"derive_dr_seed takes ints and strs, got {type(p).__name__}")
+        tag = b"i" if isinstance(p, int) else b"s"
+        data = str(p).encode()
+        h.update(tag + len(data).to_bytes(4, "little") + data)
+    return int.from_bytes(h.digest(), "little") & ((1 << 63) - 1)
+
+
+def trajectory_key(traj: Trajectory) -> str:
+    """A name for a trajectory that is stable across runs: scenario and seed, else a content hash."""
+    if traj.seed is not None:
+        return f"{traj.scenario}/seed={traj.seed}"
+    digest = hashlib.sha256(np.ascontiguousarray(traj.physics).tobytes()).hexdigest()[:16]
+    return f"{traj.scenario}/sha256={digest}"
+
+
+def _check_inputs(scenario: Scenario, physics: np.ndarray, controller: np.ndarray,
+                  draws: Sequence[DRDraw], refs: Sequence[StateRef] | None) -> None:
+    nstate = mujoco.mj_stateSize(scenario.model(), scenario.state_spec)
+    if physics.ndim != 2 or physics.shape[1] != nstate:
+        raise InputError(
+            f"physics must have shape (N, {nstate}) for scenario '{scenario.name}', got {physics.shape}"
+        )
+    n = physics.shape[0]
+    if controller.ndim != 2 or controller.shape[0] != n:
+        raise InputError(f"controller must have shape ({n}, C), got {controller.shape}")
+    for name, arr in (("physics", physics), ("controller", controller)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            raise InputError(f"{name} has a NaN or infinite value in state {int(np.argwhere(bad)[0][0])}")
+    if len(draws) != n:
+        raise InputError(f"need one DR draw per state: {n} states, {len(draws)} draws")
+    if refs is not None and len(refs) != n:
+        raise InputError(f"need one StateRef per state: {n} states, {len(refs)} refs")
+
+
+def label_states(
+    scenario: Scenario,
+    physics: np.ndarray,
+    controller: np.ndarray,
+    draws: Sequence[DRDraw],
+    *,
+    t_max: float | None = None,
+    refs: Sequence[StateRef] | None = None,
+    nthread: int | None = None,
+    slots: int | None = None,
+    progress: Callable[[int], None] | None = None,
+    groups: int = 1,
+    stats: EngineStats | None = None,
+) -> list[Label]:
+    """Run the fallback from every trigger state (rows of physics / controller); labels in order.
+
+    ``progress`` is called with the number of rollouts that just finished (an increment).
+    ``stats``, if given, is filled with the engine's time and step accounting.
+    """
+    physics = np.asarray(physics, dtype=np.float64)
+    controller = np.asarray(controller, dtype=np.float64)
+    if controller.ndim == 1 and physics.ndim == 2 and controller.shape[0] == physics.shape[0] == 0:
+        controller = controller.reshape(0, 0)
+    _check_inputs(scenario, physics, controller, draws, refs)
+    tm = float(scenario.t_max if t_max is None else t_max)
+    if not (tm > 0 and math.isfinite(tm)):
+        raise InputError(f"t_max must be a positive number of seconds, got {t_max}")
+    engine = RolloutEngine(scenario, slots=slots, nthread=nthread, groups=groups)
+    outcomes = engine.run(physics, controller, draws, tm, progress)
+    if stats is not None:
+        stats.__dict__.update(engine.stats.__dict__)
+    labels = []
+    for i, (o, d) in enumerate(zip(outcomes, draws, strict=True)):
+        ref = refs[i] if refs is not None else StateRef(None, i, None)
+        labels.append(
+            Label(
+                scenario=scenario.name,
+                scenario_version=scenario.version,
+                state_index=ref.state_index,
+                dr_seed=d.seed,
+                dr_factors=d.factors(),
+                safe=o.reason.safe,
+                reason=o.reason,
+                decision_time=o.decision_time,
+                steps=o.steps,
+                contact=o.contact,
+                margins=o.margins,
+                trajectory=ref.trajectory,
+                phase=ref.phase,
+            )
+        )
+    return labels
+
+
+def trajectory_requests(
+    traj: Trajectory,
+    *,
+    stride: int = 10,
+    indices: Sequence[int] | None = None,
+    dr: DRRanges | None = None,
+    seed: int = 0,
+    repeats: int = 1,
+) -> tuple[np.ndarray, list[StateRef], list[DRDraw]]:
+    """The (state rows, refs, draws) that label_trajectory labels: every stride-th state x repeats."""
+    n = len(traj)
+    if indices is None:
+        if stride < 1:
+            raise InputError(f"stride must be >= 1, got {stride}")
+        idx = np.arange(0, n, stride)
+    else:
+        idx = np.asarray(list(indices), dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= n):
+            raise InputError(f"state indices must lie in [0, {n}), got {idx.min()}..{idx.max()}")
+    if repeats < 1:
+        raise InputError(f"repeats must be >= 1, got {repeats}")
+    key = trajectory_key(traj)
+    phases = traj.phase_labels
+    rows, refs, draws = [], [], []
+    for i in idx.tolist():
+        for r in range(repeats):
+            s = derive_dr_seed(seed, key, i, r)
+            rows.append(i)
+            refs.append(StateRef(key, i, phases[i]))
+            draws.append(DRDraw.draw(dr, s) if dr is not None else DRDraw(seed=s))
+    return np.asarray(rows, dtype=np.int64), refs, draws
+
+
+def label_trajectory(
+    scenario: Scenario,
+    traj: Trajectory,
+    *,
+    stride: int = 10,
+    indices: Sequence[int] | None = None,
+    dr: DRRanges | None = None,
+    seed: int = 0,
+    repeats: int = 1,
+    t_max: float | None = None,
+    progress: Callable[[int], None] | None = None,
+    nthread: int | None = None,
+    slots: int | None = None,
+) -> list[Label]:
+    """Label every ``stride``-th state (or ``indices``), ``repeats`` DR draws each.
+
+    Without ``dr`` the draws carry their seed but all factors are 1 (nominal dynamics).
+    """
+    scenario.check_trajectory(traj)
+    rows, refs, draws = trajectory_requests(
+        traj, stride=stride, indices=indices, dr=dr, seed=seed, repeats=repeats
+    )
+    return label_states(
+        scenario, traj.physics[rows], traj.controller[rows], draws,
+        t_max=t_max, refs=refs, progress=progress, nthread=nthread, slots=slots,
+    )
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def stop_probability(labels: Sequence[Label]) -> tuple[int, int, float, float, float]:
+    """V_stop of one state from its repeated rollouts: (k safe, n, p_hat, wilson_low, wilson_high)."""
+    n = len(labels)
+    k = sum(1 for lab in labels if lab.safe)
+    lo, hi = wilson_interval(k, n)
+    return k, n, (k / n if n else float("nan")), lo, hi
