@@ -1,0 +1,97 @@
+"""`prism label`: label the states of a trajectory file with fallback rollouts."""
+
+from __future__ import annotations
+
+import json as jsonlib
+import time
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from prism_core.cli import app, console, friendly_errors, out, print_json
+from prism_core.errors import InputError
+from prism_core.label_summary import summarize
+from prism_core.labeling import label_states, trajectory_requests
+from prism_core.randomization import DRRanges
+from prism_core.rollout import EngineStats
+from prism_core.scenarios import get_scenario
+from prism_core.trajectory import Trajectory
+
+
+@app.command("label")
+@friendly_errors
+def label_cmd(
+    scenario: str = typer.Option(..., "--scenario", help="Scenario the trajectory belongs to."),
+    trajectory: Path = typer.Option(..., "--trajectory", help="A PRISM trajectory file (.npz)."),
+    stride: int = typer.Option(10, "--stride", help="Label every stride-th state."),
+    out_path: Path | None = typer.Option(None, "--out", help="Write the labels here (JSON lines)."),
+    dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization (paper ranges)."),
+    repeats: int = typer.Option(1, "--repeats", help="Rollouts per state (V_stop as a fraction)."),
+    seed: int = typer.Option(0, "--seed", help="Campaign seed the DR seeds derive from."),
+    t_max: float | None = typer.Option(None, "--t-max", help="Rollout horizon, s (default: scenario's)."),
+    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default 256)."),
+    json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
+) -> None:
+    """Run the fallback from every stride-th state; print count, unsafe ratio per phase, reasons."""
+    sc = get_scenario(scenario)
+    traj = Trajectory.load(trajectory)
+    sc.check_trajectory(traj)
+    if out_path is not None and out_path.is_dir():
+        raise InputError(f"--out {out_path} is a directory; give a file name such as labels.jsonl")
+    rows, refs, draws = trajectory_requests(
+        traj, stride=stride, dr=DRRanges() if dr else None, seed=seed, repeats=repeats
+    )
+    stats = EngineStats()
+    t0 = time.perf_counter()
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  transient=True, console=console) as progress:
+        task = progress.add_task(f"labeling {trajectory.name}", total=len(rows))
+        labels = label_states(
+            sc, traj.physics[rows], traj.controller[rows], draws, t_max=t_max, refs=refs, slots=slots,
+            progress=lambda k: progress.advance(task, k), stats=stats,
+        )
+    wall = time.perf_counter() - t0
+    if out_path is not None:
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out_path.with_name(out_path.name + ".part")
+        with tmp.open("w") as fh:
+            for lab in labels:
+                fh.write(jsonlib.dumps(lab.to_dict(), sort_keys=True) + "\n")
+        tmp.replace(out_path)
+    summary = summarize(labels)
+    summary.update({
+        "scenario": sc.name, "scenario_version": sc.version, "trajectory": str(trajectory),
+        "stride": stride, "repeats": repeats, "dr": dr, "seed": seed, "wall_s": wall,
+        "rollouts_per_s": len(labels) / wall if wall > 0 else 0.0,
+        "steps_per_rollout": stats.steps_simulated / max(1, stats.rollouts),
+        "out": str(out_path) if out_path else None,
+    })
+    if json:
+        print_json(summary)
+        return
+    _print_summary(summary)
+
+
+def _print_summary(s: dict) -> None:
+    table = Table(title=f"{s['scenario']}: {s['count']} labels from {s['states']} states ({s['trajectory']})")
+    for col in ("phase", "labels", "unsafe", "unsafe ratio"):
+        table.add_column(col, justify="left" if col == "phase" else "right")
+    for ph, d in s["by_phase"].items():
+        table.add_row(ph, str(d["count"]), str(d["unsafe"]), f"{d['unsafe_ratio']:.1%}")
+    table.add_row("[bold]all[/]", str(s["count"]), str(s["unsafe"]), f"{s['unsafe_ratio']:.1%}")
+    out.print(table)
+    reasons = Table(title="outcomes by reason")
+    reasons.add_column("reason")
+    reasons.add_column("labels", justify="right")
+    for r, c in s["by_reason"].items():
+        reasons.add_row(r, str(c))
+    out.print(reasons)
+    if "v_stop" in s:
+        v = s["v_stop"]
+        out.print(f"V_stop over {s['repeats']} rollouts/state: always safe {v['always_safe']}, "
+                  f"never safe {v['never_safe']}, mixed {v['mixed']}, mean {v['mean']:.3f}")
+    where = f"; labels in {s['out']}" if s["out"] else ""
+    out.print(f"{s['count']} rollouts in {s['wall_s']:.2f} s ({s['rollouts_per_s']:.0f}/s, "
+              f"{s['steps_per_rollout']:.0f} physics steps each){where}")
