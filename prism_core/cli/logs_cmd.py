@@ -1,0 +1,112 @@
+"""`prism logs export | inspect | import`: robot logs (MCAP) to and from trajectories."""
+
+from __future__ import annotations
+
+import json as jsonlib
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.table import Table
+
+from prism_core.cli import app, friendly_errors, out, print_json
+from prism_core.errors import InputError
+from prism_core.logs import read_mcap, write_mcap
+from prism_core.logs.convert import log_to_trajectory, read_log_for_scenario, trajectory_to_log
+from prism_core.logs.model import LogSummary
+from prism_core.logs.writer import ENCODINGS
+from prism_core.scenarios import get_scenario
+from prism_core.trajectory import Trajectory
+
+logs_app = typer.Typer(help="Robot logs as MCAP (JSON or ROS 2 CDR): export, inspect, import.")
+app.add_typer(logs_app, name="logs")
+
+
+@logs_app.command("export")
+@friendly_errors
+def export_cmd(
+    trajectory: Path = typer.Argument(..., help="A trajectory file (.npz)."),
+    out_path: Path = typer.Option(..., "--out", help="The MCAP file to write."),
+    encoding: str = typer.Option("json", help="json (PRISM JSON schemas) or ros2 (CDR)."),
+) -> None:
+    """Write the robot part of a trajectory as an MCAP robot log."""
+    if encoding not in ENCODINGS:
+        raise InputError(f"--encoding must be one of {', '.join(ENCODINGS)}, got '{encoding}'")
+    traj = Trajectory.load(trajectory)
+    log = trajectory_to_log(traj, get_scenario(traj.scenario))
+    write_mcap(log, out_path, encoding)
+    out.print(
+        f"wrote {out_path} ({encoding}, {len(log)} samples, {log.duration:.2f} s, "
+        f"{len(log.joint_names)} joints)",
+        highlight=False,
+    )
+
+
+@logs_app.command("inspect")
+@friendly_errors
+def inspect_cmd(
+    file: Path = typer.Argument(..., help="An MCAP robot log."),
+    scenario: str | None = typer.Option(None, help="Match joints and rate to this scenario."),
+    rate: float | None = typer.Option(None, help="Resample at this rate (Hz)."),
+    json: bool = typer.Option(False, "--json", help="Machine-readable summary."),
+) -> None:
+    """Read a log as an upload would and print what was found (or why it is rejected)."""
+    if scenario is not None:
+        log = read_log_for_scenario(file, get_scenario(scenario), rate_hz=rate)
+    else:
+        log = read_mcap(file, rate_hz=rate)
+    assert log.summary is not None
+    if json:
+        print_json(log.summary.to_dict())
+    else:
+        _print_summary(log.summary)
+
+
+@logs_app.command("import")
+@friendly_errors
+def import_cmd(
+    file: Path = typer.Argument(..., help="An MCAP robot log."),
+    scenario: str = typer.Option(..., help="The scenario the log belongs to."),
+    out_path: Path = typer.Option(..., "--out", help="The trajectory file (.npz) to write."),
+    scene: Path | None = typer.Option(None, help="JSON file with the scene (objects, furniture)."),
+) -> None:
+    """Turn a log into an uploaded trajectory, usable like a simulated one."""
+    sc = get_scenario(scenario)
+    log = read_log_for_scenario(file, sc)
+    traj = log_to_trajectory(log, sc, _load_scene(scene))
+    traj.save(out_path)
+    out.print(f"wrote {out_path} ({len(traj)} states at {traj.rate_hz:g} Hz)", highlight=False)
+
+
+def _load_scene(path: Path | None) -> dict[str, Any]:
+    if path is None:
+        return {}
+    try:
+        scene = jsonlib.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read scene file {path}: {exc}") from None
+    if not isinstance(scene, dict):
+        raise InputError(f"scene file {path} must hold a JSON object")
+    return scene
+
+
+def _print_summary(s: LogSummary) -> None:
+    out.print(
+        f"{s.duration_s:.3f} s, {s.samples} samples at {s.rate_hz:g} Hz, encoding {s.encoding}, "
+        f"base {'yes' if s.has_base else 'no'}",
+        highlight=False,
+    )
+    out.print(f"joints matched ({len(s.joints_matched)}): {', '.join(s.joints_matched)}", highlight=False)
+    if s.extra_joints:
+        extra = ", ".join(s.extra_joints)
+        out.print(f"extra joints ignored ({len(s.extra_joints)}): {extra}", highlight=False)
+    if s.phases:
+        out.print(f"phases: {', '.join(s.phases)}", highlight=False)
+    table = Table("topic", "schema", "encoding", "messages", "used")
+    used = {c.topic for c in s.channels_used}
+    for c in s.channels_found:
+        mark = "yes" if c.topic in used else ""
+        table.add_row(c.topic, c.schema, c.message_encoding, str(c.messages), mark)
+    out.print(table)
+    for note in s.notes:
+        out.print(f"note: {note}", highlight=False)

@@ -1,0 +1,220 @@
+"""Per-scenario log adapters: robot-level states <-> the scenario's physics rows.
+
+An uploaded log records only the robot (base pose and twist, joint positions and velocities); a
+scenario's state row also holds the scene (furniture mocap poses, free objects). An adapter knows
+where the robot lives in the scenario's MuJoCo state and takes the rest from a ``scene`` dict.
+
+Adapters are registered by scenario name, so that a scenario's owner can later move the logic
+into the scenario itself (``Scenario.joint_names`` / ``robot_states`` /
+``trajectory_from_robot_states`` default to the adapter registered here).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
+
+import mujoco
+import numpy as np
+
+from prism_core.errors import InputError
+from prism_core.logs.errors import LogFormatError
+from prism_core.logs.model import PhaseMarker, RobotStates
+from prism_core.logs.resample import rotate, rotate_inverse
+from prism_core.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from prism_core.scenarios.base import Scenario
+
+UNLABELED = "unlabeled"  # phase of log samples before the first phase marker (or of unmarked logs)
+
+
+class LogAdapter(Protocol):
+    has_base: bool
+
+    def joint_names(self, scenario: Scenario) -> list[str]: ...
+
+    def rate_hz(self, scenario: Scenario) -> float: ...
+
+    def robot_states(self, scenario: Scenario, traj: Trajectory) -> RobotStates: ...
+
+    def trajectory_from_robot_states(
+        self,
+        scenario: Scenario,
+        states: RobotStates,
+        scene: dict[str, Any],
+        rate_hz: float,
+        phases: Sequence[PhaseMarker] = (),
+    ) -> Trajectory: ...
+
+
+_ADAPTERS: dict[str, Callable[[], LogAdapter]] = {}
+
+
+def register_adapter(scenario_name: str, factory: Callable[[], LogAdapter]) -> None:
+    _ADAPTERS[scenario_name] = factory
+
+
+def adapter_for(scenario: Scenario) -> LogAdapter:
+    _load_builtin()
+    factory = _ADAPTERS.get(scenario.name)
+    if factory is None:
+        raise InputError(f"scenario '{scenario.name}' does not support log import or export")
+    return factory()
+
+
+def _load_builtin() -> None:
+    from prism_core.logs import builtin_adapters  # noqa: F401  (registers on import)
+
+
+SceneFiller = Callable[["Scenario", mujoco.MjModel, mujoco.MjData, dict[str, Any]], None]
+ControllerFiller = Callable[["Scenario", RobotStates], np.ndarray]
+
+
+@dataclass
+class MujocoRobotAdapter:
+    """A robot made of an optional free-joint base and named 1-DoF joints in a MuJoCo model.
+
+    ``fill_scene`` sets everything that is not the robot (mocap bodies, object joints) in a fresh
+    MjData from the ``scene`` dict; ``controller_state`` gives the controller rows (T, C) of an
+    imported log (default: zeros of the width the scenario's trajectories use, ``controller_dim``).
+    """
+
+    joints: Sequence[str]
+    base_joint: str | None = None
+    fill_scene: SceneFiller | None = None
+    controller_state: ControllerFiller | None = None
+    controller_dim: int = 0
+
+    @property
+    def has_base(self) -> bool:
+        return self.base_joint is not None
+
+    def joint_names(self, scenario: Scenario) -> list[str]:
+        return list(self.joints)
+
+    def rate_hz(self, scenario: Scenario) -> float:
+        return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
+
+    def _layout(self, model: mujoco.MjModel) -> tuple[int | None, int | None, np.ndarray, np.ndarray]:
+        base_q = base_v = None
+        if self.base_joint is not None:
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, self.base_joint)
+            if jid < 0 or model.jnt_type[jid] != mujoco.mjtJoint.mjJNT_FREE:
+                raise InputError(f"model has no free joint '{self.base_joint}' for the robot base")
+            base_q, base_v = int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
+        qadr, vadr = [], []
+        for name in self.joints:
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid < 0:
+                raise InputError(f"model has no joint '{name}'")
+            if model.jnt_type[jid] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise InputError(f"joint '{name}' is not a hinge or slide joint")
+            qadr.append(int(model.jnt_qposadr[jid]))
+            vadr.append(int(model.jnt_dofadr[jid]))
+        return base_q, base_v, np.asarray(qadr, dtype=int), np.asarray(vadr, dtype=int)
+
+    def robot_states(self, scenario: Scenario, traj: Trajectory) -> RobotStates:
+        model = scenario.model()
+        base_q, base_v, qadr, vadr = self._layout(model)
+        data = mujoco.MjData(model)
+        qpos = np.empty((len(traj), model.nq))
+        qvel = np.empty((len(traj), model.nv))
+        for i, row in enumerate(traj.physics):
+            mujoco.mj_setState(model, data, row, traj.state_spec)
+            qpos[i], qvel[i] = data.qpos, data.qvel
+        jp, jv = qpos[:, qadr], qvel[:, vadr]
+        if base_q is None or base_v is None:
+            return RobotStates.fixed_base(traj.time, jp, jv)
+        quat = qpos[:, base_q + 3 : base_q + 7]
+        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        # MuJoCo's free joint: linear velocity in the world frame, angular in the body frame
+        lin_body = rotate_inverse(quat, qvel[:, base_v : base_v + 3])
+        return RobotStates(
+            traj.time, jp, jv, qpos[:, base_q : base_q + 3], quat, lin_body, qvel[:, base_v + 3 : base_v + 6]
+        )
+
+    def trajectory_from_robot_states(
+        self,
+        scenario: Scenario,
+        states: RobotStates,
+        scene: dict[str, Any],
+        rate_hz: float,
+        phases: Sequence[PhaseMarker] = (),
+    ) -> Trajectory:
+        model = scenario.model()
+        base_q, base_v, qadr, vadr = self._layout(model)
+        if states.joint_pos.shape[1] != len(qadr):
+            raise InputError(
+                f"states have {states.joint_pos.shape[1]} joints; the adapter expects {len(qadr)}"
+            )
+        data = mujoco.MjData(model)
+        if self.fill_scene is not None:
+            self.fill_scene(scenario, model, data, scene)
+        lin_world = rotate(states.base_quat, states.base_linvel)
+        size = mujoco.mj_stateSize(model, scenario.state_spec)
+        physics = np.empty((len(states), size))
+        for i in range(len(states)):
+            data.time = states.time[i]
+            if base_q is not None and base_v is not None:
+                data.qpos[base_q : base_q + 3] = states.base_pos[i]
+                data.qpos[base_q + 3 : base_q + 7] = states.base_quat[i]
+                data.qvel[base_v : base_v + 3] = lin_world[i]
+                data.qvel[base_v + 3 : base_v + 6] = states.base_angvel[i]
+            data.qpos[qadr] = states.joint_pos[i]
+            data.qvel[vadr] = states.joint_vel[i]
+            mujoco.mj_getState(model, data, physics[i], scenario.state_spec)
+        if self.controller_state is not None:
+            controller = np.asarray(self.controller_state(scenario, states), dtype=np.float64)
+        else:
+            controller = np.zeros((len(states), self.controller_dim))
+        phase_names, codes = phase_codes(list(scenario.phase_names), phases, states.time)
+        return Trajectory(
+            scenario=scenario.name,
+            scenario_version=scenario.version,
+            seed=None,
+            rate_hz=float(rate_hz),
+            state_spec=scenario.state_spec,
+            phase_names=phase_names,
+            time=states.time,
+            physics=physics,
+            controller=controller,
+            phase=codes,
+            scene=dict(scene),
+            source="uploaded",
+        )
+
+
+def phase_codes(
+    scenario_phases: list[str], markers: Sequence[PhaseMarker], time: np.ndarray
+) -> tuple[list[str], np.ndarray]:
+    """Phase names of a trajectory (the scenario's, plus 'unlabeled' if needed) and per-sample codes."""
+    unknown = sorted({m.name for m in markers} - set(scenario_phases))
+    if unknown:
+        raise LogFormatError(
+            f"phase markers {', '.join(unknown)} are not phases of this scenario "
+            f"({', '.join(scenario_phases)})"
+        )
+    names = list(scenario_phases)
+    codes = np.full(len(time), -1, dtype=np.int16)
+    for m in sorted(markers, key=lambda m: m.time):
+        codes[time >= m.time - 1e-9] = names.index(m.name)
+    if (codes < 0).any():
+        if UNLABELED not in names:
+            names.append(UNLABELED)
+        codes[codes < 0] = names.index(UNLABELED)
+    return names, codes
+
+
+def phase_markers(traj: Trajectory) -> list[PhaseMarker]:
+    """Phase changes of a trajectory as markers (an 'unlabeled' stretch gives no marker)."""
+    out: list[PhaseMarker] = []
+    prev = None
+    for t, code in zip(traj.time, traj.phase, strict=True):
+        if code != prev:
+            name = traj.phase_names[int(code)]
+            if name != UNLABELED:
+                out.append(PhaseMarker(float(t - traj.time[0]), name))
+            prev = code
+    return out

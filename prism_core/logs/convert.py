@@ -1,0 +1,81 @@
+"""RobotLog <-> Trajectory through the scenario's log hooks (``joint_names``, ``robot_states``,
+``trajectory_from_robot_states``)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from prism_core.errors import InputError
+from prism_core.logs.adapters import adapter_for, phase_markers
+from prism_core.logs.model import LogSummary, RobotLog
+from prism_core.logs.reader import DEFAULT_MAX_GAP, DEFAULT_MIN_DURATION, Source, read_mcap
+from prism_core.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from prism_core.scenarios.base import Scenario
+
+
+def scenario_rate_hz(scenario: Scenario) -> float:
+    """The rate of the scenario's nominal trajectories: one state per controller period."""
+    return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
+
+
+def scenario_has_base(scenario: Scenario) -> bool:
+    """Whether the scenario's robot has a floating base that logs must carry odometry for."""
+    own = getattr(scenario, "log_has_base", None)
+    if isinstance(own, bool):
+        return own
+    try:
+        return adapter_for(scenario).has_base
+    except InputError:
+        return True  # the scenario implements the hooks itself: assume a mobile robot
+
+
+def read_log_for_scenario(
+    source: Source,
+    scenario: Scenario,
+    *,
+    rate_hz: float | None = None,
+    min_duration: float = DEFAULT_MIN_DURATION,
+    max_gap: float | None = DEFAULT_MAX_GAP,
+) -> RobotLog:
+    """Read a log with the scenario's joint order and rate; a floating base needs odometry."""
+    return read_mcap(
+        source,
+        joint_names=scenario.joint_names(),
+        rate_hz=rate_hz if rate_hz is not None else scenario_rate_hz(scenario),
+        require_base=scenario_has_base(scenario),
+        min_duration=min_duration,
+        max_gap=max_gap,
+    )
+
+
+def log_to_trajectory(log: RobotLog, scenario: Scenario, scene: dict[str, Any] | None = None) -> Trajectory:
+    """An uploaded trajectory (``source='uploaded'``, no seed); the scene supplies the non-robot state."""
+    traj = scenario.trajectory_from_robot_states(log.states, dict(scene or {}), log.rate_hz, log.phases)
+    if log.summary is not None:
+        traj.extra = {**traj.extra, "log": log.summary.to_dict()}
+    return traj
+
+
+def import_log(
+    source: Source, scenario: Scenario, scene: dict[str, Any] | None = None, **read_kw: Any
+) -> tuple[Trajectory, LogSummary]:
+    """File -> (trajectory, summary) in one call: what an upload does."""
+    log = read_log_for_scenario(source, scenario, **read_kw)
+    assert log.summary is not None  # read_mcap always fills it
+    return log_to_trajectory(log, scenario, scene), log.summary
+
+
+def trajectory_to_log(traj: Trajectory, scenario: Scenario) -> RobotLog:
+    """The robot part of a trajectory, as a log would have recorded it (for export)."""
+    scenario.check_trajectory(traj)
+    states = scenario.robot_states(traj)
+    states.time = states.time - states.time[0]
+    return RobotLog(
+        joint_names=scenario.joint_names(),
+        states=states,
+        phases=phase_markers(traj),
+        rate_hz=traj.rate_hz,
+        has_base=scenario_has_base(scenario),
+    )
