@@ -1,0 +1,72 @@
+"""`prism bench rollouts`: labeling throughput vs bare physics, side by side in one run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from prism_core.bench import run_bench
+from prism_core.cli import app, console, friendly_errors, out, print_json
+from prism_core.scenarios import get_scenario
+from prism_core.trajectory import Trajectory
+
+bench_app = typer.Typer(help="Benchmarks (figures only; nothing is asserted).")
+app.add_typer(bench_app, name="bench")
+
+
+@bench_app.command("rollouts")
+@friendly_errors
+def rollouts_cmd(
+    scenario: str = typer.Option("g1_conveyor", "--scenario", help="Scenario to benchmark."),
+    states: int = typer.Option(256, "--states", help="Trigger states (one rollout each)."),
+    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default 256)."),
+    nthread: int | None = typer.Option(None, "--nthread", help="Physics threads (default: all cores)."),
+    groups: int = typer.Option(1, "--groups", help="1, or 2 to overlap physics with Python work."),
+    dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization of the rollouts."),
+    trajectory: list[Path] | None = typer.Option(
+        None, "--trajectory", help="Take trigger states from these files instead of running nominal seeds."
+    ),
+    json: bool = typer.Option(False, "--json", help="Machine-readable figures on stdout."),
+) -> None:
+    """Bare physics steps/s vs steps/s while labeling (efficiency_ratio), rollouts/s, time shares."""
+    from prism_core.errors import InputError
+
+    if groups not in (1, 2):
+        raise InputError(f"--groups must be 1 or 2, got {groups}")
+    if states < 1:
+        raise InputError(f"--states must be >= 1, got {states}")
+    sc = get_scenario(scenario)
+    trajs = None
+    if trajectory:
+        trajs = [Trajectory.load(p) for p in trajectory]
+        for t in trajs:
+            sc.check_trajectory(t)
+    with console.status(f"benchmarking {scenario} rollouts ..."):
+        r = run_bench(sc, states=states, slots=slots, nthread=nthread, groups=groups, dr=dr,
+                      trajectories=trajs)
+    if json:
+        print_json(r)
+        return
+    t = Table(title=f"prism bench rollouts: {r['scenario']} ({r['states']} rollouts, {r['slots']} slots, "
+                    f"{r['nthread']} threads, groups {r['groups']})")
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    rows = [
+        ("bare physics steps/s (Batch.step, all cores)", f"{r['bare_steps_per_s']:,.0f}"),
+        ("physics steps/s while labeling", f"{r['labeling_steps_per_s']:,.0f}"),
+        ("  inside Batch.rollout only", f"{r['physics_steps_per_s_inside_rollout']:,.0f}"),
+        ("labeling rollouts/s", f"{r['rollouts_per_s']:,.1f}"),
+        ("physics steps simulated per rollout", f"{r['steps_per_rollout']:.0f} (T_max = {r['t_max_steps']})"),
+        ("steps to decision per rollout", f"{r['steps_to_decision_per_rollout']:.0f}"),
+        ("time share: physics", f"{r['shares']['physics']:.1%}"),
+        ("time share: controller / policy", f"{r['shares']['controller']:.1%}"),
+        ("time share: judge", f"{r['shares']['judge']:.1%}"),
+        ("time share: other (refill, bookkeeping)", f"{r['shares']['other']:.1%}"),
+        ("peak memory (max RSS)", f"{r['peak_rss_mb']:.0f} MB"),
+        ("[bold]efficiency ratio[/]", f"[bold]{r['efficiency_ratio']:.3f}[/]"),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    out.print(t)
