@@ -1,24 +1,25 @@
-"""Validate a campaign's config against prism_core's CampaignConfig (the one source of defaults)."""
+"""The campaign's config as prism_core's CampaignConfig (the one source of defaults and checks)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-
-def normalize_config(config: dict[str, Any]) -> dict[str, Any]:
-    """The full config with defaults filled in; raises InputError naming a bad field."""
-    try:
-        from prism_core.campaign import CampaignConfig
-    except ImportError:  # campaign logic not installed yet: store what was given
-        return dict(config)
-    return _to_dict(
-        CampaignConfig.from_dict(config) if hasattr(CampaignConfig, "from_dict") else CampaignConfig(**config)
-    )
+from prism_core.campaign import CampaignConfig
 
 
-def _to_dict(cfg: Any) -> dict[str, Any]:
-    if hasattr(cfg, "to_dict"):
-        return cfg.to_dict()
-    from dataclasses import asdict
+def build_config(
+    scenario: str, config: dict[str, Any], seeds: list[int], trajectory_ids: list[int]
+) -> CampaignConfig:
+    """Merge the API's seeds / uploads into the config; raises InputError naming a bad field."""
+    merged = dict(config)
+    merged["scenario"] = scenario
+    if seeds:
+        merged["sim_seeds"] = list(seeds)
+    if trajectory_ids:
+        # campaign-local key of an uploaded trajectory: its id as text (see SqlCampaignStore)
+        merged["uploaded"] = [str(t) for t in trajectory_ids]
+    return CampaignConfig.from_dict(merged)
 
-    return asdict(cfg)
+
+def load_config(stored: dict[str, Any]) -> CampaignConfig:
+    return CampaignConfig.from_dict(stored)

@@ -32,6 +32,9 @@ class Settings(BaseSettings):
     chunk_max_attempts: int = Field(
         default=6, gt=0, description="re-queues by the reconciler before a chunk fails"
     )
+    lease_ttl: float = Field(
+        default=20.0, gt=0, description="seconds a running chunk stays claimed without a heartbeat"
+    )
     trainer_poll: float = Field(default=0.5, gt=0, description="seconds between trainer passes")
     page_limit_max: int = 1000
 

@@ -106,7 +106,9 @@ class CampaignIn(BaseModel):
     config: dict[str, Any] = Field(default_factory=dict, description="prism_core CampaignConfig fields")
     model_config = ConfigDict(
         json_schema_extra={
-            "examples": [{"name": "demo", "scenario": "block_brake", "seeds": [0, 1, 2], "config": {}}]
+            "examples": [
+                {"name": "demo", "scenario": "block_brake", "config": {"n0": 2, "n_i": 2, "iterations": 2}}
+            ]
         }
     )
 

@@ -127,9 +127,12 @@ def insert_labels(
         }
         for state_id, lab in pairs
     ]
-    stmt = _insert(session, LabelRow).on_conflict_do_nothing(index_elements=["state_id", "dr_seed"])
-    result = session.execute(stmt, rows)
-    return max(int(result.rowcount or 0), 0)
+    stmt = (
+        _insert(session, LabelRow)
+        .on_conflict_do_nothing(index_elements=["state_id", "dr_seed"])
+        .returning(LabelRow.id)  # only rows actually inserted come back
+    )
+    return len(session.execute(stmt, rows).all())
 
 
 def new_chunks(

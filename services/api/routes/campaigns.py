@@ -14,7 +14,7 @@ from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import PageDep
 from services.api.schemas import CampaignDetail, CampaignIn, CampaignOut, ChunkCounts, IterationOut, Page
 from services.api.views import campaign_out, get_campaign, label_count
-from services.campaign_config import normalize_config
+from services.campaign_config import build_config
 from services.store.models import (
     CampaignRow,
     CampaignStatus,
@@ -41,25 +41,23 @@ IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
 )
 def create_campaign(body: CampaignIn, session: SessionDep) -> CampaignDetail:
     scenario = get_scenario(body.scenario)
-    if not body.seeds and not body.trajectory_ids:
-        raise InputError("a campaign needs nominal 'seeds' to simulate or uploaded 'trajectory_ids'")
     if len(set(body.seeds)) != len(body.seeds):
         raise InputError("'seeds' contains duplicates")
-    config = normalize_config(body.config)
-    sid = scenario_id(session, scenario.name, scenario.version)
     uploads = []
     for tid in dict.fromkeys(body.trajectory_ids):
-        row = session.get(TrajectoryRow, tid)
-        if row is None:
+        traj = session.get(TrajectoryRow, tid)
+        if traj is None:
             raise InputError(f"trajectory {tid} not found")
-        sc = session.get(ScenarioRow, row.scenario_id)
+        sc = session.get(ScenarioRow, traj.scenario_id)
         if sc is None or sc.name != scenario.name:
             raise InputError(f"trajectory {tid} is not of scenario '{scenario.name}'")
-        uploads.append(row)
+        uploads.append(traj)
+    config = build_config(scenario.name, body.config, body.seeds, [t.id for t in uploads])
+    sid = scenario_id(session, scenario.name, scenario.version)
     row = CampaignRow(
         name=body.name or f"{scenario.name} campaign",
         scenario_id=sid,
-        config={**config, "seeds": list(body.seeds)},
+        config=config.to_dict(),
         status=CampaignStatus.ACTIVE,
         current_iteration=0,
     )

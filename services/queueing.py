@@ -1,0 +1,45 @@
+"""Putting chunks on the RQ queue: one place decides job id, timeout and retry policy."""
+
+from __future__ import annotations
+
+import uuid
+
+from redis import Redis
+from rq import Queue, Retry
+from rq.job import Job, JobStatus
+
+from services.settings import Settings
+
+JOB_FUNC = "services.worker.jobs.run_chunk"
+LIVE = {JobStatus.QUEUED, JobStatus.STARTED, JobStatus.DEFERRED, JobStatus.SCHEDULED}
+
+
+def queue(redis: Redis, settings: Settings) -> Queue:
+    return Queue(settings.queue_name, connection=redis)
+
+
+def enqueue_chunk(q: Queue, chunk_id: int, settings: Settings, job_id: str | None = None) -> str:
+    """Enqueue a job that takes only the chunk id; a fresh job id per (re-)queue."""
+    job = q.enqueue_call(
+        JOB_FUNC,
+        args=(chunk_id,),
+        timeout=settings.job_timeout,
+        result_ttl=600,
+        failure_ttl=3600,
+        job_id=job_id or f"chunk-{chunk_id}-{uuid.uuid4().hex[:8]}",
+        retry=Retry(max=settings.job_retries) if settings.job_retries else None,
+        description=f"prism chunk {chunk_id}",
+    )
+    return job.id
+
+
+def live_jobs(redis: Redis, job_ids: list[str]) -> dict[str, Job]:
+    """The jobs among ``job_ids`` that RQ still holds as queued / running / waiting to retry."""
+    if not job_ids:
+        return {}
+    jobs = Job.fetch_many(job_ids, connection=redis)
+    return {j.id: j for j in jobs if j is not None and j.get_status(refresh=False) in LIVE}
+
+
+def lease_key(chunk_id: int) -> str:
+    return f"prism:lease:chunk:{chunk_id}"

@@ -1,0 +1,194 @@
+"""prism_core's CampaignStore protocol on SQL, for one campaign.
+
+Campaign-local trajectory keys map to rows: ``sim-<seed>`` -> the campaign's simulated
+trajectory (global key ``sim:<campaign>:<seed>``); any other key is the id of an uploaded
+trajectory attached to the campaign. Stored data is immutable, so one instance caches what it
+read; the trainer makes a fresh one per pass to see new labels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from prism_core.campaign import SIM_PREFIX, IterationResult, LabelKey
+from prism_core.labels import Label, Reason
+from prism_core.monitor import Monitor
+from prism_core.trajectory import Trajectory
+from services.store.blobs import trajectory_from_bytes
+from services.store.models import (
+    CampaignRow,
+    CampaignTrajectoryRow,
+    IterationRow,
+    LabelRow,
+    MonitorRow,
+    ScenarioRow,
+    TrajectoryRow,
+    TriggerStateRow,
+    utcnow,
+)
+from services.store.repo import add_trajectory, ensure_states, insert_labels
+
+
+def sim_row_key(campaign_id: int, seed: int) -> str:
+    return f"sim:{campaign_id}:{seed}"
+
+
+class SqlCampaignStore:
+    def __init__(self, session: Session, campaign: CampaignRow) -> None:
+        self.session = session
+        self.campaign = campaign
+        self._traj: dict[str, tuple[TrajectoryRow, Trajectory]] = {}
+        self._labels: dict[LabelKey, Label] | None = None
+        sc = session.get(ScenarioRow, campaign.scenario_id)
+        assert sc is not None
+        self.scenario_name, self.scenario_version = sc.name, sc.version
+
+    # -- trajectories ------------------------------------------------------------------------
+
+    def trajectory_row(self, key: str) -> TrajectoryRow | None:
+        if key.startswith(SIM_PREFIX):
+            seed = int(key[len(SIM_PREFIX) :])
+            return self.session.scalar(
+                select(TrajectoryRow).where(TrajectoryRow.key == sim_row_key(self.campaign.id, seed))
+            )
+        if not key.isdigit():
+            return None
+        return self.session.scalar(
+            select(TrajectoryRow)
+            .join(CampaignTrajectoryRow, CampaignTrajectoryRow.trajectory_id == TrajectoryRow.id)
+            .where(CampaignTrajectoryRow.campaign_id == self.campaign.id, TrajectoryRow.id == int(key))
+        )
+
+    def get_trajectory(self, key: str) -> Trajectory | None:
+        if key not in self._traj:
+            row = self.trajectory_row(key)
+            if row is None:
+                return None
+            self._traj[key] = (row, trajectory_from_bytes(row.data))
+        return self._traj[key][1]
+
+    def put_trajectory(self, key: str, trajectory: Trajectory) -> None:
+        if not key.startswith(SIM_PREFIX):
+            raise ValueError(f"only simulated trajectories are put through the campaign store, not {key!r}")
+        seed = int(key[len(SIM_PREFIX) :])
+        add_trajectory(
+            self.session, trajectory, key=sim_row_key(self.campaign.id, seed), campaign_id=self.campaign.id
+        )
+
+    # -- labels ------------------------------------------------------------------------------
+
+    def all_labels(self) -> dict[LabelKey, Label]:
+        if self._labels is None:
+            rows = self.session.execute(
+                select(
+                    LabelRow,
+                    TriggerStateRow.state_index,
+                    TriggerStateRow.phase,
+                    TrajectoryRow.key,
+                    TrajectoryRow.id,
+                )
+                .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
+                .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
+                .where(LabelRow.campaign_id == self.campaign.id)
+            ).all()
+            self._labels = {}
+            for lab, index, phase, row_key, row_id in rows:
+                key = self.local_key(row_key, row_id)
+                self._labels[LabelKey(key, index, lab.dr_seed)] = Label(
+                    scenario=self.scenario_name,
+                    scenario_version=self.scenario_version,
+                    state_index=index,
+                    dr_seed=lab.dr_seed,
+                    dr_factors=lab.dr_factors,
+                    safe=lab.safe,
+                    reason=Reason(lab.reason),
+                    decision_time=lab.decision_time,
+                    steps=lab.steps,
+                    contact=tuple(lab.contact) if lab.contact else None,  # type: ignore[arg-type]
+                    margins=lab.margins,
+                    trajectory=key,
+                    phase=phase,
+                )
+        return self._labels
+
+    def local_key(self, row_key: str, row_id: int) -> str:
+        prefix = f"sim:{self.campaign.id}:"
+        return SIM_PREFIX + row_key[len(prefix) :] if row_key.startswith(prefix) else str(row_id)
+
+    def get_labels(self, keys: Sequence[LabelKey]) -> dict[LabelKey, Label]:
+        have = self.all_labels()
+        return {k: have[k] for k in keys if k in have}
+
+    def state_ids(self, keys: Sequence[LabelKey]) -> dict[tuple[str, int], int]:
+        """Trigger-state ids of the requests' (trajectory, index), created where missing."""
+        out: dict[tuple[str, int], int] = {}
+        by_traj: dict[str, set[int]] = {}
+        for k in keys:
+            by_traj.setdefault(k.trajectory, set()).add(k.state_index)
+        for key, indices in by_traj.items():
+            traj = self.get_trajectory(key)
+            if traj is None:
+                raise ValueError(f"trajectory {key!r} is not stored for campaign {self.campaign.id}")
+            row = self._traj[key][0]
+            for index, sid in ensure_states(self.session, self.campaign.id, row, traj, indices).items():
+                out[(key, index)] = sid
+        return out
+
+    def put_labels(self, labels: Sequence[tuple[LabelKey, Label]]) -> None:
+        ids = self.state_ids([k for k, _ in labels])
+        pairs = [(ids[(k.trajectory, k.state_index)], lab) for k, lab in labels]
+        insert_labels(self.session, self.campaign.id, self.campaign.current_iteration, None, pairs)
+        self._labels = None
+
+    # -- monitors and iteration rows ---------------------------------------------------------
+
+    def get_monitor(self, iteration: int) -> Monitor | None:
+        row = self._monitor_row(iteration)
+        return Monitor.from_bytes(row.model) if row is not None else None
+
+    def _monitor_row(self, iteration: int) -> MonitorRow | None:
+        return self.session.scalar(
+            select(MonitorRow).where(
+                MonitorRow.campaign_id == self.campaign.id, MonitorRow.iteration == iteration
+            )
+        )
+
+    def put_monitor(self, iteration: int, monitor: Monitor) -> None:
+        import tempfile
+        from pathlib import Path
+
+        with tempfile.TemporaryDirectory() as tmp:
+            onnx = monitor.export_onnx(Path(tmp) / "m.onnx").read_bytes()
+        row = self._monitor_row(iteration)
+        if row is None:
+            row = MonitorRow(campaign_id=self.campaign.id, iteration=iteration)
+            self.session.add(row)
+        row.onnx, row.model, row.metrics = onnx, monitor.to_bytes(), dict(monitor.metrics)
+        self.session.flush()
+
+    def get_iteration(self, iteration: int) -> IterationResult | None:
+        row = self.session.scalar(
+            select(IterationRow).where(
+                IterationRow.campaign_id == self.campaign.id, IterationRow.k == iteration
+            )
+        )
+        return IterationResult.model_validate(row.row) if row is not None and row.finished_at else None
+
+    def put_iteration(self, result: IterationResult) -> None:
+        row = self.session.scalar(
+            select(IterationRow).where(
+                IterationRow.campaign_id == self.campaign.id, IterationRow.k == result.iteration
+            )
+        )
+        if row is None:
+            row = IterationRow(campaign_id=self.campaign.id, k=result.iteration)
+            self.session.add(row)
+        row.row = result.model_dump(mode="json")
+        row.finished_at = utcnow()
+        mon = self._monitor_row(result.iteration)
+        if mon is not None:  # the monitor row carries the same metrics, for GET .../monitor users
+            mon.metrics = {**(mon.metrics or {}), "iteration": row.row}
+        self.session.flush()

@@ -1,0 +1,33 @@
+"""`prism trainer`: drive campaigns and keep the queue in step with the database."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated
+
+import typer
+
+from prism_core.cli import app, friendly_errors
+
+
+@app.command(
+    "trainer", help="Drive every active campaign (queue jobs, train monitors, re-queue lost chunks)."
+)
+@friendly_errors
+def trainer_cmd(
+    migrate: Annotated[bool, typer.Option(help="apply database migrations first")] = True,
+    exit_when_idle: Annotated[bool, typer.Option(help="stop once no campaign is active")] = False,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="log every campaign step")] = False,
+) -> None:
+    from services.settings import Settings
+    from services.store.migrate import upgrade
+    from services.trainer.loop import run_trainer
+
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING, format="%(asctime)s %(name)s %(message)s"
+    )
+    settings = Settings()
+    if migrate:
+        upgrade(settings.db_url)
+    typer.echo("PRISM trainer running", err=True)
+    run_trainer(settings, until=(lambda did: not did) if exit_when_idle else None)

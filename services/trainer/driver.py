@@ -1,0 +1,108 @@
+"""One step of one campaign: ask prism_core's planner what comes next and turn it into rows.
+
+NeedTrajectories -> nominal chunks, NeedLabels -> label chunks (workers do both), Train -> train
+and store monitor + Table I row here, Done -> the campaign is done. While any chunk of the
+campaign is unfinished the step waits, so a step never asks twice for the same work; every
+decision is re-derived from SQL, which is why the trainer may be restarted at any moment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from prism_core.campaign import CampaignPlanner, Done, NeedLabels, NeedTrajectories, Train
+from prism_core.campaign_run import execute_train
+from prism_core.errors import PrismError
+from prism_core.scenarios import get_scenario
+from services.campaign_config import load_config
+from services.settings import Settings
+from services.store.campaign_store import SqlCampaignStore
+from services.store.models import CampaignRow, CampaignStatus, ChunkKind, ChunkRow, ChunkStatus, IterationRow
+from services.store.repo import new_chunks
+
+
+@dataclass
+class Planners:
+    """Planners cache features of immutable stored data, so one per campaign is kept across passes."""
+
+    by_campaign: dict[int, CampaignPlanner] = field(default_factory=dict)
+
+    def get(self, campaign: CampaignRow) -> CampaignPlanner:
+        if campaign.id not in self.by_campaign:
+            cfg = load_config(campaign.config)
+            self.by_campaign[campaign.id] = CampaignPlanner(cfg, get_scenario(cfg.scenario))
+        return self.by_campaign[campaign.id]
+
+
+def step(session: Session, campaign: CampaignRow, planners: Planners, settings: Settings) -> str:
+    """Advance ``campaign`` by at most one action; returns what it did (for logs and tests)."""
+    counts = dict(
+        session.execute(
+            select(ChunkRow.status, func.count())
+            .where(ChunkRow.campaign_id == campaign.id)
+            .group_by(ChunkRow.status)
+        ).all()
+    )
+    if counts.get(ChunkStatus.FAILED):
+        err = session.scalar(
+            select(ChunkRow.error).where(
+                ChunkRow.campaign_id == campaign.id, ChunkRow.status == ChunkStatus.FAILED
+            )
+        )
+        campaign.status = CampaignStatus.FAILED
+        campaign.error = f"a chunk failed for good: {err}"
+        return "failed"
+    if counts.get(ChunkStatus.QUEUED) or counts.get(ChunkStatus.STARTED):
+        return "waiting"
+    planner = planners.get(campaign)
+    store = SqlCampaignStore(session, campaign)
+    try:
+        action = planner.next_action(store)
+        k = _trained(session, campaign.id)
+        campaign.current_iteration = min(k, planner.cfg.iterations)
+        if isinstance(action, NeedTrajectories):
+            new_chunks(session, campaign.id, campaign.current_iteration, ChunkKind.NOMINAL, action.seeds, 1)
+            return f"nominal x{len(action.seeds)}"
+        if isinstance(action, NeedLabels):
+            _open_iteration(session, campaign.id, campaign.current_iteration)
+            ids = store.state_ids(action.requests)
+            items = [[ids[(r.trajectory, r.state_index)], r.dr_seed] for r in action.requests]
+            new_chunks(
+                session, campaign.id, campaign.current_iteration, ChunkKind.LABEL, items, settings.chunk_size
+            )
+            return f"label x{len(items)} ({action.purpose})"
+        if isinstance(action, Train):
+            _open_iteration(session, campaign.id, action.iteration)
+            execute_train(planner, store, action)
+            campaign.current_iteration = min(action.iteration + 1, planner.cfg.iterations)
+            return f"trained {action.iteration}"
+        assert isinstance(action, Done)
+        campaign.status = CampaignStatus.DONE
+        return "done"
+    except PrismError as exc:  # the campaign's own data cannot go on (e.g. a bad upload)
+        campaign.status = CampaignStatus.FAILED
+        campaign.error = str(exc)
+        return "failed"
+
+
+def _trained(session: Session, campaign_id: int) -> int:
+    return int(
+        session.scalar(
+            select(func.count())
+            .select_from(IterationRow)
+            .where(IterationRow.campaign_id == campaign_id, IterationRow.finished_at.is_not(None))
+        )
+        or 0
+    )
+
+
+def _open_iteration(session: Session, campaign_id: int, k: int) -> None:
+    exists = session.scalar(
+        select(IterationRow.id).where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
+    )
+    if exists is None:
+        session.add(IterationRow(campaign_id=campaign_id, k=k, row={}))
+        session.flush()

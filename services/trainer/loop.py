@@ -1,0 +1,56 @@
+"""The trainer process: drive every active campaign, then reconcile the queue, forever."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+
+from redis import Redis
+from redis.exceptions import RedisError
+from sqlalchemy import select
+
+from services.settings import Settings
+from services.store.db import make_engine, session_factory
+from services.store.models import CampaignRow, CampaignStatus
+from services.trainer.driver import Planners, step
+from services.trainer.reconciler import reconcile
+
+log = logging.getLogger("prism.trainer")
+
+
+def run_pass(sessions, redis: Redis, settings: Settings, planners: Planners) -> dict[int, str]:
+    """One pass: one step per active campaign (each in its own transaction), then reconcile."""
+    did: dict[int, str] = {}
+    with sessions() as session:
+        ids = list(session.scalars(select(CampaignRow.id).where(CampaignRow.status == CampaignStatus.ACTIVE)))
+    for cid in ids:
+        with sessions() as session, session.begin():
+            campaign = session.get(CampaignRow, cid, with_for_update=False)
+            if campaign is None or campaign.status is not CampaignStatus.ACTIVE:
+                continue
+            did[cid] = step(session, campaign, planners, settings)
+        if did[cid] != "waiting":
+            log.info("campaign %d: %s", cid, did[cid])
+    try:
+        reconcile(sessions, redis, settings)
+    except RedisError as exc:  # Redis away: chunks stay in SQL; the next pass re-queues them
+        log.warning("reconcile skipped, Redis unreachable: %s", exc)
+    return did
+
+
+def run_trainer(settings: Settings, *, until: Callable[[dict[int, str]], bool] | None = None) -> None:
+    engine = make_engine(settings.db_url)
+    sessions = session_factory(engine)
+    redis = Redis.from_url(settings.redis_url, socket_connect_timeout=3, socket_timeout=10)
+    planners = Planners()
+    try:
+        while True:
+            did = run_pass(sessions, redis, settings, planners)
+            if until is not None and until(did):
+                return
+            if all(v == "waiting" for v in did.values()):
+                time.sleep(settings.trainer_poll)
+    finally:
+        redis.close()
+        engine.dispose()

@@ -1,0 +1,44 @@
+"""`prism worker`: one RQ labeling worker (start one per core)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from typing import Annotated
+
+import typer
+
+from prism_core.cli import app, friendly_errors
+
+
+@app.command("worker", help="Run labeling workers that take chunks from the PRISM queue (PRISM_REDIS_URL).")
+@friendly_errors
+def worker_cmd(
+    processes: Annotated[
+        int, typer.Option(min=1, help="worker processes; one per core uses the machine")
+    ] = 1,
+    scenario: Annotated[
+        list[str] | None, typer.Option(help="scenario to load before the first job (repeatable)")
+    ] = None,
+    burst: Annotated[bool, typer.Option(help="exit when the queue is empty")] = False,
+) -> None:
+    from prism_core.scenarios import available
+    from services.settings import Settings
+    from services.worker.runner import run_worker
+
+    names = scenario or [n for n in available() if n == "block_brake"]
+    if processes > 1:  # N independent single-process workers; each loads its own models
+        argv = [sys.executable, "-m", "services.cli", "worker", *(f"--scenario={n}" for n in names)]
+        if burst:
+            argv.append("--burst")
+        children = [subprocess.Popen(argv, env=os.environ.copy()) for _ in range(processes)]
+        try:
+            codes = [c.wait() for c in children]
+        except KeyboardInterrupt:
+            for c in children:
+                c.terminate()
+            codes = [c.wait() for c in children]
+        raise typer.Exit(max(codes))
+    typer.echo(f"PRISM worker {os.getpid()} ready (scenarios: {', '.join(names) or 'none'})", err=True)
+    run_worker(Settings(), scenarios=names, burst=burst)

@@ -1,0 +1,41 @@
+"""Per-process worker state, built once: settings, database engine, Redis, scenarios loaded."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+from redis import Redis
+from sqlalchemy.orm import Session, sessionmaker
+
+from prism_core.scenarios import get_scenario
+from services.settings import Settings
+from services.store.db import make_engine, session_factory
+
+
+@dataclass
+class WorkerContext:
+    settings: Settings
+    sessions: sessionmaker[Session]
+    redis: Redis
+
+
+@cache
+def context() -> WorkerContext:
+    settings = Settings()
+    return WorkerContext(
+        settings=settings,
+        sessions=session_factory(make_engine(settings.db_url)),
+        redis=Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=10),
+    )
+
+
+def preload(names: list[str]) -> list[str]:
+    """Import MuJoCo and build each scenario's model now, so no job pays for it."""
+    import prism_core.labeling  # noqa: F401  (mujoco, the rollout engine)
+
+    loaded = []
+    for name in names:
+        get_scenario(name).model()
+        loaded.append(name)
+    return loaded

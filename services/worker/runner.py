@@ -1,0 +1,40 @@
+"""Run one RQ worker process.
+
+Non-forking on purpose (rq's SimpleWorker): the scenario models, MuJoCo and the database pool are
+built once and reused by every job, and no fork happens under MuJoCo's or the lease's threads.
+Job timeouts still hold (SimpleWorker enforces them with SIGALRM in the main thread); a worker
+that dies outright (SIGKILL, segfault) loses only its current chunk, which the reconciler
+re-queues when the chunk's lease expires.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from redis import Redis
+from redis.exceptions import RedisError
+from rq import SimpleWorker
+
+from services.queueing import queue
+from services.settings import Settings
+from services.worker.context import preload
+
+log = logging.getLogger("prism.worker")
+
+
+def run_worker(
+    settings: Settings, *, scenarios: list[str], burst: bool = False, max_jobs: int | None = None
+) -> None:
+    preload(scenarios)
+    while True:
+        redis = Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
+        try:
+            worker = SimpleWorker([queue(redis, settings)], connection=redis)
+            worker.work(burst=burst, max_jobs=max_jobs, logging_level="WARNING")
+            return
+        except RedisError as exc:  # Redis restarted under us: start a fresh worker once it is back
+            log.warning("Redis connection lost (%s); reconnecting in 1 s", exc)
+            time.sleep(1.0)
+        finally:
+            redis.close()
