@@ -51,10 +51,11 @@ def json_mcap(
     *,
     message_encoding: str = "json",
     compression: CompressionType = CompressionType.ZSTD,
+    crcs: bool = True,
 ) -> bytes:
     """topic -> (schema name, [(log_time_ns, message object or raw bytes)]), written as given."""
     buf = io.BytesIO()
-    w = Writer(buf, compression=compression)
+    w = Writer(buf, compression=compression, enable_crcs=crcs)
     w.start()
     for topic, (schema_name, msgs) in channels.items():
         data = json.dumps(S.JSON_SCHEMAS.get(schema_name, {"type": "object"})).encode()
@@ -103,12 +104,16 @@ def odom_msgs(n: int = 60, rate: float = 50.0) -> list[tuple[int, dict[str, Any]
     return out
 
 
-def ros_mcap(messages: list[tuple[str, str, int, dict[str, Any]]]) -> bytes:
+def ros_mcap(
+    messages: list[tuple[str, str, int, dict[str, Any]]],
+    compression: CompressionType = CompressionType.ZSTD,
+    crcs: bool = True,
+) -> bytes:
     """[(topic, ROS type, log_time_ns, message dict)] written with mcap_ros2 as given."""
     from mcap_ros2.writer import Writer as RosWriter
 
     buf = io.BytesIO()
-    w = RosWriter(buf)
+    w = RosWriter(buf, compression=compression, enable_crcs=crcs)
     schemas = {}
     for topic, typ, t, msg in messages:
         if typ not in schemas:

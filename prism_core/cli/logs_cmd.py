@@ -39,6 +39,7 @@ def export_cmd(
         f"wrote {out_path} ({encoding}, {len(log)} samples, {log.duration:.2f} s, "
         f"{len(log.joint_names)} joints)",
         highlight=False,
+        soft_wrap=True,
     )
 
 
@@ -75,7 +76,9 @@ def import_cmd(
     log = read_log_for_scenario(file, sc)
     traj = log_to_trajectory(log, sc, _load_scene(scene))
     traj.save(out_path)
-    out.print(f"wrote {out_path} ({len(traj)} states at {traj.rate_hz:g} Hz)", highlight=False)
+    out.print(
+        f"wrote {out_path} ({len(traj)} states at {traj.rate_hz:g} Hz)", highlight=False, soft_wrap=True
+    )
 
 
 def _load_scene(path: Path | None) -> dict[str, Any]:
@@ -95,13 +98,18 @@ def _print_summary(s: LogSummary) -> None:
         f"{s.duration_s:.3f} s, {s.samples} samples at {s.rate_hz:g} Hz, encoding {s.encoding}, "
         f"base {'yes' if s.has_base else 'no'}",
         highlight=False,
+        soft_wrap=True,
     )
-    out.print(f"joints matched ({len(s.joints_matched)}): {', '.join(s.joints_matched)}", highlight=False)
+    out.print(
+        f"joints matched ({len(s.joints_matched)}): {', '.join(s.joints_matched)}",
+        highlight=False,
+        soft_wrap=True,
+    )
     if s.extra_joints:
         extra = ", ".join(s.extra_joints)
-        out.print(f"extra joints ignored ({len(s.extra_joints)}): {extra}", highlight=False)
+        out.print(f"extra joints ignored ({len(s.extra_joints)}): {extra}", highlight=False, soft_wrap=True)
     if s.phases:
-        out.print(f"phases: {', '.join(s.phases)}", highlight=False)
+        out.print(f"phases: {', '.join(s.phases)}", highlight=False, soft_wrap=True)
     table = Table("topic", "schema", "encoding", "messages", "used")
     used = {c.topic for c in s.channels_used}
     for c in s.channels_found:
@@ -109,4 +117,4 @@ def _print_summary(s: LogSummary) -> None:
         table.add_row(c.topic, c.schema, c.message_encoding, str(c.messages), mark)
     out.print(table)
     for note in s.notes:
-        out.print(f"note: {note}", highlight=False)
+        out.print(f"note: {note}", highlight=False, soft_wrap=True)

@@ -101,7 +101,7 @@ class MujocoRobotAdapter:
         base_q = base_v = None
         if self.base_joint is not None:
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, self.base_joint)
-            if jid < 0 or model.jnt_type[jid] != mujoco.mjtJoint.mjJNT_FREE:
+            if jid < 0 or int(model.jnt_type[jid]) != int(mujoco.mjtJoint.mjJNT_FREE):
                 raise InputError(f"model has no free joint '{self.base_joint}' for the robot base")
             base_q, base_v = int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
         qadr, vadr = [], []
@@ -109,7 +109,10 @@ class MujocoRobotAdapter:
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
             if jid < 0:
                 raise InputError(f"model has no joint '{name}'")
-            if model.jnt_type[jid] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            if int(model.jnt_type[jid]) not in (
+                int(mujoco.mjtJoint.mjJNT_HINGE),
+                int(mujoco.mjtJoint.mjJNT_SLIDE),
+            ):
                 raise InputError(f"joint '{name}' is not a hinge or slide joint")
             qadr.append(int(model.jnt_qposadr[jid]))
             vadr.append(int(model.jnt_dofadr[jid]))

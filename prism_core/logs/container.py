@@ -101,7 +101,9 @@ def _read(fh: IO[bytes], size: int, name: str) -> McapContents:
     stream = _BoundedReader(fh, size)
     state = _Collector()
     try:
-        reader = StreamReader(stream, emit_chunks=True, validate_crcs=True, record_size_limit=size)  # type: ignore[arg-type]
+        # no record size limit: _BoundedReader already never reads past the end, and an over-long
+        # record then shows as a short read, i.e. truncation
+        reader = StreamReader(stream, emit_chunks=True, validate_crcs=True, record_size_limit=None)  # type: ignore[arg-type]
         for record in reader.records:
             if stream.short_read:
                 break  # the record just read was cut off by the end of the file
