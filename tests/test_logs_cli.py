@@ -26,7 +26,11 @@ def traj_file(tmp_path_factory) -> str:
 @pytest.mark.parametrize("encoding", ["json", "ros2"])
 def test_export_inspect_import(traj_file: str, tmp_path, encoding: str) -> None:
     mcap = tmp_path / f"run.{encoding}.mcap"
-    res = runner.invoke(app, ["logs", "export", traj_file, "--encoding", encoding, "--out", str(mcap)])
+    scene = tmp_path / "scene.json"
+    res = runner.invoke(
+        app,
+        ["logs", "export", traj_file, "--encoding", encoding, "--out", str(mcap), "--scene-out", str(scene)],
+    )
     assert res.exit_code == 0, res.output
     assert f"wrote {mcap} ({encoding}" in res.output
 
@@ -41,8 +45,7 @@ def test_export_inspect_import(traj_file: str, tmp_path, encoding: str) -> None:
     res = runner.invoke(app, ["logs", "inspect", str(mcap)])
     assert res.exit_code == 0 and "joints matched (1): x" in res.stdout
 
-    scene = tmp_path / "scene.json"
-    scene.write_text(json.dumps(traj.scene))
+    assert json.loads(scene.read_text()) == traj.scene
     out = tmp_path / "uploaded.npz"
     res = runner.invoke(
         app,

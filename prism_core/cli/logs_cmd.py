@@ -12,6 +12,7 @@ from rich.table import Table
 from prism_core.cli import app, friendly_errors, out, print_json
 from prism_core.errors import InputError
 from prism_core.logs import read_mcap, write_mcap
+from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import log_to_trajectory, read_log_for_scenario, trajectory_to_log
 from prism_core.logs.model import LogSummary
 from prism_core.logs.writer import ENCODINGS
@@ -28,13 +29,21 @@ def export_cmd(
     trajectory: Path = typer.Argument(..., help="A trajectory file (.npz)."),
     out_path: Path = typer.Option(..., "--out", help="The MCAP file to write."),
     encoding: str = typer.Option("json", help="json (PRISM JSON schemas) or ros2 (CDR)."),
+    scene_out: Path | None = typer.Option(
+        None, help="Also write the scene (JSON) that `prism logs import --scene` needs to rebuild the states."
+    ),
 ) -> None:
     """Write the robot part of a trajectory as an MCAP robot log."""
     if encoding not in ENCODINGS:
         raise InputError(f"--encoding must be one of {', '.join(ENCODINGS)}, got '{encoding}'")
     traj = Trajectory.load(trajectory)
-    log = trajectory_to_log(traj, get_scenario(traj.scenario))
+    scenario = get_scenario(traj.scenario)
+    log = trajectory_to_log(traj, scenario)
     write_mcap(log, out_path, encoding)
+    if scene_out is not None:
+        scene = adapter_for(scenario).log_scene(scenario, traj)
+        scene_out.parent.mkdir(parents=True, exist_ok=True)
+        scene_out.write_text(jsonlib.dumps(scene, indent=2, sort_keys=True))
     out.print(
         f"wrote {out_path} ({encoding}, {len(log)} samples, {log.duration:.2f} s, "
         f"{len(log.joint_names)} joints)",

@@ -39,6 +39,8 @@ class LogAdapter(Protocol):
 
     def robot_states(self, scenario: Scenario, traj: Trajectory) -> RobotStates: ...
 
+    def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]: ...
+
     def trajectory_from_robot_states(
         self,
         scenario: Scenario,
@@ -96,6 +98,10 @@ class MujocoRobotAdapter:
 
     def rate_hz(self, scenario: Scenario) -> float:
         return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
+
+    def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]:
+        """The ``scene`` to ship beside an exported log so that it can be imported again."""
+        return dict(traj.scene)
 
     def _layout(self, model: mujoco.MjModel) -> tuple[int | None, int | None, np.ndarray, np.ndarray]:
         base_q = base_v = None

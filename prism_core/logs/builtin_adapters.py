@@ -26,3 +26,12 @@ def _block_brake() -> MujocoRobotAdapter:
 
 
 register_adapter("block_brake", _block_brake)
+
+
+def _g1_conveyor() -> MujocoRobotAdapter:
+    from prism_core.logs.g1_adapter import G1LogAdapter
+
+    return G1LogAdapter()
+
+
+register_adapter("g1_conveyor", _g1_conveyor)

@@ -1,0 +1,182 @@
+"""Log adapter of ``g1_conveyor``: a G1 log (base + 29 joints) -> full scene states and back.
+
+Physics row layout (A's model): qpos = pelvis free joint (7) + 29 joints + object free joint (7);
+the cart, table and shelf are mocap bodies; the grasp is the weld ``grasp`` (``eq_active``).
+A robot log records none of the scene, so the ``scene`` dict supplies it: the scenario's
+``SceneParams`` fields (furniture and object placement, as in a simulated trajectory's ``scene``)
+plus, optionally, ``grasp_time`` / ``release_time`` (seconds on the log's clock). Between them the
+object is held: welded to the right hand at the weld's pose, its velocity that of the hand.
+Before the grasp it lies where the scene puts it; after the release it stays where it was let go.
+
+The controller row (the policy's last raw action) is not in a log either. It is rebuilt by
+running the velocity policy along the logged states, with the command estimated from the logged
+base twist (smoothed over ``COMMAND_SMOOTHING`` s), so that a replay resumes the policy in a
+state consistent with the motion rather than from a zero action.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+
+from prism_core.errors import InputError
+from prism_core.logs.adapters import MujocoRobotAdapter
+from prism_core.logs.model import RobotStates
+from prism_core.state_layout import state_slices
+from prism_core.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from prism_core.scenarios.base import Scenario
+
+COMMAND_SMOOTHING = 0.5  # s, centred moving average of the base twist used as the velocity command
+EVENT_KEYS = ("grasp_time", "release_time")
+
+
+def _scene_params(scene: dict[str, Any]):
+    from prism_core.scenarios.g1_conveyor.scene import SceneParams
+
+    names = [f.name for f in fields(SceneParams)]
+    missing = [n for n in names if n not in scene]
+    if missing:
+        raise InputError(
+            f"g1_conveyor scene lacks {', '.join(missing)} (needed to place the furniture and object)"
+        )
+    try:
+        return SceneParams(**{n: scene[n] for n in names})
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"g1_conveyor scene is malformed: {exc}") from None
+
+
+def _fill_scene(
+    scenario: Scenario, model: mujoco.MjModel, data: mujoco.MjData, scene: dict[str, Any]
+) -> None:
+    from prism_core.scenarios.g1_conveyor.scene import apply_scene
+
+    apply_scene(model, data, _scene_params(scene))
+
+
+def _policy_memory(scenario: Scenario, states: RobotStates) -> np.ndarray:
+    from prism_core.robots.g1 import constants as C
+    from prism_core.robots.g1.policy import observation
+
+    policy = scenario.controller.policy  # type: ignore[attr-defined]
+    n = len(states)
+    rate = 1.0 / float(np.median(np.diff(states.time))) if n > 1 else 50.0
+    win = max(1, round(COMMAND_SMOOTHING * rate))
+    kernel = np.ones(win) / win
+    twist = np.stack([states.base_linvel[:, 0], states.base_linvel[:, 1], states.base_angvel[:, 2]], axis=1)
+    command = np.stack([np.convolve(twist[:, k], kernel, mode="same") for k in range(3)], axis=1)
+    jpos, jvel = states.joint_pos.copy(), states.joint_vel.copy()
+    jpos[:, C.ARMS] = C.DEFAULT_POSE[C.ARMS]  # the policy never sees the scripted arms (control.py)
+    jvel[:, C.ARMS] = 0.0
+    out = np.zeros((n, C.NJ))
+    last = np.zeros((1, C.NJ))
+    for i in range(n):
+        out[i] = last[0]  # the row holds the action *before* its period, as run_nominal records it
+        obs = observation(
+            states.base_quat[i : i + 1],
+            states.base_angvel[i : i + 1],
+            command[i : i + 1],
+            jpos[i : i + 1],
+            jvel[i : i + 1],
+            last,
+        )
+        last = np.asarray(policy(obs), dtype=np.float64).reshape(1, C.NJ)
+    return out
+
+
+class G1LogAdapter(MujocoRobotAdapter):
+    def __init__(self) -> None:
+        from prism_core.robots.g1 import constants as C
+
+        super().__init__(
+            joints=list(C.JOINT_NAMES),
+            base_joint="floating_base_joint",
+            fill_scene=_fill_scene,
+            controller_state=_policy_memory,
+            controller_dim=C.NJ,
+        )
+
+    def trajectory_from_robot_states(
+        self, scenario: Scenario, states: RobotStates, scene: dict[str, Any], rate_hz: float, phases=()
+    ) -> Trajectory:
+        traj = super().trajectory_from_robot_states(scenario, states, scene, rate_hz, phases)
+        grasp, release = (scene.get(k) for k in EVENT_KEYS)
+        if grasp is not None:
+            _hold_object(scenario, traj, float(grasp), float(release) if release is not None else np.inf)
+        traj.extra = {**traj.extra, "controller_columns": "policy last action, rebuilt from the log"}
+        return traj
+
+    def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]:
+        """The scene to ship with an exported log: the trajectory's, plus its grasp/release times."""
+        model = scenario.model()
+        sl = state_slices(model, traj.state_spec)
+        eq = model.equality("grasp").id
+        active = traj.physics[:, sl["eq_active"]][:, eq] > 0.5
+        scene = dict(traj.scene)
+        t = traj.time - traj.time[0]
+        on = np.flatnonzero(active[1:] & ~active[:-1]) + 1
+        off = np.flatnonzero(~active[1:] & active[:-1]) + 1
+        if active[0]:
+            on = np.concatenate([[0], on])
+        if on.size:
+            scene["grasp_time"] = round(float(t[on[0]]), 6)
+            later = off[off > on[0]]
+            if later.size:
+                scene["release_time"] = round(float(t[later[0]]), 6)
+        return scene
+
+
+def _hold_object(scenario: Scenario, traj: Trajectory, t_grasp: float, t_release: float) -> None:
+    """Rewrite the object part of the rows: held (welded) in [t_grasp, t_release), then left."""
+    from prism_core.scenarios.g1_conveyor.scene import held_object_pose
+
+    model = scenario.model()
+    data = mujoco.MjData(model)
+    spec = traj.state_spec
+    eq = model.equality("grasp").id
+    relpose = model.eq_data[eq, 3:10].copy()
+    jnt = model.joint("object_free").id
+    qa, va = int(model.jnt_qposadr[jnt]), int(model.jnt_dofadr[jnt])
+    eps = 1e-6  # event times come from the same clock as the grid, up to float rounding
+    held = (traj.time >= t_grasp - eps) & (traj.time < t_release - eps)
+    idx = np.flatnonzero(held)
+    if idx.size == 0:
+        return
+    pos, quat = np.zeros((idx.size, 3)), np.zeros((idx.size, 4))
+    for k, i in enumerate(idx):
+        mujoco.mj_setState(model, data, traj.physics[i], spec)
+        mujoco.mj_kinematics(model, data)
+        pos[k], quat[k] = held_object_pose(data, relpose)
+    lin = np.gradient(pos, traj.time[idx], axis=0) if idx.size > 1 else np.zeros((1, 3))
+    ang = _body_angvel(quat, traj.time[idx])
+    after = np.flatnonzero(traj.time >= t_release - eps)
+    for k, i in enumerate(idx):
+        _set_object(model, data, traj, i, qa, va, eq, pos[k], quat[k], lin[k], ang[k], active=True)
+    for i in after:  # let go where it was released, at rest
+        _set_object(
+            model, data, traj, i, qa, va, eq, pos[-1], quat[-1], np.zeros(3), np.zeros(3), active=False
+        )
+
+
+def _set_object(model, data, traj, i, qa, va, eq, pos, quat, lin, ang, active: bool) -> None:
+    mujoco.mj_setState(model, data, traj.physics[i], traj.state_spec)
+    data.qpos[qa : qa + 3], data.qpos[qa + 3 : qa + 7] = pos, quat
+    data.qvel[va : va + 3], data.qvel[va + 3 : va + 6] = lin, ang
+    data.eq_active[eq] = 1 if active else 0
+    mujoco.mj_getState(model, data, traj.physics[i], traj.state_spec)
+
+
+def _body_angvel(quat: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Angular velocity in the body frame (MuJoCo's free-joint convention) of a quaternion path."""
+    out = np.zeros((len(quat), 3))
+    for k in range(len(quat) - 1):
+        dt = t[k + 1] - t[k]
+        mujoco.mju_subQuat(out[k], quat[k + 1], quat[k])  # body-frame rotation vector from k to k+1
+        out[k] /= dt
+    if len(quat) > 1:
+        out[-1] = out[-2]
+    return out
