@@ -178,7 +178,7 @@ class LabelOut(BaseModel):
     decision_time: float
     steps: int
     contact: list[str] | None
-    margins: dict[str, float]
+    margins: dict[str, float | None]
     dr_factors: dict[str, float]
 
 

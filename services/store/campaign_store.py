@@ -29,7 +29,7 @@ from services.store.models import (
     TriggerStateRow,
     utcnow,
 )
-from services.store.repo import add_trajectory, ensure_states, insert_labels
+from services.store.repo import add_trajectory, ensure_states, insert_labels, json_safe
 
 
 def sim_row_key(campaign_id: int, seed: int) -> str:
@@ -166,7 +166,7 @@ class SqlCampaignStore:
         if row is None:
             row = MonitorRow(campaign_id=self.campaign.id, iteration=iteration)
             self.session.add(row)
-        row.onnx, row.model, row.metrics = onnx, monitor.to_bytes(), dict(monitor.metrics)
+        row.onnx, row.model, row.metrics = onnx, monitor.to_bytes(), json_safe(dict(monitor.metrics))
         self.session.flush()
 
     def get_iteration(self, iteration: int) -> IterationResult | None:
@@ -186,7 +186,7 @@ class SqlCampaignStore:
         if row is None:
             row = IterationRow(campaign_id=self.campaign.id, k=result.iteration)
             self.session.add(row)
-        row.row = result.model_dump(mode="json")
+        row.row = json_safe(result.model_dump(mode="json"))
         row.finished_at = utcnow()
         mon = self._monitor_row(result.iteration)
         if mon is not None:  # the monitor row carries the same metrics, for GET .../monitor users

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from datetime import datetime
 from typing import Any
@@ -121,7 +122,7 @@ def insert_labels(
             "decision_time": float(lab.decision_time),
             "steps": int(lab.steps),
             "contact": list(lab.contact) if lab.contact else None,
-            "margins": {k: float(v) for k, v in lab.margins.items()},
+            "margins": json_safe({k: float(v) for k, v in lab.margins.items()}),
             "dr_factors": {k: float(v) for k, v in lab.dr_factors.items()},
             "created_at": utcnow(),
         }
@@ -172,3 +173,16 @@ def mark_chunk(session: Session, chunk_id: int, status: ChunkStatus, error: str 
     if error is not None:
         values["error"] = error[-2000:]
     session.execute(update(ChunkRow).where(ChunkRow.id == chunk_id).values(**values))
+
+
+def json_safe(obj: Any) -> Any:
+    """NaN / inf -> None, tuples -> lists: PostgreSQL's JSON rejects non-finite numbers."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item):  # numpy scalars
+        return json_safe(obj.item())
+    return obj

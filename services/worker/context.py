@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
 from redis import Redis
 from sqlalchemy.orm import Session, sessionmaker
@@ -20,14 +19,26 @@ class WorkerContext:
     redis: Redis
 
 
-@cache
+_current: WorkerContext | None = None
+
+
 def context() -> WorkerContext:
-    settings = Settings()
-    return WorkerContext(
+    """The process's context, built from the environment on first use."""
+    global _current
+    if _current is None:
+        _current = configure(Settings())
+    return _current
+
+
+def configure(settings: Settings) -> WorkerContext:
+    """Point this process's jobs at ``settings`` (the worker entry point and in-process tests)."""
+    global _current
+    _current = WorkerContext(
         settings=settings,
         sessions=session_factory(make_engine(settings.db_url)),
         redis=Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=10),
     )
+    return _current
 
 
 def preload(names: list[str]) -> list[str]:

@@ -18,7 +18,7 @@ from rq import SimpleWorker
 
 from services.queueing import queue
 from services.settings import Settings
-from services.worker.context import preload
+from services.worker.context import configure, preload
 
 log = logging.getLogger("prism.worker")
 
@@ -26,6 +26,7 @@ log = logging.getLogger("prism.worker")
 def run_worker(
     settings: Settings, *, scenarios: list[str], burst: bool = False, max_jobs: int | None = None
 ) -> None:
+    configure(settings)
     preload(scenarios)
     while True:
         redis = Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
+import mujoco
 import numpy as np
 from fastapi import APIRouter, Path, Query, Response
 from sqlalchemy import func, select
@@ -119,8 +120,16 @@ def score(campaign_id: IdPath, body: ScoreIn, session: SessionDep) -> ScoreOut:
     scenario = get_scenario(scenario_of(session, camp.scenario_id).name)
     physics = _matrix([s.physics for s in body.states], "physics")
     controller = _matrix([s.controller for s in body.states], "controller")
+    nstate = mujoco.mj_stateSize(scenario.model(), scenario.state_spec)
+    if physics.shape[1] != nstate:
+        raise InputError(
+            f"states' 'physics' rows need {nstate} values for '{scenario.name}', got {physics.shape[1]}"
+        )
     monitor = Monitor.from_bytes(row.model)
-    feats = scenario.features(physics, controller)
+    try:
+        feats = scenario.features(physics, controller)
+    except (IndexError, ValueError) as exc:  # e.g. a controller row of the wrong width
+        raise InputError(f"states do not fit scenario '{scenario.name}': {exc}") from exc
     values = monitor.predict(feats)
     alpha = monitor.alpha if body.alpha is None else body.alpha
     return ScoreOut(

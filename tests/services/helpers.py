@@ -1,0 +1,55 @@
+"""Shared helpers of the service tests: settings for a test database, and driving a campaign in-process."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from redis import Redis
+from rq import SimpleWorker
+
+from services.queueing import queue
+from services.settings import Settings
+from services.store.db import make_engine, session_factory
+from services.trainer.driver import Planners
+from services.trainer.loop import run_pass
+from services.worker.context import configure
+
+READ, WRITE = "test-read-key", "test-write-key"
+# small but complete: validation + test + 2 initial trajectories, one refinement iteration
+SMALL = {"n0": 2, "n_i": 1, "iterations": 1, "n_val": 1, "n_test": 1, "monitor": {"max_epochs": 20}}
+
+
+def make_settings(db_url: str, redis_url: str, data_dir: Path, **kw) -> Settings:
+    return Settings(
+        database_url=db_url,
+        redis_url=redis_url,
+        data_dir=data_dir,
+        api_keys=f"{READ}:read,{WRITE}:write",
+        queue_name=f"prism-test-{data_dir.name}",
+        **kw,
+    )
+
+
+def auth(key: str = WRITE) -> dict[str, str]:
+    return {"Authorization": f"Bearer {key}"}
+
+
+def drive_in_process(settings: Settings, max_passes: int = 50) -> list[dict[int, str]]:
+    """Trainer passes with a burst SimpleWorker in between, until no campaign is active."""
+    engine = make_engine(settings.db_url)
+    sessions = session_factory(engine)
+    redis = Redis.from_url(settings.redis_url)
+    configure(settings)
+    planners = Planners()
+    history = []
+    try:
+        for _ in range(max_passes):
+            did = run_pass(sessions, redis, settings, planners)
+            history.append(did)
+            if not did:
+                break
+            SimpleWorker([queue(redis, settings)], connection=redis).work(burst=True, logging_level="WARNING")
+    finally:
+        redis.close()
+        engine.dispose()
+    return history
