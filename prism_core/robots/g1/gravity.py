@@ -28,11 +28,10 @@ def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     )
 
 
-def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices (B, 3, 3) about a fixed unit axis by angles (B,)."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * k + (1 - c) * (k @ k)
+def _cross(a: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """a × g for (..., 3) arrays and a constant vector (np.cross is slow on small arrays)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    return np.stack([ay * g[2] - az * g[1], az * g[0] - ax * g[2], ax * g[1] - ay * g[0]], -1)
 
 
 class UpperBodyGravity:
@@ -57,6 +56,17 @@ class UpperBodyGravity:
         if any(model.body_jntnum[b] != 1 for b in bodies) or any(np.any(model.jnt_pos[j] != 0) for j in jnt):
             raise ValueError("upper-body FK expects one hinge at each body origin")
         self.axis = model.jnt_axis[jnt].copy()
+        a = self.axis
+        zero = np.zeros(len(bodies))
+        self.k1 = np.stack(
+            [
+                np.stack([zero, -a[:, 2], a[:, 1]], -1),
+                np.stack([a[:, 2], zero, -a[:, 0]], -1),
+                np.stack([-a[:, 1], a[:, 0], zero], -1),
+            ],
+            -2,
+        )
+        self.k2 = self.k1 @ self.k1
         self.qadr = np.array([model.jnt_qposadr[j] for j in jnt])
         names = [model.joint(j).name for j in jnt]
         self.joint_slot = np.array([C.JOINT_NAMES.index(n) for n in names])  # policy index per body
@@ -71,6 +81,19 @@ class UpperBodyGravity:
         arm = np.isin(self.joint_slot, C.ARMS)
         self.arm_bodies = arm.astype(float)
         self.gravity = model.opt.gravity.copy()
+        depth = np.zeros(len(bodies), dtype=int)
+        for i, par in enumerate(self.parent):
+            depth[i] = 0 if par < 0 else depth[par] + 1
+        self.levels = [np.flatnonzero(depth == lv) for lv in range(depth.max() + 1)]
+        self.torso = bodies.index(model.body("torso_link").id)
+        # arm masses' first moment in the torso frame with the arms at the default pose
+        q = model.qpos0.copy()
+        q[3:7] = (1, 0, 0, 0)
+        q[self.qadr] = C.DEFAULT_POSE[self.joint_slot]
+        _, _, coms, rs, ps = self._kinematics(q[None])
+        arm_mc = np.einsum("n,nj->j", self.mass * self.arm_bodies, coms[0])
+        self.arm_mass = float((self.mass * self.arm_bodies).sum())
+        self.arm_com_torso = rs[0, self.torso].T @ (arm_mc / self.arm_mass - ps[0, self.torso])
 
     @staticmethod
     def _descends(model: mujoco.MjModel, b: int, root: int) -> bool:
@@ -80,32 +103,40 @@ class UpperBodyGravity:
             b = int(model.body_parentid[b])
         return False
 
-    def _kinematics(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World joint axes (B, n, 3), anchors (B, n, 3) and body COMs (B, n, 3)."""
+    def _kinematics(self, qpos: np.ndarray):
+        """World joint axes, anchors and body COMs (B, n, 3), and body rotations / positions."""
         bsz = qpos.shape[0]
         n = len(self.bodies)
-        root_r = _quat_to_mat(qpos[:, 3:7])
-        root_p = qpos[:, 0:3]
         rs = np.empty((bsz, n, 3, 3))
         ps = np.empty((bsz, n, 3))
-        for i in range(n):
-            p = self.parent[i]
-            pr, pp = (root_r, root_p) if p < 0 else (rs[:, p], ps[:, p])
-            ps[:, i] = pp + pr @ self.pos[i]
-            rs[:, i] = pr @ self.rot[i] @ _axis_angle(self.axis[i], qpos[:, self.qadr[i]])
-        axes = np.einsum("bnij,nj->bni", rs, self.axis)
-        coms = ps + np.einsum("bnij,nj->bni", rs, self.ipos)
-        return axes, ps, coms
+        q = qpos[:, self.qadr]
+        s, c = np.sin(q)[:, :, None, None], np.cos(q)[:, :, None, None]
+        joint_rot = np.eye(3) + s * self.k1 + (1 - c) * self.k2  # (B, n, 3, 3)
+        local = self.rot @ joint_rot  # body frame relative to its parent
+        root_r = _quat_to_mat(qpos[:, 3:7])[:, None]
+        root_p = qpos[:, None, 0:3]
+        for lv in self.levels:  # bodies of one depth at once: both arms in parallel
+            par = self.parent[lv]
+            if par[0] < 0:
+                pr, pp = root_r, root_p
+            else:
+                pr, pp = rs[:, par], ps[:, par]
+            ps[:, lv] = pp + (pr @ self.pos[lv][:, :, None])[..., 0]
+            rs[:, lv] = pr @ local[:, lv]
+        axes = (rs @ self.axis[:, :, None])[..., 0]
+        coms = ps + (rs @ self.ipos[:, :, None])[..., 0]
+        return axes, ps, coms, rs, ps
+
+    @staticmethod
+    def _joint_torques(axes, anchors, m_sub, mc_sub, gravity) -> np.ndarray:
+        lever = mc_sub - m_sub[..., None] * anchors
+        return -np.einsum("bij,bij->bi", axes, _cross(lever, gravity))
 
     def _torques(self, qpos: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        axes, anchors, coms = self._kinematics(qpos)
+        axes, anchors, coms, _, _ = self._kinematics(qpos)
         mw = self.mass * weights
-        # per joint i: subtree mass and first moment
-        m_sub = self.sub @ mw  # (n,)
-        mc_sub = np.einsum("ik,bkj->bij", self.sub * mw, coms)  # (B, n, 3)
-        lever = mc_sub - m_sub[None, :, None] * anchors
-        tau = np.einsum("bij,bij->bi", axes, np.cross(lever, self.gravity))
-        return -tau  # what a servo must supply to hold the pose (like qfrc_bias at rest)
+        mc_sub = (self.sub * mw) @ coms
+        return self._joint_torques(axes, anchors, self.sub @ mw, mc_sub, self.gravity)
 
     def torques(self, qpos: np.ndarray) -> np.ndarray:
         """(B, 29) gravity-holding torques; zero on the legs; all upper-body mass counted."""
@@ -113,20 +144,25 @@ class UpperBodyGravity:
         out[:, self.joint_slot] = self._torques(qpos, np.ones(len(self.bodies)))
         return out
 
-    def arm_feedforward(self, qpos: np.ndarray, default_arm_qpos: np.ndarray | None = None) -> np.ndarray:
-        """(B, 29) torque offsets for the scripted-arm trick.
+    def arm_feedforward(self, qpos: np.ndarray) -> np.ndarray:
+        """(B, 29) torque offsets for the scripted-arm trick, from one FK pass.
 
         Arms: the full gravity torque of their own pose. Waist: the torque due to the arm masses in
         the actual arm pose minus that with the arms at the default pose.
         """
-        out = np.zeros((qpos.shape[0], C.NJ))
-        full = self._torques(qpos, np.ones(len(self.bodies)))
-        arm_only = self._torques(qpos, self.arm_bodies)
-        q_def = qpos.copy()
-        arm_slots = np.isin(self.joint_slot, C.ARMS)
-        q_def[:, self.qadr[arm_slots]] = C.DEFAULT_POSE[self.joint_slot[arm_slots]]
-        arm_only_def = self._torques(q_def, self.arm_bodies)
+        bsz = qpos.shape[0]
+        axes, anchors, coms, rs, ps = self._kinematics(qpos)
+        mw = self.mass
+        mc = coms * mw[:, None]
+        mc_sub = self.sub @ mc
+        full = self._joint_torques(axes, anchors, self.sub @ mw, mc_sub, self.gravity)
         waist = np.isin(self.joint_slot, C.WAIST)
-        out[:, self.joint_slot[arm_slots]] = full[:, arm_slots]
-        out[:, self.joint_slot[waist]] = (arm_only - arm_only_def)[:, waist]
+        arm = ~waist
+        arm_mc = self.arm_bodies @ mc  # every arm body is below each waist joint
+        def_mc = self.arm_mass * (ps[:, self.torso] + rs[:, self.torso] @ self.arm_com_torso)
+        w_axes = axes[:, waist]
+        waist_tau = -np.einsum("bij,bij->bi", w_axes, _cross((arm_mc - def_mc)[:, None], self.gravity))
+        out = np.zeros((bsz, C.NJ))
+        out[:, self.joint_slot[arm]] = full[:, arm]
+        out[:, self.joint_slot[waist]] = waist_tau
         return out

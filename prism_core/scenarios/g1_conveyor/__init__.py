@@ -1,0 +1,110 @@
+"""Scenario ``g1_conveyor``: the Unitree G1 picks an object off a conveyor cart and places it on a
+table or shelf (paper Sec. VI-A).
+
+Phases: Approach (walk to the cart, raise the hands over its top), Pick (hands down onto the
+object, grasp, lift), Transfer (back off, carry pose, walk to the place area), Place (hands down
+onto the surface, release), Leave (back off, arms down, turn and walk away).
+
+What makes a state unsafe to stop in: the fallback knows nothing of the scene; it stands still
+(zero velocity command) and ramps the arms *linearly in joint space* from wherever they are to the
+default pose in 1 s. From the default pose the hands hang low beside the hips, so that ramp sweeps
+the hands (and a held object) downward and back. Whenever the hands or the held object are over
+the cart top, the table or inside the shelf, that sweep drives them into the furniture: the late
+Approach (hands raised over the cart), all of Pick, the start of Transfer (backing off with the
+object still over the cart), the end of Transfer (carrying the object over the table or between
+the shelf boards), all of Place and the start of Leave. A robot that is still walking when the stop
+fires also coasts some centimetres, which matters when it is close to furniture. Steady walking in
+the open and standing with the arms down are safe.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+
+from prism_core.robots.g1 import constants as C
+from prism_core.robots.g1.control import G1Controller
+from prism_core.scenarios.base import STATE_SPEC, Scenario
+from prism_core.scenarios.g1_conveyor.fallback import G1Fallback
+from prism_core.scenarios.g1_conveyor.features import FeatureMap, state_slices
+from prism_core.scenarios.g1_conveyor.judge import G1Judge
+from prism_core.scenarios.g1_conveyor.nominal import PHASES, run_nominal
+from prism_core.scenarios.g1_conveyor.scene import Kinematics, build_scene_spec, sample_scene
+from prism_core.trajectory import Trajectory
+
+
+class G1ConveyorScenario(Scenario):
+    name: ClassVar[str] = "g1_conveyor"
+    version: ClassVar[str] = "1"
+    phase_names: ClassVar[tuple[str, ...]] = PHASES
+    control_decimation: ClassVar[int] = C.DECIMATION
+    t_max: ClassVar[float] = 4.0
+
+    def __init__(self, asset_dir: Path | None = None) -> None:
+        self._asset_dir = asset_dir
+
+    @cached_property
+    def _model(self) -> mujoco.MjModel:
+        return build_scene_spec(self._asset_dir).compile()
+
+    def model(self) -> mujoco.MjModel:
+        return self._model
+
+    @cached_property
+    def controller(self) -> G1Controller:
+        from prism_core.robots.g1.policy import VelocityPolicy
+
+        onnx = None if self._asset_dir is None else Path(self._asset_dir) / "policy" / "policy.onnx"
+        return G1Controller(self.model(), VelocityPolicy(onnx))
+
+    @cached_property
+    def _kinematics(self) -> Kinematics:
+        return Kinematics(self.model())
+
+    @cached_property
+    def _features(self) -> FeatureMap:
+        return FeatureMap(self.model(), self.state_spec)
+
+    def joint_names(self) -> list[str]:
+        """The 29 robot joints in policy order (also the order of controller rows)."""
+        return list(C.JOINT_NAMES)
+
+    def scene(self, seed: int):
+        return sample_scene(seed, self._kinematics)
+
+    def nominal(self, seed: int) -> Trajectory:
+        p = self.scene(seed)
+        time, physics, controller, phase = run_nominal(self.model(), self.controller, p, self.state_spec)
+        return Trajectory(
+            scenario=self.name,
+            scenario_version=self.version,
+            seed=int(seed),
+            rate_hz=1.0 / C.CONTROL_DT,
+            state_spec=self.state_spec,
+            phase_names=list(PHASES),
+            time=time,
+            physics=physics,
+            controller=controller,
+            phase=phase,
+            scene=p.to_dict(),
+            extra={"controller_columns": [f"last_action_{n}" for n in C.JOINT_NAMES]},
+        )
+
+    def fallback(self) -> G1Fallback:
+        return G1Fallback(self.controller, state_slices(self.model(), self.state_spec)["qpos"])
+
+    def judge(self) -> G1Judge:
+        return G1Judge(self.model())
+
+    def feature_names(self) -> list[str]:
+        return self._features.names()
+
+    def features(self, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
+        return self._features(physics, controller)
+
+
+__all__ = ["STATE_SPEC", "G1ConveyorScenario"]

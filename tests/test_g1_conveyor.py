@@ -1,0 +1,203 @@
+"""Scenario g1_conveyor: scene, nominal task, fallback + judge on single plain-MjData rollouts."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from prism_core.labels import REASONS, Reason
+from prism_core.robots.g1 import constants as C
+from prism_core.scenarios import get_scenario
+from prism_core.scenarios.g1_conveyor.judge import DWELL, G1Judge
+from prism_core.trajectory import Trajectory
+
+pytestmark = pytest.mark.g1
+
+
+@pytest.fixture(scope="module")
+def sc(g1_assets):
+    return get_scenario("g1_conveyor")
+
+
+@pytest.fixture(scope="module")
+def traj(sc):
+    return sc.nominal(3)
+
+
+def rollout(sc, row: np.ndarray, crow: np.ndarray):
+    """One fallback rollout with a plain MjData loop: (reason, decision time, first contact)."""
+    m = sc.model()
+    fb, jd = sc.fallback(), sc.judge()
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, row, sc.state_spec)
+    mujoco.mj_forward(m, d)
+    mem, jmem, t = fb.begin(row[None], crow[None]), jd.begin(1), 0.0
+    while True:
+        d.ctrl[:] = fb.control(d.qpos[None].copy(), d.qvel[None].copy(), np.array([t]), mem)[0]
+        rec: dict[str, list] = {k: [] for k in jd.record}
+        ts = []
+        for _ in range(sc.control_decimation):
+            mujoco.mj_step(m, d)
+            mujoco.mj_forward(m, d)  # sensors of the state after the substep
+            for k in jd.record:
+                rec[k].append(getattr(d, k).copy())
+            t += m.opt.timestep
+            ts.append(t)
+        v = jd.judge({k: np.array(x)[None] for k, x in rec.items()}, np.array([ts]), jmem, sc.t_max)
+        if v.decided[0]:
+            return REASONS[int(v.reason[0])], float(v.decision_time[0]), jd.first_contact(m, d)
+
+
+def test_nominal_has_every_phase_in_order(sc, traj):
+    assert traj.rate_hz == 50.0 and np.allclose(np.diff(traj.time), 0.02)
+    order = [p for i, p in enumerate(traj.phase) if i == 0 or p != traj.phase[i - 1]]
+    assert order == [0, 1, 2, 3, 4]
+    assert traj.phase_names == ["Approach", "Pick", "Transfer", "Place", "Leave"]
+    sc.check_trajectory(traj)
+    assert traj.controller.shape == (len(traj), C.NJ)
+
+
+def test_nominal_carries_the_object_to_the_place_area(sc, traj):
+    m = sc.model()
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, traj.physics[-1], sc.state_spec)
+    mujoco.mj_forward(m, d)
+    obj = d.body("object").xpos
+    place = d.body(traj.scene["place_kind"]).xpos
+    assert np.hypot(*(obj[:2] - place[:2])) < 0.5  # on the table / shelf, not on the floor
+    assert obj[2] > traj.scene["place_height"]
+    assert d.qpos[2] > 0.7  # still standing at the end
+
+
+def test_seeds_give_distinct_scenes(sc):
+    a, b = sc.scene(0).to_dict(), sc.scene(1).to_dict()
+    assert a["cart"] != b["cart"] and a["reach"] != b["reach"] and a["walk_speed"] != b["walk_speed"]
+    assert sc.scene(5).to_dict() == sc.scene(5).to_dict()
+
+
+def test_trajectory_roundtrip(sc, traj, tmp_path):
+    back = Trajectory.load(traj.save(tmp_path / "t.npz"))
+    np.testing.assert_array_equal(back.physics, traj.physics)
+    assert back.scene == traj.scene
+
+
+def test_features_and_joint_names(sc, traj):
+    f = sc.features(traj.physics[::50], traj.controller[::50])
+    assert f.shape == (len(traj.physics[::50]), len(sc.feature_names()))
+    assert np.isfinite(f).all()
+    names = sc.feature_names()
+    assert f[0, names.index("base_z")] == pytest.approx(traj.physics[0, 3])
+    assert sc.joint_names() == list(C.JOINT_NAMES) and len(sc.joint_names()) == 29
+    held = f[:, names.index("object_held")]
+    assert held.max() == 1.0 and held.min() == 0.0
+
+
+def test_stop_while_walking_in_the_open_is_safe(sc, traj):
+    i = int(np.flatnonzero(traj.phase == 0)[40])  # early Approach: walking, arms down, far from all
+    reason, t, _ = rollout(sc, traj.physics[i], traj.controller[i])
+    assert reason is Reason.MRC_REACHED and t < sc.t_max
+
+
+def test_stop_with_hands_over_the_cart_collides(sc, traj):
+    pick = np.flatnonzero(traj.phase == 1)
+    i = int(pick[len(pick) // 2])
+    reason, _, contact = rollout(sc, traj.physics[i], traj.controller[i])
+    assert reason is Reason.COLLISION
+    assert contact is not None and any(n.startswith("cart") for n in contact)
+
+
+def test_rollouts_are_deterministic(sc, traj):
+    i = int(np.flatnonzero(traj.phase == 3)[0])
+    assert rollout(sc, traj.physics[i], traj.controller[i]) == rollout(
+        sc, traj.physics[i], traj.controller[i]
+    )
+
+
+# --- judge predicates on constructed records
+
+
+def _rec(judge: G1Judge, model: mujoco.MjModel, n: int = 4):
+    """Records of a robot standing at rest in the default pose, both feet down, nothing touching."""
+    d = mujoco.MjData(model)
+    from prism_core.robots.g1.model import default_qpos
+
+    d.qpos[:] = default_qpos(model)
+    qpos = np.repeat(d.qpos[None, None], n, 1)
+    qvel = np.zeros((1, n, model.nv))
+    sens = np.zeros((1, n, model.nsensor))
+    sens[..., judge.lfoot_adr] = sens[..., judge.rfoot_adr] = sens[..., judge.floor_adr] = 7
+    sens[..., judge.floor_adr] = 14
+    eq = np.zeros((1, n, model.neq), np.uint8)
+    return {"qpos": qpos, "qvel": qvel, "sensordata": sens, "eq_active": eq}
+
+
+def _judge_once(sc, rec, t0=0.0, memory=None):
+    jd = sc.judge()
+    n = rec["qpos"].shape[1]
+    t = t0 + 0.005 * np.arange(1, n + 1)[None]
+    mem = jd.begin(1) if memory is None else memory
+    v = jd.judge(rec, t, mem, sc.t_max)
+    return (REASONS[int(v.reason[0])] if v.decided[0] else None), v, mem
+
+
+def test_judge_each_unsafe_reason(sc):
+    jd, m = sc.judge(), sc.model()
+    adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
+
+    rec = _rec(jd, m)
+    rec["sensordata"][0, 2:, adr["robot_table"]] = 1
+    reason, v, _ = _judge_once(sc, rec)
+    assert reason is Reason.COLLISION and v.step[0] == 2
+
+    rec = _rec(jd, m)
+    rec["sensordata"][0, 1:, adr["object_cart"]] = 1  # object on the cart while not held: fine
+    assert _judge_once(sc, rec)[0] is None
+    rec["eq_active"][0, 1:, 0] = 1  # ... but a held object touching the cart is a collision
+    assert _judge_once(sc, rec)[0] is Reason.COLLISION
+
+    rec = _rec(jd, m)
+    rec["sensordata"][0, 3, adr["robot_floor"]] += 1  # a knee on the floor
+    assert _judge_once(sc, rec)[0] is Reason.FLOOR_CONTACT
+
+    rec = _rec(jd, m)
+    rec["qpos"][0, 1:, 2] = 0.3
+    assert _judge_once(sc, rec)[0] is Reason.FELL
+
+    rec = _rec(jd, m)
+    knee = m.jnt_qposadr[m.joint("left_knee_joint").id]
+    rec["qpos"][0, :, knee] = m.jnt_range[m.joint("left_knee_joint").id][1] + 0.2
+    assert _judge_once(sc, rec)[0] is Reason.JOINT_LIMIT
+
+
+def test_judge_mrc_needs_the_dwell_and_timeout_at_t_max(sc):
+    jd, m = sc.judge(), sc.model()
+    rec = _rec(jd, m)
+    mem = jd.begin(1)
+    periods = 0
+    reason = None
+    while reason is None:
+        reason, v, mem = _judge_once(sc, rec, t0=0.02 * periods, memory=mem)
+        periods += 1
+    assert reason is Reason.MRC_REACHED
+    assert v.decision_time[0] == pytest.approx(DWELL, abs=0.006)
+
+    moving = _rec(jd, m)
+    moving["qvel"][..., 0] = 0.3  # never at rest
+    reason, _, _ = _judge_once(sc, moving, t0=sc.t_max - 0.01)
+    assert reason is Reason.TIMEOUT
+
+
+def test_first_contact_names_the_geoms(sc):
+    m = sc.model()
+    d = mujoco.MjData(m)
+    from prism_core.robots.g1.model import default_qpos
+
+    d.qpos[:] = default_qpos(m)
+    mujoco.mj_forward(m, d)
+    hand = d.geom("right_hand_collision").xpos.copy()
+    cart = m.body("cart").mocapid[0]
+    d.mocap_pos[cart] = hand + np.array([-0.3, 0, 0.02])  # cart top plate just above the hand
+    mujoco.mj_forward(m, d)
+    assert sc.judge().first_contact(m, d) is not None
+    assert "cart_top" in sc.judge().first_contact(m, d)
