@@ -30,6 +30,8 @@ from prism_core.errors import InputError
 
 FILE_FORMAT = "prism-monitor"
 FILE_VERSION = 1
+#: below this many held-out states of either class, early stopping is off (see _split)
+MIN_HOLDOUT_PER_CLASS = 5
 
 
 @dataclass(frozen=True)
@@ -251,12 +253,16 @@ class Monitor:
 
 
 def _split(y: np.ndarray, holdout: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Stratified train / held-out index split; each class keeps >= 1 sample in training."""
+    """Stratified train / held-out index split (no held-out part when a class is too rare)."""
     tr, ho = [], []
-    for cls in (False, True):
-        idx = np.flatnonzero(y == cls)
+    idx_by_class = [np.flatnonzero(y == cls) for cls in (False, True)]
+    if min(round(holdout * i.size) for i in idx_by_class) < MIN_HOLDOUT_PER_CLASS:
+        # a held-out loss over 1-2 unsafe states is noise: early stopping on it stops at random
+        # epochs, so train on everything for the full epoch budget instead
+        return np.arange(y.size), np.zeros(0, dtype=np.int64)
+    for idx in idx_by_class:
         rng.shuffle(idx)
-        k = round(holdout * idx.size) if idx.size > 1 else 0
+        k = round(holdout * idx.size)
         ho.append(idx[:k])
         tr.append(idx[k:])
     return np.sort(np.concatenate(tr)), np.sort(np.concatenate(ho))
@@ -307,7 +313,11 @@ def _fit_net(
     if best_state is not None:
         net.load_state_dict(best_state)
     net.eval()
-    return net, {"epochs": float(epoch), "best_epoch": float(best_epoch), "holdout_loss": float(best)}
+    return net, {
+        "epochs": float(epoch),
+        "best_epoch": float(best_epoch),
+        "holdout_loss": float(best) if math.isfinite(best) else math.nan,
+    }
 
 
 def train_monitor(
@@ -378,8 +388,10 @@ def _onnx_graph(mon: Monitor):
         numpy_helper.from_array(mon.standardizer.mean.astype(np.float32), "mean"),
         numpy_helper.from_array(mon.standardizer.scale.astype(np.float32), "scale"),
     ]
-    nodes = [helper.make_node("Sub", ["features", "mean"], ["centered"]),
-             helper.make_node("Div", ["centered", "scale"], ["z"])]
+    nodes = [
+        helper.make_node("Sub", ["features", "mean"], ["centered"]),
+        helper.make_node("Div", ["centered", "scale"], ["z"]),
+    ]
     outs = []
     for m, net in enumerate(mon.nets):
         cur = "z"
@@ -406,8 +418,12 @@ def _onnx_graph(mon: Monitor):
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
-    meta = {"scenario": mon.scenario, "scenario_version": mon.scenario_version,
-            "alpha": str(mon.alpha), "feature_names": ",".join(mon.feature_names)}
+    meta = {
+        "scenario": mon.scenario,
+        "scenario_version": mon.scenario_version,
+        "alpha": str(mon.alpha),
+        "feature_names": ",".join(mon.feature_names),
+    }
     for k, v in meta.items():
         model.metadata_props.add(key=k, value=v)
     onnx.checker.check_model(model)

@@ -21,8 +21,14 @@ def _data(n: int, seed: int, unsafe_frac: float = 0.15):
 
 def _train(seed=0, members=1, n=1500):
     x, y = _data(n, 1)
-    return train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1",
-                         config=MonitorConfig(seed=seed, members=members))
+    return train_monitor(
+        x,
+        y,
+        feature_names=NAMES,
+        scenario="toy",
+        scenario_version="1",
+        config=MonitorConfig(seed=seed, members=members),
+    )
 
 
 def test_class_weights_balance_the_classes():
@@ -88,8 +94,13 @@ def test_bad_inputs_are_named():
     with pytest.raises(InputError, match="NaN"):
         mon.predict(np.full((1, 3), np.nan))
     with pytest.raises(InputError, match="at least 4"):
-        train_monitor(np.zeros((2, 3)), np.array([True, False]), feature_names=NAMES,
-                      scenario="toy", scenario_version="1")
+        train_monitor(
+            np.zeros((2, 3)),
+            np.array([True, False]),
+            feature_names=NAMES,
+            scenario="toy",
+            scenario_version="1",
+        )
     with pytest.raises(InputError, match="hidden"):
         MonitorConfig(hidden=())
 

@@ -1,0 +1,127 @@
+"""Full-buffer uniform baselines (Table I "30 Traj." / "54 Traj.") and class-balanced training.
+
+A baseline uses the campaign's own training stream (the same trajectories PRISM saw, in the same
+order), labels every ``stride``-th state of the first ``n_traj`` of them and trains one monitor on
+all of it; it is tested on the campaign's test set. "Matched exposure" = as many trajectories as
+PRISM's last iteration; "matched volume" = the fewest trajectories whose uniform labels reach
+PRISM's final number of labels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from prism_core.campaign import CampaignPlanner, CampaignStore, LabelKey, NeedLabels, sim_key
+from prism_core.campaign_run import Executor, label_requests
+from prism_core.metrics import Metrics, evaluate
+from prism_core.monitor import Monitor, train_monitor
+from prism_core.sampling import class_balanced, uniform_indices
+
+
+def ensure_trajectories(store: CampaignStore, executor: Executor, keys: Sequence[str]) -> None:
+    for key in keys:
+        if store.get_trajectory(key) is None:
+            seed = int(key.removeprefix("sim-"))
+            store.put_trajectory(sim_key(seed), executor.nominal(seed))
+
+
+def ensure_labels(
+    store: CampaignStore, executor: Executor, requests: Sequence[LabelKey], purpose: str
+) -> None:
+    have = store.get_labels(requests)
+    todo = list(dict.fromkeys(r for r in requests if r not in have))
+    if todo:
+        label_requests(store, executor, NeedLabels(todo, purpose))
+
+
+def uniform_requests(
+    planner: CampaignPlanner, store: CampaignStore, keys: Sequence[str], stride: int
+) -> list[LabelKey]:
+    out: list[LabelKey] = []
+    for k in keys:
+        traj = store.get_trajectory(k)
+        assert traj is not None
+        out += planner.requests(k, uniform_indices(len(traj), stride))
+    return out
+
+
+@dataclass
+class BaselineResult:
+    name: str
+    n_trajectories: int
+    n_labels: int
+    unsafe_ratio: float
+    metrics: Metrics
+    monitor: Monitor
+
+
+def train_on(
+    planner: CampaignPlanner,
+    store: CampaignStore,
+    selection: Sequence[LabelKey],
+    test: Sequence[LabelKey],
+    *,
+    seed: int,
+    balanced: bool = False,
+) -> tuple[Monitor, Metrics, int, float]:
+    """Train on the labels of ``selection`` (optionally class-balanced), evaluate on ``test``."""
+    cfg = planner.cfg
+    x, y = planner.xy(store, selection)
+    if balanced:
+        pick = class_balanced(y, seed)
+        x, y = x[pick], y[pick]
+    mon = train_monitor(
+        x,
+        y,
+        feature_names=list(planner.scenario.feature_names()),
+        scenario=planner.scenario.name,
+        scenario_version=planner.scenario.version,
+        config=cfg.monitor.config(seed=seed),
+        alpha=cfg.alpha,
+    )
+    xt, yt = planner.xy(store, test)
+    return mon, evaluate(mon.predict(xt), yt, cfg.alpha), int(y.size), float((~y).mean())
+
+
+def uniform_baseline(
+    planner: CampaignPlanner,
+    store: CampaignStore,
+    executor: Executor,
+    n_traj: int,
+    stride: int,
+    name: str,
+) -> BaselineResult:
+    keys = planner.cfg.roles().train[:n_traj]
+    ensure_trajectories(store, executor, keys)
+    sel = uniform_requests(planner, store, keys, stride)
+    ensure_labels(store, executor, sel, f"baseline {name}")
+    _, test, _ = planner.base_requests(store)
+    mon, m, n, ratio = train_on(planner, store, sel, test, seed=planner.cfg.seed + 10_000)
+    return BaselineResult(name, len(keys), n, ratio, m, mon)
+
+
+def matched_volume_trajectories(
+    planner: CampaignPlanner, store: CampaignStore, executor: Executor, n_labels: int, stride: int
+) -> int:
+    """The fewest training trajectories whose uniform labels at ``stride`` reach ``n_labels``."""
+    train = planner.cfg.roles().train
+    total = 0
+    for i, key in enumerate(train):
+        ensure_trajectories(store, executor, [key])
+        traj = store.get_trajectory(key)
+        assert traj is not None
+        total += len(uniform_indices(len(traj), stride)) * planner.cfg.repeats
+        if total >= n_labels:
+            return i + 1
+    return len(train)
+
+
+def labels_to_reach(n_labels: Sequence[int], score: Sequence[float], target: float) -> float:
+    """Fewest labels at which ``score`` first reaches ``target`` (inf if never)."""
+    for n, s in zip(n_labels, score, strict=True):
+        if s is not None and not np.isnan(s) and s >= target:
+            return float(n)
+    return float("inf")

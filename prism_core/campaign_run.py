@@ -1,0 +1,175 @@
+"""Carrying out the planner's actions: train + evaluate an iteration, and a simple driver loop.
+
+``execute_train`` is what any runner (embedded, trainer service, experiments) calls for a
+``Train`` action; ``drive`` loops planner -> executor -> store until ``Done``. The executor is
+whatever produces trajectories and labels (local engine here, RQ workers in the services).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from prism_core.campaign import (
+    CampaignConfig,
+    CampaignPlanner,
+    CampaignStore,
+    Done,
+    IterationResult,
+    LabelKey,
+    NeedLabels,
+    NeedTrajectories,
+    Train,
+    draw_for,
+    sim_key,
+)
+from prism_core.labels import Label
+from prism_core.metrics import evaluate
+from prism_core.monitor import Monitor, train_monitor
+from prism_core.trajectory import Trajectory
+
+
+class Executor(Protocol):
+    def nominal(self, seed: int) -> Trajectory: ...
+
+    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+        """Labels of the requests (all on trajectory ``key``), in order."""
+        ...
+
+
+class LocalExecutor:
+    """Nominal runs and labels with the in-process labeling engine (prism_core.labeling)."""
+
+    def __init__(self, scenario: Any, config: CampaignConfig, nthread: int | None = None) -> None:
+        self.scenario = scenario
+        self.config = config
+        self.nthread = nthread
+
+    def nominal(self, seed: int) -> Trajectory:
+        return self.scenario.nominal(seed)
+
+    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+        from prism_core.labeling import StateRef, label_states
+
+        idx = np.array([r.state_index for r in requests], dtype=np.int64)
+        refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
+        return label_states(
+            self.scenario,
+            trajectory.physics[idx],
+            trajectory.controller[idx],
+            [draw_for(self.config, r) for r in requests],
+            refs=refs,
+            nthread=self.nthread,
+        )
+
+
+def execute_train(
+    planner: CampaignPlanner, store: CampaignStore, action: Train
+) -> tuple[Monitor, IterationResult]:
+    """Train (or reuse the stored) monitor of ``action.iteration``, evaluate it, store monitor + row."""
+    cfg = planner.cfg
+    k = action.iteration
+    x, y = planner.xy(store, action.selection)
+    monitor = store.get_monitor(k)
+    if monitor is None:  # a restart after the monitor was stored but before its row
+        monitor = train_monitor(
+            x,
+            y,
+            feature_names=list(planner.scenario.feature_names()),
+            scenario=planner.scenario.name,
+            scenario_version=planner.scenario.version,
+            config=cfg.monitor.config(seed=cfg.seed + k),
+            alpha=cfg.alpha,
+        )
+        store.put_monitor(k, monitor)
+    _, test_req, _ = planner.base_requests(store)
+    row: dict[str, Any] = {
+        "iteration": k,
+        "n_trajectories": len(cfg.train_keys(k)),
+        "n_labels": len(action.selection),
+        "n_new_labels": int(action.stats.get("n_new_labels", len(action.selection))),
+        "n_coarse": int(action.stats.get("n_coarse", 0)),
+        "n_fine": int(action.stats.get("n_fine", 0)),
+        "n_triggers": int(action.stats.get("n_triggers", 0)),
+        "threshold": action.stats.get("threshold"),
+        "unsafe_ratio": float((~y).mean()) if y.size else 0.0,
+        "n_test": len(test_req),
+    }
+    if test_req:
+        xt, yt = planner.xy(store, test_req)
+        m = evaluate(monitor.predict(xt), yt, cfg.alpha)
+        row |= {
+            "test_unsafe_ratio": m.unsafe_ratio,
+            "safe_acc": m.safe_acc,
+            "unsafe_acc": m.unsafe_acc,
+            "false_safe_rate": m.false_safe_rate,
+            "auroc": m.auroc,
+            "safe_acc_ci": m.safe_acc_ci,
+            "unsafe_acc_ci": m.unsafe_acc_ci,
+        }
+    result = IterationResult(**row)
+    monitor.metrics["iteration"] = result.model_dump(mode="json")
+    store.put_iteration(result)
+    return monitor, result
+
+
+Progress = Callable[[str, int, int], None]
+
+
+def drive(
+    planner: CampaignPlanner,
+    store: CampaignStore,
+    executor: Executor,
+    *,
+    chunk: int = 256,
+    progress: Progress | None = None,
+    max_actions: int | None = None,
+) -> Done | None:
+    """Run the campaign to the end (or for ``max_actions`` actions, to simulate an interruption).
+
+    Labels are stored chunk by chunk, so an interruption loses at most one chunk of work.
+    """
+    done_actions = 0
+    while max_actions is None or done_actions < max_actions:
+        action = planner.next_action(store)
+        if isinstance(action, Done):
+            return action
+        if isinstance(action, NeedTrajectories):
+            for i, seed in enumerate(action.seeds):
+                store.put_trajectory(sim_key(seed), executor.nominal(seed))
+                if progress:
+                    progress("nominal trajectories", i + 1, len(action.seeds))
+        elif isinstance(action, NeedLabels):
+            label_requests(store, executor, action, chunk, progress)
+        elif isinstance(action, Train):
+            execute_train(planner, store, action)
+            if progress:
+                progress("iterations", action.iteration + 1, planner.cfg.iterations + 1)
+        done_actions += 1
+    return None
+
+
+def label_requests(
+    store: CampaignStore,
+    executor: Executor,
+    action: NeedLabels,
+    chunk: int = 256,
+    progress: Progress | None = None,
+) -> None:
+    """Label the action's requests through the executor, storing them chunk by chunk."""
+    by_traj: dict[str, list[LabelKey]] = {}
+    for r in action.requests:
+        by_traj.setdefault(r.trajectory, []).append(r)
+    done = 0
+    for key, reqs in by_traj.items():
+        traj = store.get_trajectory(key)
+        assert traj is not None  # the planner asks for labels only on stored trajectories
+        for start in range(0, len(reqs), chunk):
+            part = reqs[start : start + chunk]
+            labels = executor.label(traj, key, part)
+            store.put_labels(list(zip(part, labels, strict=True)))
+            done += len(part)
+            if progress:
+                progress(action.purpose, done, len(action.requests))
