@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from prism_core.cli import app, friendly_errors, out, print_json
@@ -14,6 +15,7 @@ from prism_core.errors import InputError
 from prism_core.logs import read_mcap, write_mcap
 from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import log_to_trajectory, read_log_for_scenario, trajectory_to_log
+from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.model import LogSummary
 from prism_core.logs.writer import ENCODINGS
 from prism_core.scenarios import get_scenario
@@ -88,6 +90,38 @@ def import_cmd(
     out.print(
         f"wrote {out_path} ({len(traj)} states at {traj.rate_hz:g} Hz)", highlight=False, soft_wrap=True
     )
+
+
+@logs_app.command("shifted")
+@friendly_errors
+def shifted_cmd(
+    scenario: str = typer.Option(..., help="Scenario whose nominal task the stand-in robot runs."),
+    out_dir: Path = typer.Option(..., "--out", help="Directory for seed_<n>.mcap and seed_<n>.scene.json."),
+    seeds: int = typer.Option(3, min=1, help="How many runs."),
+    first_seed: int = typer.Option(100_000, help="Seed of the first run (keep away from training seeds)."),
+    encoding: str = typer.Option("ros2", help="json or ros2."),
+    mass: float = typer.Option(DynamicsShift.mass, help="Mass/inertia factor (unmodelled by DR)."),
+    damping: float = typer.Option(DynamicsShift.damping),
+    kp: float = typer.Option(DynamicsShift.kp),
+    kd: float = typer.Option(DynamicsShift.kd),
+    friction: float = typer.Option(DynamicsShift.friction),
+    joint_noise: float = typer.Option(DynamicsShift.joint_noise, help="Encoder noise std (rad)."),
+) -> None:
+    """Robot logs from a stand-in 'real robot': nominal runs under shifted dynamics, exported as MCAP."""
+    if encoding not in ENCODINGS:
+        raise InputError(f"--encoding must be one of {', '.join(ENCODINGS)}, got '{encoding}'")
+    shift = DynamicsShift(damping, kp, kd, friction, mass, joint_noise)
+    sc = get_scenario(scenario)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), transient=True) as bar:
+        task = bar.add_task(f"{scenario} stand-in runs", total=seeds)
+        for seed in range(first_seed, first_seed + seeds):
+            log, scene = shifted_log(sc, seed, shift)
+            write_mcap(log, out_dir / f"seed_{seed}.mcap", encoding)
+            scene = {**scene, "dynamics_shift": shift.to_dict()}
+            (out_dir / f"seed_{seed}.scene.json").write_text(jsonlib.dumps(scene, indent=2, sort_keys=True))
+            bar.advance(task)
+    out.print(f"wrote {seeds} {encoding} logs to {out_dir}", highlight=False, soft_wrap=True)
 
 
 def _load_scene(path: Path | None) -> dict[str, Any]:
