@@ -186,6 +186,7 @@ class ChunkRow(Base):
     status: Mapped[ChunkStatus] = mapped_column(_enum(ChunkStatus, "chunk_status"))
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     rq_job_id: Mapped[str | None] = mapped_column(String(64))
+    worker: Mapped[str | None] = mapped_column(String(128))  # host:pid of the last worker to start it
     error: Mapped[str | None] = mapped_column(Text)
     queued_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import socket
 import traceback
 from typing import Any
 
@@ -45,6 +47,7 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
         chunk.status = ChunkStatus.STARTED
         chunk.attempts += 1
         chunk.started_at = utcnow()
+        chunk.worker = f"{socket.gethostname()}:{os.getpid()}"
     try:
         with lease(ctx.redis, chunk_id, ctx.settings.lease_ttl):
             run = _label if chunk.kind is ChunkKind.LABEL else _nominal

@@ -81,3 +81,10 @@ def db_url(request: pytest.FixtureRequest, tmp_path) -> str:
     url = request.getfixturevalue("pg_url")
     _truncate(url)
     return url
+
+
+@pytest.fixture
+def pg_empty(pg_url: str) -> str:
+    """The session's PostgreSQL database, emptied for this test."""
+    _truncate(pg_url)
+    return pg_url
