@@ -1,0 +1,86 @@
+# PRISM distributed labeling: `PRISM_API_KEYS=mykey:write docker compose up --scale worker=4`
+# Start order: postgres + redis healthy -> migrate runs once -> api, trainer, workers.
+name: prism
+
+x-prism-env: &prism-env
+  PRISM_DATABASE_URL: postgresql+psycopg://prism:prism@postgres:5432/prism
+  PRISM_REDIS_URL: redis://redis:6379/0
+  PRISM_API_KEYS: ${PRISM_API_KEYS:?set PRISM_API_KEYS, e.g. PRISM_API_KEYS=mykey:write}
+  PRISM_DATA_DIR: /data
+  PRISM_ASSETS: /assets
+
+x-prism-service: &prism-service
+  build: .
+  image: prism:latest
+  environment: *prism-env
+  restart: unless-stopped
+  depends_on:
+    migrate:
+      condition: service_completed_successfully
+    redis:
+      condition: service_healthy
+
+services:
+  postgres:
+    image: postgres:16
+    environment:
+      POSTGRES_USER: prism
+      POSTGRES_PASSWORD: prism
+      POSTGRES_DB: prism
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U prism -d prism"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
+
+  redis:
+    image: redis:7
+    # the queue must never drop a job to make room, and survives a restart on disk
+    command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec", "--maxmemory-policy", "noeviction"]
+    volumes:
+      - redisdata:/data
+    healthcheck:
+      test: ["CMD", "redis-cli", "ping"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
+
+  migrate:
+    build: .
+    image: prism:latest
+    environment: *prism-env
+    command: ["alembic", "upgrade", "head"]
+    depends_on:
+      postgres:
+        condition: service_healthy
+    restart: "no"
+
+  api:
+    <<: *prism-service
+    command: ["prism", "api", "--host", "0.0.0.0", "--port", "8000", "--no-migrate"]
+    ports:
+      - "8000:8000"
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 10
+
+  trainer:
+    <<: *prism-service
+    command: ["prism", "trainer", "--no-migrate"]
+
+  worker:
+    # no container_name and no ports, so `--scale worker=N` can start N of them
+    <<: *prism-service
+    command: ["prism", "worker"]
+    volumes:
+      - ${PRISM_ASSETS_HOST:-./assets}:/assets:ro
+
+volumes:
+  pgdata:
+  redisdata:
