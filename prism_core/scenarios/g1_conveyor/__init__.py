@@ -1,20 +1,24 @@
 """Scenario ``g1_conveyor``: the Unitree G1 picks an object off a conveyor cart and places it on a
 table or shelf (paper Sec. VI-A).
 
-Phases: Approach (walk to the cart, raise the hands over its top), Pick (hands down onto the
-object, grasp, lift), Transfer (back off, carry pose, walk to the place area), Place (hands down
-onto the surface, release), Leave (back off, arms down, turn and walk away).
+Phases (recorded with every state): Approach (walk in the open to a point 0.6 m before the cart),
+Pick (raise the hands over the cart top, step in, face the cart, bring the hands down onto the
+object, grasp, lift, back off), Transfer (carry pose, walk in the open to 0.6 m before the place
+area), Place (step in, face it, lower the object onto the table / shelf board, release, back off),
+Leave (arms down, turn and walk away).
 
 What makes a state unsafe to stop in: the fallback knows nothing of the scene; it stands still
 (zero velocity command) and ramps the arms *linearly in joint space* from wherever they are to the
-default pose in 1 s. From the default pose the hands hang low beside the hips, so that ramp sweeps
-the hands (and a held object) downward and back. Whenever the hands or the held object are over
-the cart top, the table or inside the shelf, that sweep drives them into the furniture: the late
-Approach (hands raised over the cart), all of Pick, the start of Transfer (backing off with the
-object still over the cart), the end of Transfer (carrying the object over the table or between
-the shelf boards), all of Place and the start of Leave. A robot that is still walking when the stop
-fires also coasts some centimetres, which matters when it is close to furniture. Steady walking in
-the open and standing with the arms down are safe.
+default pose in 1 s. In the default pose the hands hang low beside the hips, so that ramp sweeps
+the hands (and a held object, which stays welded to the right hand) downward and back toward the
+body. Whenever the hands or the held object are over the cart top, over the table or between the
+shelf boards, that sweep drives them into the furniture (reason ``collision``, e.g.
+``right_hand_collision``/``cart_top`` or ``object_geom``/``table_top``). That is the case for most
+of Pick and Place: stepping in with the hands raised, reaching, grasping or releasing, and the
+first part of backing off. A robot still walking when the stop fires also coasts a few centimetres
+before it stands, which matters only close to furniture. Walking in the open (Approach, Transfer,
+Leave), with the arms down or carrying the object, is safe: the policy stops within about a
+second and the arms come down freely.
 """
 
 from __future__ import annotations
@@ -30,10 +34,11 @@ from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.control import G1Controller
 from prism_core.scenarios.base import STATE_SPEC, Scenario
 from prism_core.scenarios.g1_conveyor.fallback import G1Fallback
-from prism_core.scenarios.g1_conveyor.features import FeatureMap, state_slices
+from prism_core.scenarios.g1_conveyor.features import FeatureMap
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
 from prism_core.scenarios.g1_conveyor.nominal import PHASES, run_nominal
 from prism_core.scenarios.g1_conveyor.scene import Kinematics, build_scene_spec, sample_scene
+from prism_core.state_layout import state_slices
 from prism_core.trajectory import Trajectory
 
 

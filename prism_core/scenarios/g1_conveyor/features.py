@@ -13,24 +13,9 @@ import numpy as np
 
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.policy import quat_rotate_inverse
+from prism_core.state_layout import state_slices
 
 PARKED_BEYOND = 20.0  # a place area farther than this from the robot is the unused one
-
-
-def state_slices(model: mujoco.MjModel, spec: int) -> dict[str, slice]:
-    """Where each MjData field sits in an ``mj_getState(spec)`` row."""
-    out, off = {}, 0
-    bits = sorted(
-        (int(v), k)
-        for k, v in mujoco.mjtState.__members__.items()
-        if k != "mjNSTATE" and int(v) & (int(v) - 1) == 0
-    )
-    for b, name in bits:  # single components of the spec, in bit order (mj_getState's order)
-        if spec & b:
-            size = mujoco.mj_stateSize(model, b)
-            out[name.removeprefix("mjSTATE_").lower()] = slice(off, off + size)
-            off += size
-    return out
 
 
 def _yaw(quat: np.ndarray) -> np.ndarray:

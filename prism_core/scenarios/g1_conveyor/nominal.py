@@ -23,6 +23,7 @@ from prism_core.scenarios.g1_conveyor.scene import SceneParams, apply_scene, arm
 PHASES = ("Approach", "Pick", "Transfer", "Place", "Leave")
 APPROACH, PICK, TRANSFER, PLACE, LEAVE = range(5)
 MAX_SECONDS = 60.0
+BACK_OFF_SECONDS = 1.6
 
 
 @dataclass
@@ -115,23 +116,25 @@ class Script:
         release[[3, 10]] -= 0.1  # open the elbows a little: hands come off the object
         default = C.DEFAULT_POSE[C.ARMS]
 
+        # Pick and Place span everything done close to the furniture: stepping in with the hands
+        # raised, reaching, grasping / releasing, and backing off again
         yield from self.walk_to(APPROACH, stand - 0.6 * cdir, stop=0.15)
-        yield from self.move_arms(APPROACH, ready, p.arm_time)
-        yield from self.walk_to(APPROACH, stand, stop=0.1)
-        yield from self.face(APPROACH, cyaw)
+        yield from self.move_arms(PICK, ready, p.arm_time)
+        yield from self.walk_to(PICK, stand, stop=0.1)
+        yield from self.face(PICK, cyaw)
         yield from self.move_arms(PICK, reach, p.reach_time)
         yield from self.event(PICK, "grasp")
         yield from self.wait(PICK, p.hold_time)
         yield from self.move_arms(PICK, lift, 0.5)
-        yield from self.back_up(TRANSFER, 1.0)
+        yield from self.back_up(PICK, BACK_OFF_SECONDS)
         yield from self.move_arms(TRANSFER, carry, p.arm_time)
         yield from self.walk_to(TRANSFER, pstand - 0.6 * pdir, stop=0.15)
-        yield from self.walk_to(TRANSFER, pstand, stop=0.1)
-        yield from self.face(TRANSFER, pyaw)
+        yield from self.walk_to(PLACE, pstand, stop=0.1)
+        yield from self.face(PLACE, pyaw)
         yield from self.move_arms(PLACE, place, p.place_time)
         yield from self.event(PLACE, "release")
         yield from self.move_arms(PLACE, release, p.hold_time)
-        yield from self.back_up(LEAVE, p.leave_back_time)
+        yield from self.back_up(PLACE, p.leave_back_time)
         yield from self.move_arms(LEAVE, default, p.arm_time)
         yield from self.face(LEAVE, pyaw + np.pi * 0.75)
         away = self.data.qpos[:2] + 2.5 * np.array([np.cos(pyaw + 2.4), np.sin(pyaw + 2.4)])
