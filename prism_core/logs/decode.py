@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from prism_core.logs import cdr_fast
 from prism_core.logs import schema as S
 from prism_core.logs.container import RawChannel
 from prism_core.logs.errors import LogFormatError
@@ -131,8 +132,30 @@ def _ros_decoder(ch: RawChannel) -> Callable[[bytes], Any]:
     return dec
 
 
+def _with_fast_path(ch: RawChannel, generic: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
+    """The fast CDR reader of this schema if it agrees with the generic decoder on sample messages."""
+    fast = cdr_fast.FAST.get(ch.schema_name)
+    if fast is None or not ch.data:
+        return generic
+    n = len(ch.data)
+    for i in sorted({0, n // 2, n - 1}):
+        got = fast(ch.data[i])
+        try:
+            ok = got is not None and cdr_fast.same_message(got, generic(ch.data[i]))
+        except Exception:  # the generic decoder fails on this sample: let the full pass report it
+            ok = False
+        if not ok:
+            return generic
+
+    def decode(data: bytes) -> Any:
+        msg = fast(data)
+        return msg if msg is not None else generic(data)
+
+    return decode
+
+
 def _decode_all(ch: RawChannel, encoding: str) -> list[Any]:
-    decode = _json_decoder(ch) if encoding == "json" else _ros_decoder(ch)
+    decode = _json_decoder(ch) if encoding == "json" else _with_fast_path(ch, _ros_decoder(ch))
     out = []
     for i, data in enumerate(ch.data):
         try:
@@ -159,6 +182,8 @@ def _number(v: Any, where: str) -> float:
 
 
 def _numbers(v: Any, where: str) -> list[float]:
+    if type(v) is list and all(type(x) is float for x in v):
+        return v  # the common case, checked without a call per element
     if isinstance(v, bytes | bytearray | str) or not isinstance(v, list | tuple):
         raise LogFormatError(f"{where} must be a list of numbers, got {type(v).__name__}")
     return [_number(x, f"{where}[{j}]") for j, x in enumerate(v)]

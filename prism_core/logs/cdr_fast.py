@@ -1,0 +1,177 @@
+"""Fast CDR decoding of the two ROS 2 messages robot logs are made of.
+
+``mcap_ros2`` decodes any schema but reads arrays one element at a time (~0.5 ms per
+JointState of 29 joints); a 10-minute 500 Hz log would take minutes. These readers know the
+standard layouts of ``sensor_msgs/msg/JointState`` and ``nav_msgs/msg/Odometry`` (little-endian
+CDR, alignment relative to the payload after the 4-byte encapsulation header) and return the
+same structure as the generic decoder, as plain dicts. They return None on anything unexpected,
+and a channel uses them only after they agreed with the generic decoder on sample messages.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+_U32 = struct.Struct("<I")
+_I32 = struct.Struct("<i")
+_CDR_LE = 1
+
+
+class _Short(Exception):
+    pass
+
+
+class _Cursor:
+    __slots__ = ("buf", "off")
+
+    def __init__(self, buf: bytes) -> None:
+        self.buf = buf
+        self.off = 4
+
+    def align(self, n: int) -> None:
+        rel = self.off - 4
+        self.off += (-rel) % n
+
+    def u32(self) -> int:
+        self.align(4)
+        if self.off + 4 > len(self.buf):
+            raise _Short
+        (v,) = _U32.unpack_from(self.buf, self.off)
+        self.off += 4
+        return v
+
+    def i32(self) -> int:
+        self.align(4)
+        if self.off + 4 > len(self.buf):
+            raise _Short
+        (v,) = _I32.unpack_from(self.buf, self.off)
+        self.off += 4
+        return v
+
+    def string(self) -> str:
+        n = self.u32()
+        if self.off + n > len(self.buf):
+            raise _Short
+        raw = self.buf[self.off : self.off + max(n - 1, 0)]
+        self.off += n
+        return raw.decode("utf-8")
+
+    def f64(self, n: int) -> list[float]:
+        if n == 0:
+            return []
+        self.align(8)
+        if self.off + 8 * n > len(self.buf):
+            raise _Short
+        out = np.frombuffer(self.buf, dtype="<f8", count=n, offset=self.off).tolist()
+        self.off += 8 * n
+        return out
+
+    def f64_seq(self) -> list[float]:
+        n = self.u32()
+        if n > (len(self.buf) - self.off) // 8:
+            raise _Short
+        return self.f64(n)
+
+    def done(self) -> bool:
+        return len(self.buf) - self.off < 8  # at most trailing padding left
+
+
+def _header(c: _Cursor) -> dict[str, Any]:
+    sec = c.i32()
+    nanosec = c.u32()
+    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": c.string()}
+
+
+# the last name block seen and its decoding: a publisher sends the same names in every message
+_NAMES_CACHE: tuple[bytes, list[str]] = (b"", [])
+
+
+def _names(c: _Cursor) -> list[str]:
+    global _NAMES_CACHE
+    c.align(4)
+    block, names = _NAMES_CACHE  # one tuple read: consistent even if another thread replaces it
+    if block and c.buf.startswith(block, c.off):
+        c.off += len(block)
+        return list(names)
+    start = c.off
+    n = c.u32()
+    if n > len(c.buf):
+        raise _Short
+    names = [c.string() for _ in range(n)]
+    _NAMES_CACHE = (bytes(c.buf[start : c.off]), names)
+    return list(names)
+
+
+def joint_state(buf: bytes) -> dict[str, Any] | None:
+    if len(buf) < 4 or buf[1] != _CDR_LE:
+        return None
+    c = _Cursor(buf)
+    try:
+        header = _header(c)
+        names = _names(c)
+        msg = {
+            "header": header,
+            "name": names,
+            "position": c.f64_seq(),
+            "velocity": c.f64_seq(),
+            "effort": c.f64_seq(),
+        }
+    except (_Short, UnicodeDecodeError):
+        return None
+    return msg if c.done() else None
+
+
+def _xyz(v: list[float]) -> dict[str, float]:
+    return {"x": v[0], "y": v[1], "z": v[2]}
+
+
+def odometry(buf: bytes) -> dict[str, Any] | None:
+    if len(buf) < 4 or buf[1] != _CDR_LE:
+        return None
+    c = _Cursor(buf)
+    try:
+        header = _header(c)
+        child = c.string()
+        pose = c.f64(3 + 4 + 36)
+        twist = c.f64(3 + 3 + 36)
+    except (_Short, UnicodeDecodeError):
+        return None
+    if not c.done():
+        return None
+    orientation = {"x": pose[3], "y": pose[4], "z": pose[5], "w": pose[6]}
+    return {
+        "header": header,
+        "child_frame_id": child,
+        "pose": {"pose": {"position": _xyz(pose[0:3]), "orientation": orientation}, "covariance": pose[7:]},
+        "twist": {
+            "twist": {"linear": _xyz(twist[0:3]), "angular": _xyz(twist[3:6])},
+            "covariance": twist[6:],
+        },
+    }
+
+
+FAST: dict[str, Callable[[bytes], dict[str, Any] | None]] = {
+    "sensor_msgs/msg/JointState": joint_state,
+    "nav_msgs/msg/Odometry": odometry,
+}
+
+
+def _get(obj: Any, key: str) -> Any:
+    return obj.get(key) if isinstance(obj, dict) else getattr(obj, key, None)
+
+
+def same_message(fast: Any, generic: Any) -> bool:
+    """Structural equality of a fast-decoded dict and a generic decoded message (NaN == NaN)."""
+    if isinstance(fast, dict):
+        return all(same_message(v, _get(generic, k)) for k, v in fast.items())
+    if isinstance(fast, list):
+        if not isinstance(generic, list | tuple) or len(fast) != len(generic):
+            return False
+        return all(same_message(a, b) for a, b in zip(fast, generic, strict=True))
+    if isinstance(fast, float):
+        return isinstance(generic, float) and (fast == generic or (fast != fast and generic != generic))
+    return fast == generic
