@@ -232,3 +232,10 @@ def test_unknown_phase_is_rejected_on_import() -> None:
 
     with pytest.raises(LogFormatError, match="phase markers dance are not phases of this scenario"):
         phase_codes(["walk", "reach"], [PhaseMarker(0.0, "dance")], __import__("numpy").zeros(3))
+
+
+def test_implausible_rate_is_refused_before_allocating() -> None:
+    msgs = [(T0_NS + i, {"name": ["a"], "position": [0.0], "stamp_ns": T0_NS + i}) for i in range(3)]
+    msgs.append((T0_NS + 2 * 10**9, {"name": ["a"], "position": [0.0], "stamp_ns": T0_NS + 2 * 10**9}))
+    msg = reject(json_mcap({"/joint_states": (S.JOINT_STATE, msgs)}), max_gap=None)
+    assert msg.startswith("log too long") and "1e+09 Hz" in msg

@@ -51,6 +51,10 @@ FUZZ = settings(
 def parse(data: bytes) -> RobotLog | None:
     """Read as an upload would (scenario joints and rate) and check whatever comes out."""
     try:
+        read_mcap(data)  # all joints, the file's own rate
+    except LogFormatError as exc:
+        assert str(exc)
+    try:
         log = read_mcap(data, joint_names=list(NAMES), rate_hz=50.0, min_duration=0.2)
     except LogFormatError as exc:
         assert str(exc)  # a message, never an empty error

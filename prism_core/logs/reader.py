@@ -16,6 +16,7 @@ from prism_core.logs.resample import finite_difference, lerp, slerp, uniform_gri
 Source = str | os.PathLike[str] | bytes | bytearray | memoryview
 
 DEFAULT_MIN_DURATION = 0.5  # s of overlapping joint and base data
+MAX_SAMPLES = 5_000_000  # resampled states per log: ~1 GB of G1 rows, far beyond any real run
 DEFAULT_MAX_GAP = 1.0  # s between two messages of a stream: longer holes are not interpolated
 
 
@@ -79,6 +80,11 @@ def read_mcap(
 
     main = groups[0]
     rate = float(rate_hz) if rate_hz is not None else _median_rate(main.t_ns)
+    if duration * rate > MAX_SAMPLES:
+        raise LogFormatError(
+            f"log too long: {duration:.1f} s at {rate:g} Hz would be {duration * rate:.0f} samples "
+            f"(at most {MAX_SAMPLES}); give a lower rate or split the log"
+        )
     grid = uniform_grid(0.0, duration, rate)
     notes = list(st.notes)
 
