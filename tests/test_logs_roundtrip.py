@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import io
+import json
+
 import numpy as np
 import pytest
 from logs_fixtures import (
@@ -171,3 +174,45 @@ def test_other_channels_are_listed_but_not_used() -> None:
 def test_writer_is_deterministic(encoding: str) -> None:
     log = make_log(n=30)
     assert mcap_bytes(log, encoding) == mcap_bytes(log, encoding)
+
+
+def test_schemaless_json_on_standard_topics() -> None:
+
+    from mcap.writer import Writer
+
+    buf = io.BytesIO()
+    w = Writer(buf)
+    w.start()
+    cid = w.register_channel("/joint_states", "json", 0)
+    other = w.register_channel("/joints_raw", "json", 0)
+    for t, m in joint_msgs():
+        w.add_message(cid, log_time=t, publish_time=t, data=json.dumps(m).encode())
+        w.add_message(other, log_time=t, publish_time=t, data=json.dumps(m).encode())
+    w.finish()
+    back = read_mcap(buf.getvalue())
+    assert back.summary is not None
+    assert [c.topic for c in back.summary.channels_used] == ["/joint_states"]
+    assert back.joint_names == list(NAMES)
+
+
+def test_rosbag2_style_schema_with_comments() -> None:
+    # rosbag2 stores the .msg files verbatim, comments and constants included
+    commented = (
+        "# This is a message that holds data to describe the state of a set of torque controlled joints.\n"
+        "std_msgs/Header header  # stamp of the measurement\n\nstring[] name\n"
+        "float64[] position  # rad\nfloat64[] velocity\nfloat64[] effort\n"
+        + S.ROS_MSGDEFS[S.ROS_JOINT_STATE].split("\n", 5)[5]
+    )
+    from mcap_ros2.writer import Writer as RosWriter
+
+    buf = io.BytesIO()
+    w = RosWriter(buf)
+    schema = w.register_msgdef(S.ROS_JOINT_STATE, commented)
+    for i in range(40):
+        t = T0_NS + i * 20_000_000
+        w.write_message(
+            "/joint_states", schema, ros_joint_state(t, ["a", "b"], [i * 0.1, 1.0], [5.0, 0.0]), t, t
+        )
+    w.finish()
+    back = read_mcap(buf.getvalue())
+    np.testing.assert_allclose(back.states.joint_pos[:, 0], 0.1 * np.arange(40), atol=1e-12)

@@ -68,7 +68,9 @@ def channel_info(ch: RawChannel) -> ChannelInfo:
 def classify(ch: RawChannel) -> tuple[str, str] | None:
     """(kind, encoding) of a channel PRISM can read, else None."""
     if ch.schema is None:
-        return None
+        # schemaless JSON is valid MCAP: accepted on the standard topics only
+        kind = {v: k for k, v in _DEFAULT_TOPIC.items()}.get(ch.topic)
+        return (kind, "json") if kind is not None and ch.message_encoding == "json" else None
     if ch.message_encoding == "json" and ch.schema_name in _JSON_KIND:
         return _JSON_KIND[ch.schema_name], "json"
     if ch.message_encoding == "cdr" and ch.schema.encoding == "ros2msg" and ch.schema_name in _ROS_KIND:
