@@ -45,6 +45,15 @@ class UpperBodyGravity:
         for b in range(model.nbody):  # bodies are stored parents first
             if b != pelvis and self._descends(model, b, model.body("waist_yaw_link").id):
                 bodies.append(b)
+
+        def depth_of(b: int) -> int:
+            d = 0
+            while int(model.body_parentid[b]) != pelvis:
+                b, d = int(model.body_parentid[b]), d + 1
+            return d
+
+        # depth-major order: each depth is a contiguous block (left and right arm side by side)
+        bodies.sort(key=lambda b: (depth_of(b), b))
         self.bodies = bodies
         index = {b: i for i, b in enumerate(bodies)}
         self.parent = np.array([index.get(int(model.body_parentid[b]), -1) for b in bodies])
@@ -84,7 +93,20 @@ class UpperBodyGravity:
         depth = np.zeros(len(bodies), dtype=int)
         for i, par in enumerate(self.parent):
             depth[i] = 0 if par < 0 else depth[par] + 1
-        self.levels = [np.flatnonzero(depth == lv) for lv in range(depth.max() + 1)]
+        self.levels = []
+        for lv in range(depth.max() + 1):
+            idx = np.flatnonzero(depth == lv)
+            par = self.parent[idx]
+            block = slice(int(idx[0]), int(idx[-1]) + 1)
+            if par[0] < 0:
+                pblock = None
+            elif np.all(par == par[0]):
+                pblock = slice(int(par[0]), int(par[0]) + 1)  # one parent, broadcast
+            else:
+                pblock = slice(int(par[0]), int(par[-1]) + 1)
+                assert np.array_equal(par, np.arange(pblock.start, pblock.stop))
+            self.levels.append((block, pblock))
+        self.axis_ipos = np.stack([self.axis, self.ipos], -1)  # (n, 3, 2): one matmul for both
         self.torso = bodies.index(model.body("torso_link").id)
         # arm masses' first moment in the torso frame with the arms at the default pose
         q = model.qpos0.copy()
@@ -112,19 +134,23 @@ class UpperBodyGravity:
         q = qpos[:, self.qadr]
         s, c = np.sin(q)[:, :, None, None], np.cos(q)[:, :, None, None]
         joint_rot = np.eye(3) + s * self.k1 + (1 - c) * self.k2  # (B, n, 3, 3)
-        local = self.rot @ joint_rot  # body frame relative to its parent
+        # [rotation | offset] of each body relative to its parent, (B, n, 3, 4)
+        local = np.concatenate(
+            [self.rot @ joint_rot, np.broadcast_to(self.pos[:, :, None], (bsz, n, 3, 1))], -1
+        )
         root_r = _quat_to_mat(qpos[:, 3:7])[:, None]
         root_p = qpos[:, None, 0:3]
-        for lv in self.levels:  # bodies of one depth at once: both arms in parallel
-            par = self.parent[lv]
-            if par[0] < 0:
+        for block, pblock in self.levels:  # one depth at a time: both arms in parallel
+            if pblock is None:
                 pr, pp = root_r, root_p
             else:
-                pr, pp = rs[:, par], ps[:, par]
-            ps[:, lv] = pp + (pr @ self.pos[lv][:, :, None])[..., 0]
-            rs[:, lv] = pr @ local[:, lv]
-        axes = (rs @ self.axis[:, :, None])[..., 0]
-        coms = ps + (rs @ self.ipos[:, :, None])[..., 0]
+                pr, pp = rs[:, pblock], ps[:, pblock]
+            out = pr @ local[:, block]
+            rs[:, block] = out[..., :3]
+            ps[:, block] = pp + out[..., 3]
+        both = rs @ self.axis_ipos
+        axes = both[..., 0]
+        coms = ps + both[..., 1]
         return axes, ps, coms, rs, ps
 
     @staticmethod
