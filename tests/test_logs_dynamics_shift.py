@@ -110,3 +110,22 @@ def test_cli_writes_logs_and_scenes(tmp_path) -> None:
             ],
         )
         assert res.exit_code == 0, res.output
+
+
+def test_uploaded_stand_in_log_is_labeled_like_a_simulated_trajectory() -> None:
+    from logs_fixtures import mcap_bytes
+
+    from prism_core.labeling import label_trajectory
+    from prism_core.randomization import DRRanges
+
+    sc = get_scenario("block_brake")
+    log, scene = shifted_log(sc, 11, DynamicsShift(joint_noise=0.0))
+    traj, _ = import_log(mcap_bytes(log, "ros2"), sc, scene=scene)
+    labels = label_trajectory(sc, traj, stride=3, dr=DRRanges(), seed=5)
+    rows = traj.physics[[lab.state_index for lab in labels]]
+    clear = np.abs(sc.boundary_distance(rows)) > sc.boundary_tolerance(rows)
+    truth = sc.true_stoppable(rows)
+    got = np.array([lab.safe for lab in labels])
+    assert clear.sum() >= 10
+    np.testing.assert_array_equal(got[clear], truth[clear])
+    assert all(lab.phase in traj.phase_names for lab in labels)
