@@ -82,3 +82,18 @@ def test_g1_scene_must_place_the_furniture(g1, run: Trajectory) -> None:
     write_mcap(trajectory_to_log(run, g1), buf, "ros2")
     with pytest.raises(InputError, match="g1_conveyor scene lacks"):
         import_log(buf.getvalue(), g1, scene={"cart": [1, 2, 0]})
+
+
+def test_imported_log_labels_like_the_simulated_run(g1, run: Trajectory) -> None:
+    from prism_core.labeling import label_trajectory
+
+    buf = io.BytesIO()
+    write_mcap(trajectory_to_log(run, g1), buf, "ros2")
+    back, _ = import_log(buf.getvalue(), g1, scene=adapter_for(g1).log_scene(g1, run))
+    idx = list(range(20, len(run), 60))
+    sim = label_trajectory(g1, run, indices=idx, seed=1)
+    upl = label_trajectory(g1, back, indices=idx, seed=1)
+    agree = np.mean([a.safe == b.safe for a, b in zip(sim, upl, strict=True)])
+    print(f"labels of the imported log agree with the simulated run on {agree:.0%} of {len(idx)} states")
+    assert {a.safe for a in sim} == {True, False}  # both outcomes occur along the run
+    assert agree >= 0.9
