@@ -110,7 +110,7 @@ class Script:
         pstand = np.array([px, py]) - p.place_stand_off * pdir
         ready, reach, carry = arm_pose(*p.ready), arm_pose(*p.reach), arm_pose(*p.carry)
         lift = reach.copy()
-        lift[[0, 7]] -= 0.12  # raise both shoulders: the object comes straight up off the cart
+        lift[[0, 7]] -= 0.22  # raise both shoulders: the object comes straight up off the cart
         place = arm_pose(*p.place_reach)
         release = place.copy()
         release[[3, 10]] -= 0.1  # open the elbows a little: hands come off the object
@@ -124,8 +124,8 @@ class Script:
         yield from self.face(PICK, cyaw)
         yield from self.move_arms(PICK, reach, p.reach_time)
         yield from self.event(PICK, "grasp")
+        yield from self.move_arms(PICK, lift, 0.5)  # straight away: the load makes the arms sag
         yield from self.wait(PICK, p.hold_time)
-        yield from self.move_arms(PICK, lift, 0.5)
         yield from self.back_up(PICK, BACK_OFF_SECONDS)
         yield from self.move_arms(TRANSFER, carry, p.arm_time)
         yield from self.walk_to(TRANSFER, pstand - 0.6 * pdir, stop=0.15)

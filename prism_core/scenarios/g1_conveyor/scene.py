@@ -206,7 +206,10 @@ def fit_roll(kin: Kinematics, sp: float, el: float, gap: float) -> float:
 GRIP_GAP = 2 * (OBJECT_HALF[1] + 0.03)
 
 
-SHELF_GAP = 0.2  # lower board top to upper board bottom
+SHELF_GAP = 0.24  # lower board top to upper board bottom
+# the loaded hands sag a little below their unloaded pose: grasp and release that much higher
+GRASP_CLEARANCE = 0.015
+RELEASE_CLEARANCE = 0.02
 
 
 @dataclass
@@ -252,19 +255,23 @@ def sample_scene(seed: int, kin: Kinematics) -> SceneParams:
     start = (u(-0.3, 0.3), u(-0.3, 0.3), u(-0.4, 0.4))
     half_z = float(OBJECT_HALF[2])
     cart_height = u(0.74, 0.9)
-    obj_z = cart_height + half_z + 0.004
+    obj_z = cart_height + half_z + GRASP_CLEARANCE
     reach = kin.fit(u(0.36, 0.42), obj_z)
     obj_c, _ = kin.grasp_pose(arm_pose(*reach))
-    cart_height = float(obj_c[2] - half_z - 0.004)  # snap to the fitted pose
+    cart_height = float(obj_c[2] - half_z - GRASP_CLEARANCE)  # follow the fitted pose
     ready = kin.fit(u(0.34, 0.4), obj_c[2] + u(0.12, 0.2))
 
     place_kind = "shelf" if u() < 0.4 else "table"
-    place_height = u(0.62, 0.8) if place_kind == "shelf" else u(0.74, 0.9)
-    place_reach = kin.fit(u(0.36, 0.44), place_height + half_z + 0.012)
+    if place_kind == "shelf":  # low enough that the carried object clears the cart yet fits between boards
+        low = max(0.62, float(obj_c[2]) - 0.12)
+        place_height = u(low, max(low, 0.8) + 0.03)
+    else:
+        place_height = u(0.74, 0.9)
+    place_reach = kin.fit(u(0.36, 0.44), place_height + half_z + RELEASE_CLEARANCE)
     pobj, _ = kin.grasp_pose(arm_pose(*place_reach))
-    place_height = float(pobj[2] - half_z - 0.012)
+    place_height = float(pobj[2] - half_z - RELEASE_CLEARANCE)
     if place_kind == "shelf":  # carried between the shelf boards, but still above the cart top
-        carry_z = max(place_height + half_z + u(0.06, 0.09), obj_c[2] + 0.05)
+        carry_z = max(place_height + half_z + u(0.06, 0.09), obj_c[2] + 0.03)
     else:
         carry_z = max(place_height, cart_height) + half_z + u(0.1, 0.18)
     carry = kin.fit(u(0.34, 0.4), carry_z)
