@@ -24,7 +24,7 @@ def _records(data: bytes):
         yield message.data, factory.decoder_for(channel.message_encoding, schema)
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
 @given(names, st.data(), st.text(max_size=9))
 def test_joint_state_matches_the_generic_decoder(joint_names: list[str], data, frame: str) -> None:
     n = len(joint_names)
@@ -39,7 +39,7 @@ def test_joint_state_matches_the_generic_decoder(joint_names: list[str], data, f
         assert fast["name"] == joint_names
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@settings(max_examples=40, deadline=None, derandomize=True, database=None)
 @given(st.lists(floats, min_size=13, max_size=13), st.text(max_size=9), st.text(max_size=9))
 def test_odometry_matches_the_generic_decoder(v: list[float], frame: str, child: str) -> None:
     msg = {

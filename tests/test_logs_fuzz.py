@@ -44,7 +44,11 @@ def _plain_files() -> dict[str, bytes]:
 
 VALID = {enc: mcap_bytes(make_log(n=60, rate=50.0), enc) for enc in ("json", "ros2")} | _plain_files()
 FUZZ = settings(
-    max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
 )
 
 

@@ -43,7 +43,7 @@ def test_same_rate_roundtrip_is_exact(encoding: str) -> None:
     assert s.samples == len(log) and s.rate_hz == pytest.approx(100.0)
     assert s.duration_s == pytest.approx(log.duration)
     assert [c.topic for c in s.channels_used] == [S.TOPIC_JOINTS, S.TOPIC_ODOM, S.TOPIC_PHASE]
-    assert s.phases == ["reach", "walk"] and s.extra_joints == []
+    assert s.phases == ["walk", "reach"] and s.extra_joints == []
 
 
 @pytest.mark.parametrize("encoding", ENCODINGS)

@@ -137,7 +137,7 @@ def read_mcap(
         encoding="+".join(sorted(st.encodings)),
         source_rates_hz=rates,
         has_base=st.odom is not None,
-        phases=sorted({p.name for p in phases}),
+        phases=list(dict.fromkeys(p.name for p in phases)),  # in order of first occurrence
         notes=notes,
     )
     return RobotLog(order, states, phases, rate, st.odom is not None, frame_id, child, summary)
