@@ -239,3 +239,9 @@ def test_implausible_rate_is_refused_before_allocating() -> None:
     msgs.append((T0_NS + 2 * 10**9, {"name": ["a"], "position": [0.0], "stamp_ns": T0_NS + 2 * 10**9}))
     msg = reject(json_mcap({"/joint_states": (S.JOINT_STATE, msgs)}), max_gap=None)
     assert msg.startswith("log too long") and "1e+09 Hz" in msg
+
+
+def test_empty_joint_list_is_refused() -> None:
+    assert "joint_names is empty" in reject(
+        json_mcap({"/joint_states": (S.JOINT_STATE, joint_msgs())}), joint_names=[]
+    )

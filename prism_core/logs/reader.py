@@ -53,6 +53,8 @@ def read_mcap(
 
     cols = _joint_columns(st.joints)
     order = list(joint_names) if joint_names is not None else list(cols)
+    if not order:
+        raise LogFormatError("no joints to read: joint_names is empty")
     missing = [n for n in order if n not in cols]
     if missing:
         raise LogFormatError(
