@@ -1,26 +1,31 @@
 """Labeling throughput against bare physics on the same model, measured side by side.
 
-efficiency_ratio = (physics steps/s simulated while labeling) / (bare ``Batch.step`` steps/s with
-the same model, number of simulations and threads, and no Python in the loop). The rest of the
-labeling wall time goes to the controller (policy inference), the judge, slot refills and the
-per-period call overhead; ``shares`` says how much each took.
+efficiency_ratio = (physics steps/s simulated while labeling) / (bare physics steps/s), where
+bare physics is the *same* rollouts replayed with the same number of simulations and threads and
+no Python in the loop: their recorded controls go to one ``Batch.rollout`` call per slot-load.
+Holding the trigger's control constant (``bare_held_ctrl_steps_per_s``, plain ``Batch.step``) is
+reported too but is not comparable work: a G1 holding a frozen servo target soon falls and has
+far fewer contacts than one balancing on both feet. The rest of the labeling wall time goes to
+the controller (policy inference), the judge, slot refills and partly filled batches at the end
+of a run; ``shares`` and ``slot_occupancy`` say how much.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import time
 from typing import Any
 
-import mujoco
 import numpy as np
-from mujoco.batch import Batch
+from mujoco.batch import Batch, SimulationError
 
+from prism_core.dr_apply import BatchDR
 from prism_core.errors import InputError
-from prism_core.labeling import derive_dr_seed, label_states
+from prism_core.labeling import derive_dr_seed
 from prism_core.randomization import DRDraw, DRRanges
-from prism_core.rollout import EngineStats
+from prism_core.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.scenarios.base import Scenario
 from prism_core.trajectory import Trajectory
 
@@ -51,62 +56,157 @@ def collect_states(sc: Scenario, n: int, trajectories: list[Trajectory] | None =
     return p[idx], c[idx]
 
 
-def bare_steps_per_s(sc: Scenario, physics: np.ndarray, controller: np.ndarray, nsim: int,
-                     nthread: int, nstep: int, min_time: float = 1.0) -> float:
-    """Batch.step from the trigger states, ctrl held at the fallback's first command."""
-    model = sc.model()
-    batch = Batch(model, nsim, nthread)
-    rows = np.resize(np.arange(len(physics)), nsim)
-    ctl = sc.fallback()
-    mem = ctl.begin(physics[rows], controller[rows])
-    done, elapsed = 0, 0.0
-    while elapsed < min_time:
-        batch.state[:] = physics[rows]
-        qpos, qvel = batch.bind("qpos")[:], batch.bind("qvel")[:]
-        batch.bind("ctrl")[:] = ctl.control(qpos, qvel, np.zeros(nsim), mem.copy())
-        t0 = time.perf_counter()
-        batch.step(nstep=nstep)
-        elapsed += time.perf_counter() - t0
-        done += nsim * nstep
-    return done / elapsed
+class BarePhysics:
+    """Batch.step from the trigger states, ctrl held at the fallback's first command, no Python.
+
+    Two call granularities: ``nstep = control_decimation`` per call (what a 50 Hz controller
+    allows) and one long call per rollout length (the ceiling); both are reported.
+    """
+
+    def __init__(self, sc: Scenario, physics: np.ndarray, controller: np.ndarray, nsim: int,
+                 nthread: int) -> None:
+        self.batch = Batch(sc.model(), nsim, nthread)
+        rows = np.resize(np.arange(len(physics)), nsim)
+        self.rows = physics[rows]
+        ctl = sc.fallback()
+        mem = ctl.begin(physics[rows], controller[rows])
+        self.batch.state[:] = self.rows
+        self.ctrl = np.asarray(ctl.control(self.batch.bind("qpos")[:], self.batch.bind("qvel")[:],
+                                           np.zeros(nsim), mem.copy()))
+        self.nsim = nsim
+        self.decimation = sc.control_decimation
+        self.steps = {"period": 0, "long": 0}
+        self.time = {"period": 0.0, "long": 0.0}
+
+    def measure(self, seconds: float, long_nstep: int) -> None:
+        """Alternate the two granularities for about ``seconds`` of wall time in total."""
+        spent = 0.0
+        while spent < seconds:
+            for kind, nstep, calls in (("period", self.decimation, max(1, long_nstep // self.decimation)),
+                                       ("long", long_nstep, 1)):
+                self.batch.state[:] = self.rows
+                self.batch.bind("ctrl")[:] = self.ctrl
+                t0 = time.perf_counter()
+                for _ in range(calls):
+                    self.batch.step(nstep=nstep)
+                dt = time.perf_counter() - t0
+                self.time[kind] += dt
+                self.steps[kind] += self.nsim * nstep * calls
+                spent += dt
+
+    def rate(self, kind: str) -> float:
+        return self.steps[kind] / max(self.time[kind], 1e-12)
+
+
+def _add(total: EngineStats, part: EngineStats) -> None:
+    for k in ("rollouts", "steps_simulated", "steps_to_decision", "periods", "slot_periods", "physics_time",
+              "control_time", "judge_time", "wall_time"):
+        setattr(total, k, getattr(total, k) + getattr(part, k))
+    total.slots, total.groups, total.nthread = part.slots, part.groups, part.nthread
+
+
+class Replay:
+    """The labeling run's own rollouts again, as bare physics: same trigger rows, same DR fields,
+    the recorded controls fed to one ``Batch.rollout`` call per slot-load (no Python in the loop).
+
+    Rollouts are grouped by length so that little is padded (a short rollout in a group holds its
+    last control until the group's longest ends; those steps count as simulated).
+    """
+
+    def __init__(self, sc: Scenario, nsim: int, nthread: int) -> None:
+        self.batch = Batch(sc.model(), nsim, nthread)
+        self.dr = BatchDR(sc.dr_plan(), self.batch)
+        self.nsim = nsim
+        self.decimation = sc.control_decimation
+        self.steps = 0
+        self.time = 0.0
+
+    def run(self, physics: np.ndarray, draws: list[DRDraw], outcomes: list[Outcome]) -> None:
+        order = sorted(range(len(outcomes)), key=lambda i: outcomes[i].simulated)
+        for start in range(0, len(order), self.nsim):
+            items = order[start : start + self.nsim]
+            n = len(items)
+            length = max(outcomes[i].simulated for i in items)
+            nu = self.batch.bind("ctrl").shape[1]
+            control = np.empty((n, length, nu))
+            for j, i in enumerate(items):
+                seq = np.repeat(outcomes[i].controls, self.decimation, axis=0)
+                control[j, : len(seq)] = seq
+                control[j, len(seq) :] = seq[-1]
+            ids = np.arange(n, dtype=np.int32)
+            self.batch.state[:n] = physics[items]
+            self.dr.write(ids, [draws[i] for i in items])
+            self.batch.warning[:n] = 0
+            t0 = time.perf_counter()
+            # a sim_error rollout fails again here; the others run to the end
+            with contextlib.suppress(SimulationError):
+                self.batch.rollout(length, control=control, ids=ids, record=())
+            self.time += time.perf_counter() - t0
+            self.steps += n * length
+
+    def rate(self) -> float:
+        return self.steps / max(self.time, 1e-12)
 
 
 def run_bench(sc: Scenario, *, states: int = 256, slots: int | None = None, nthread: int | None = None,
-              groups: int = 1, dr: bool = True, seed: int = 0,
+              groups: int = 1, dr: bool = True, seed: int = 0, rounds: int = 3,
               trajectories: list[Trajectory] | None = None) -> dict[str, Any]:
+    """Label ``states`` trigger states in ``rounds`` chunks; after each, replay the chunk's rollouts
+    as bare physics and run a held-control Batch.step reference.
+
+    Interleaving keeps the measurements under the same machine load (other processes on a shared
+    machine would otherwise bias whichever ran second).
+    """
     nthread = nthread or (os.cpu_count() or 1)
     physics, controller = collect_states(sc, states, trajectories)
     n = len(physics)
     ranges = DRRanges() if dr else DRRanges.none()
     draws = [DRDraw.draw(ranges, derive_dr_seed(seed, "bench", i, 0)) for i in range(n)]
     stats = EngineStats()
-    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    labels = label_states(sc, physics, controller, draws, slots=slots, nthread=nthread, groups=groups,
-                          stats=stats)
-    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    held: BarePhysics | None = None
+    replay: Replay | None = None
+    unsafe = 0
+    for chunk in np.array_split(np.arange(n), max(1, min(rounds, n))):
+        engine = RolloutEngine(sc, slots=slots, nthread=nthread, groups=groups, record_controls=True)
+        part_draws = [draws[i] for i in chunk]
+        outcomes = engine.run(physics[chunk], controller[chunk], part_draws, sc.t_max)
+        part = engine.stats
+        unsafe += sum(1 for o in outcomes if not o.reason.safe)
+        _add(stats, part)
+        if replay is None:
+            replay = Replay(sc, part.slots, nthread)
+            held = BarePhysics(sc, physics, controller, part.slots, nthread)
+        replay.run(physics[chunk], part_draws, outcomes)
+        spr = stats.steps_simulated / max(1, stats.rollouts)
+        assert held is not None
+        held.measure(max(0.3, 0.2 * part.wall_time), max(sc.control_decimation, round(spr)))
+    assert replay is not None and held is not None
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     steps_per_rollout = stats.steps_simulated / max(1, stats.rollouts)
     labeling_rate = stats.steps_simulated / stats.wall_time
-    bare = bare_steps_per_s(sc, physics, controller, stats.slots, nthread,
-                            nstep=max(sc.control_decimation, round(steps_per_rollout)))
+    bare = replay.rate()
     wall = stats.wall_time
     other = max(0.0, wall - stats.physics_time - stats.control_time - stats.judge_time)
+    m = sc.model()
     return {
         "scenario": sc.name,
         "scenario_version": sc.version,
         "states": n,
+        "rounds": rounds,
         "slots": stats.slots,
         "nthread": nthread,
         "groups": stats.groups,
         "dr": dr,
-        "model": {"nq": sc.model().nq, "nv": sc.model().nv, "nu": sc.model().nu,
-                  "ngeom": sc.model().ngeom, "timestep": sc.model().opt.timestep},
+        "model": {"nq": m.nq, "nv": m.nv, "nu": m.nu, "ngeom": m.ngeom, "timestep": m.opt.timestep},
         "bare_steps_per_s": bare,
+        "bare_held_ctrl_steps_per_s": max(held.rate("period"), held.rate("long")),
         "labeling_steps_per_s": labeling_rate,
         "physics_steps_per_s_inside_rollout": stats.steps_simulated / max(stats.physics_time, 1e-12),
+        "slot_occupancy": stats.slot_periods / max(1, stats.periods * stats.slots),
         "rollouts_per_s": stats.rollouts / wall,
         "steps_per_rollout": steps_per_rollout,
         "steps_to_decision_per_rollout": stats.steps_to_decision / max(1, stats.rollouts),
-        "t_max_steps": round(sc.t_max / sc.model().opt.timestep),
+        "t_max_steps": round(sc.t_max / m.opt.timestep),
         "wall_s": wall,
         "shares": {
             "physics": stats.physics_time / wall,
@@ -115,12 +215,7 @@ def run_bench(sc: Scenario, *, states: int = 256, slots: int | None = None, nthr
             "other": other / wall,
         },
         "controller_time_share": stats.control_time / wall,
-        "unsafe_ratio": sum(1 for lab in labels if not lab.safe) / max(1, n),
-        "peak_rss_mb": rss1 / 1024.0,
-        "rss_growth_mb": (rss1 - rss0) / 1024.0,
+        "unsafe_ratio": unsafe / max(1, n),
+        "peak_rss_mb": rss / 1024.0,
         "efficiency_ratio": labeling_rate / bare,
     }
-
-
-def mujoco_version() -> str:
-    return mujoco.__version__

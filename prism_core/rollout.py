@@ -44,6 +44,9 @@ class Outcome:
     steps: int  # physics substeps from the trigger to the decision (inclusive)
     margins: dict[str, float]
     contact: tuple[str, str] | None = None
+    #: (periods, nu) controls applied, when the engine records them (bench replays)
+    controls: np.ndarray | None = None
+    simulated: int = 0  # substeps simulated for this rollout (whole periods)
 
 
 @dataclass
@@ -54,6 +57,7 @@ class EngineStats:
     steps_simulated: int = 0  # substeps actually run, including the tail of a deciding period
     steps_to_decision: int = 0  # sum of the labels' steps
     periods: int = 0
+    slot_periods: int = 0  # sum over periods of the active slots: occupancy = slot_periods / (periods*slots)
     physics_time: float = 0.0
     control_time: float = 0.0
     judge_time: float = 0.0
@@ -102,7 +106,7 @@ class RolloutEngine:
     """Runs the scenario's fallback from many trigger states; see the module docstring."""
 
     def __init__(self, scenario: Scenario, *, slots: int | None = None, nthread: int | None = None,
-                 groups: int = 1) -> None:
+                 groups: int = 1, record_controls: bool = False) -> None:
         if groups not in (1, 2):
             raise ValueError("groups must be 1 or 2")
         self.scenario = scenario
@@ -112,6 +116,8 @@ class RolloutEngine:
         self.nthread = int(nthread) if nthread else (os.cpu_count() or 1)
         self.slots = int(slots) if slots else 256
         self.groups = groups
+        self.record_controls = record_controls
+        self._controls: dict[int, list[np.ndarray]] = {}
         self.plan = scenario.dr_plan()
         self.stats = EngineStats()
         self.warnings: list[str] = []  # MuJoCo warnings of the last run (unstable rollouts)
@@ -123,6 +129,7 @@ class RolloutEngine:
         if n == 0:
             return []
         self.warnings = []
+        self._controls = {}
         ctl = self.scenario.fallback()
         judge = self.scenario.judge()
         nslot_total = max(self.groups, min(self.slots, n))
@@ -198,6 +205,10 @@ class RolloutEngine:
         u = ctx.ctl.control(g.qpos[ids], g.qvel[ids], g.steps[ids] * self.h, mem)
         g.cmem[ids] = mem
         g.ctrl[ids] = u
+        if self.record_controls:
+            applied = g.ctrl[ids]
+            for r, item in enumerate(g.item[ids].tolist()):
+                self._controls.setdefault(item, []).append(applied[r])
         self.stats.control_time += time.perf_counter() - c0
 
     def _launch(self, g: _Group) -> None:
@@ -213,6 +224,7 @@ class RolloutEngine:
             g.failed = np.asarray(exc.ids, dtype=np.int64)
         self.stats.physics_time += time.perf_counter() - p0
         self.stats.periods += 1
+        self.stats.slot_periods += len(ids)
 
     def _judge(self, g: _Group, ctx: _RunContext) -> None:
         j0 = time.perf_counter()
@@ -262,7 +274,10 @@ class RolloutEngine:
                 contact = self._replay_contact(g, r, slot, int(sub[r]), ctx.judge)
             margins = {k: float(np.asarray(m)[r]) for k, m in v.margins.items()}
             steps = int(before[r] + sub[r] + 1)
-            ctx.results[int(g.item[slot])] = Outcome(why, float(dtime[r]), steps, margins, contact)
+            item = int(g.item[slot])
+            ctls = np.array(self._controls.pop(item)) if self.record_controls else None
+            ctx.results[item] = Outcome(why, float(dtime[r]), steps, margins, contact, ctls,
+                                        int(g.steps[slot]))
             st.steps_to_decision += steps
             g.item[slot] = -1
         st.rollouts += len(done)

@@ -25,6 +25,7 @@ def rollouts_cmd(
     nthread: int | None = typer.Option(None, "--nthread", help="Physics threads (default: all cores)."),
     groups: int = typer.Option(1, "--groups", help="1, or 2 to overlap physics with Python work."),
     dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization of the rollouts."),
+    rounds: int = typer.Option(3, "--rounds", help="Labeling chunks, each followed by a bare measurement."),
     trajectory: list[Path] | None = typer.Option(
         None, "--trajectory", help="Take trigger states from these files instead of running nominal seeds."
     ),
@@ -35,8 +36,8 @@ def rollouts_cmd(
 
     if groups not in (1, 2):
         raise InputError(f"--groups must be 1 or 2, got {groups}")
-    if states < 1:
-        raise InputError(f"--states must be >= 1, got {states}")
+    if states < 1 or rounds < 1:
+        raise InputError(f"--states and --rounds must be >= 1, got {states} and {rounds}")
     sc = get_scenario(scenario)
     trajs = None
     if trajectory:
@@ -45,7 +46,7 @@ def rollouts_cmd(
             sc.check_trajectory(t)
     with console.status(f"benchmarking {scenario} rollouts ..."):
         r = run_bench(sc, states=states, slots=slots, nthread=nthread, groups=groups, dr=dr,
-                      trajectories=trajs)
+                      rounds=rounds, trajectories=trajs)
     if json:
         print_json(r)
         return
@@ -54,10 +55,12 @@ def rollouts_cmd(
     t.add_column("figure")
     t.add_column("value", justify="right")
     rows = [
-        ("bare physics steps/s (Batch.step, all cores)", f"{r['bare_steps_per_s']:,.0f}"),
+        ("bare physics steps/s (same rollouts replayed, all cores)", f"{r['bare_steps_per_s']:,.0f}"),
+        ("  reference: Batch.step, control held", f"{r['bare_held_ctrl_steps_per_s']:,.0f}"),
         ("physics steps/s while labeling", f"{r['labeling_steps_per_s']:,.0f}"),
         ("  inside Batch.rollout only", f"{r['physics_steps_per_s_inside_rollout']:,.0f}"),
         ("labeling rollouts/s", f"{r['rollouts_per_s']:,.1f}"),
+        ("slot occupancy (active / slots per period)", f"{r['slot_occupancy']:.1%}"),
         ("physics steps simulated per rollout", f"{r['steps_per_rollout']:.0f} (T_max = {r['t_max_steps']})"),
         ("steps to decision per rollout", f"{r['steps_to_decision_per_rollout']:.0f}"),
         ("time share: physics", f"{r['shares']['physics']:.1%}"),
