@@ -76,7 +76,10 @@ def _open(source: str | os.PathLike[str] | bytes | bytearray | memoryview) -> tu
     path = Path(source)
     if not path.is_file():
         raise LogFormatError(f"log file not found: {path}")
-    return path.open("rb"), path.stat().st_size, str(path)
+    try:
+        return path.open("rb"), path.stat().st_size, str(path)
+    except OSError as exc:
+        raise LogFormatError(f"cannot read log file {path}: {exc.strerror or exc}") from None
 
 
 def read_contents(source: str | os.PathLike[str] | bytes | bytearray | memoryview) -> McapContents:
