@@ -95,7 +95,9 @@ class CampaignConfig(BaseModel):
     n_test: int = Field(3, ge=0)
     val_stride: int = Field(10, ge=1)
     test_stride: int = Field(10, ge=1)
-    dr: dict[str, tuple[float, float]] = Field(default_factory=lambda: DRRanges().to_dict())
+    dr: dict[str, tuple[float, float]] = Field(
+        default_factory=lambda: {k: (v[0], v[1]) for k, v in DRRanges().to_dict().items()}
+    )
     repeats: int = Field(1, ge=1)
     seed: int = 0
     sim_seed_start: int = Field(0, ge=0)

@@ -1,0 +1,296 @@
+"""`prism experiment refine|dr|stride|alpha`, `prism train`, `prism calibrate`: the learning layer."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from prism_core.cli import app, console, friendly_errors, out, print_json
+from prism_core.cli.nominal_cmd import parse_seeds
+from prism_core.errors import InputError
+
+experiment_app = typer.Typer(
+    help="Reproduce the paper's tables and figures (JSON + markdown + PNG).", no_args_is_help=True
+)
+app.add_typer(experiment_app, name="experiment")
+
+
+@contextmanager
+def _progress() -> Iterator[Any]:
+    """A rich bar per stage; the callback signature is (stage, done, total)."""
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=False,
+    ) as bar:
+        tasks: dict[str, Any] = {}
+
+        def update(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done, total=total)
+
+        yield update
+
+
+def _cache(cache: Path | None) -> Path:
+    from prism_core.experiments.common import default_cache_dir
+
+    return cache or default_cache_dir()
+
+
+def _config(scenario: str, **kw: Any):
+    from prism_core.experiments.common import preset_config
+    from prism_core.scenarios import get_scenario
+
+    get_scenario(scenario)  # unknown names fail here with the list of known ones
+    return preset_config(scenario, **kw)
+
+
+def _show(md_path: Path) -> None:
+    sys.stdout.write(md_path.read_text())  # plain: rich would re-wrap the table rows
+
+
+SCENARIO = typer.Option(..., "--scenario", help="Scenario name (block_brake, g1_conveyor).")
+OUT = typer.Option(..., "--out", help="Directory for the report (created).")
+CACHE = typer.Option(None, "--cache", help="Label cache directory (default $PRISM_CACHE or ~/.cache/prism).")
+SEED = typer.Option(0, "--seed", help="Campaign seed (DR seeds, monitor init).")
+NTHREAD = typer.Option(None, "--nthread", help="Rollout threads (default: all cores).")
+N_TRAIN = typer.Option(None, "--n-train", help="Training trajectories (default: per scenario).")
+
+
+@experiment_app.command("refine")
+@friendly_errors
+def refine_cmd(
+    scenario: str = SCENARIO,
+    out_dir: Path = OUT,
+    iterations: int | None = typer.Option(None, "--iterations", help="Refinement iterations K (paper 17)."),
+    n0: int | None = typer.Option(None, "--n0", help="Initial trajectories (paper 3)."),
+    n_i: int | None = typer.Option(None, "--n-i", help="New trajectories per iteration (paper 3)."),
+    n_test: int | None = typer.Option(None, "--n-test", help="Held-out test trajectories."),
+    compare: str = typer.Option("", "--compare", help="Also run label-free acquisitions: margin,ensemble."),
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+    json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
+) -> None:
+    """Table I: PRISM iterations vs uniform at matched data volume and matched trajectory exposure."""
+    from prism_core.experiments.refine import refine
+
+    extra = tuple(a.strip() for a in compare.split(",") if a.strip())
+    bad = [a for a in extra if a not in ("margin", "ensemble")]
+    if bad:
+        raise InputError(f"--compare takes margin and/or ensemble, got {bad[0]!r}")
+    cfg = _config(scenario, iterations=iterations, n0=n0, n_i=n_i, n_test=n_test, seed=seed)
+    with _progress() as p:
+        data = refine(
+            cfg, out_dir, cache_dir=_cache(cache), acquisitions=("loss", *extra), nthread=nthread, progress=p
+        )
+    print_json(data) if json else _show(out_dir / "refine.md")
+
+
+def _n_train(scenario: str, n_train: int | None) -> int:
+    return n_train or {"block_brake": 30, "g1_conveyor": 12}.get(scenario, 12)
+
+
+@experiment_app.command("dr")
+@friendly_errors
+def dr_cmd(
+    scenario: str = SCENARIO,
+    out_dir: Path = OUT,
+    n_train: int | None = N_TRAIN,
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+) -> None:
+    """Table II: one monitor under single-factor DR perturbations (paper ranges)."""
+    from prism_core.experiments.ablations import dr
+
+    cfg = _config(scenario, seed=seed)
+    with _progress() as p:
+        dr(
+            cfg,
+            out_dir,
+            cache_dir=_cache(cache),
+            n_train=_n_train(scenario, n_train),
+            nthread=nthread,
+            progress=p,
+        )
+    _show(out_dir / "dr.md")
+
+
+@experiment_app.command("stride")
+@friendly_errors
+def stride_cmd(
+    scenario: str = SCENARIO,
+    out_dir: Path = OUT,
+    n_train: int | None = N_TRAIN,
+    strides: str | None = typer.Option(None, "--strides", help="Comma list; default: paper's 60..20 scaled."),
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+) -> None:
+    """Table III: class-balanced training at decreasing trigger strides."""
+    from prism_core.experiments.ablations import stride
+
+    try:
+        given = tuple(int(s) for s in strides.split(",")) if strides else None
+    except ValueError:
+        raise InputError(f"--strides must be a comma list of integers, got {strides!r}") from None
+    if given is not None and min(given) < 1:
+        raise InputError("--strides must be >= 1")
+    cfg = _config(scenario, seed=seed)
+    with _progress() as p:
+        stride(
+            cfg,
+            out_dir,
+            cache_dir=_cache(cache),
+            n_train=_n_train(scenario, n_train),
+            strides=given,
+            nthread=nthread,
+            progress=p,
+        )
+    _show(out_dir / "stride.md")
+
+
+@experiment_app.command("alpha")
+@friendly_errors
+def alpha_cmd(
+    scenario: str = SCENARIO,
+    out_dir: Path = OUT,
+    n_train: int | None = N_TRAIN,
+    train_stride: int | None = typer.Option(None, "--train-stride", help="Default: paper's 10, scaled."),
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+) -> None:
+    """Table IV: Safe / Unsafe accuracy for α from 0.47 to 0.57."""
+    from prism_core.experiments.ablations import alpha
+
+    cfg = _config(scenario, seed=seed)
+    with _progress() as p:
+        alpha(
+            cfg,
+            out_dir,
+            cache_dir=_cache(cache),
+            n_train=_n_train(scenario, n_train),
+            train_stride=train_stride,
+            nthread=nthread,
+            progress=p,
+        )
+    _show(out_dir / "alpha.md")
+
+
+def _labeled(
+    scenario: str, seeds: str, stride: int, seed: int, cache: Path | None, nthread: int | None, p: Any
+):
+    """Features and labels of every stride-th state of the given nominal seeds (cached)."""
+    from prism_core.campaign import sim_key
+    from prism_core.experiments.common import Session
+
+    if stride < 1:
+        raise InputError(f"--stride must be >= 1, got {stride}")
+    cfg = _config(scenario, seed=seed)
+    sess = Session(cfg, _cache(cache), nthread, p)
+    keys = [sim_key(s) for s in parse_seeds(seeds)]
+    sel = sess.uniform(keys, stride, "labels")
+    x, y = sess.planner.xy(sess.store, sel)
+    return sess, x, y
+
+
+@app.command("train")
+@friendly_errors
+def train_cmd(
+    scenario: str = SCENARIO,
+    seeds: str = typer.Option("100:115", "--seeds", help="Nominal seeds to train on: 0:10, 3,5,8 or 7."),
+    stride: int = typer.Option(3, "--stride", help="Label every stride-th state."),
+    out_path: Path = typer.Option(..., "--out", help="Monitor file to write (.pt)."),
+    onnx: Path | None = typer.Option(None, "--onnx", help="Also export ONNX here (checked against torch)."),
+    balanced: bool = typer.Option(False, "--balanced", help="Subsample the majority class."),
+    alpha: float = typer.Option(0.5, "--alpha", help="Decision threshold stored with the monitor."),
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+    json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Label nominal seeds uniformly and train a monitor on them."""
+    from prism_core.monitor import MonitorConfig, train_monitor
+    from prism_core.sampling import class_balanced
+
+    with _progress() as p:
+        sess, x, y = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
+    if balanced:
+        pick = class_balanced(y, seed)
+        x, y = x[pick], y[pick]
+    mon = train_monitor(
+        x,
+        y,
+        feature_names=sess.scenario.feature_names(),
+        scenario=sess.scenario.name,
+        scenario_version=sess.scenario.version,
+        config=MonitorConfig(seed=seed),
+        alpha=alpha,
+    )
+    mon.save(out_path)
+    summary: dict[str, Any] = {"monitor": str(out_path), "n_train": int(y.size), "n_unsafe": int((~y).sum())}
+    if onnx is not None:
+        mon.export_onnx(onnx)
+        summary |= {"onnx": str(onnx), "onnx_max_abs_diff": mon.check_onnx(onnx, x[: min(len(x), 4096)])}
+    print_json(summary) if json else out.print(summary)
+
+
+@app.command("calibrate")
+@friendly_errors
+def calibrate_cmd(
+    monitor: Path = typer.Argument(..., help="Monitor file (.pt) from `prism train` or a campaign."),
+    scenario: str = SCENARIO,
+    seeds: str = typer.Option("500:530", "--seeds", help="Calibration seeds, never trained on."),
+    stride: int = typer.Option(1, "--stride"),
+    epsilon: float = typer.Option(0.05, "--epsilon", help="Allowed false-safe rate."),
+    delta: float = typer.Option(0.05, "--delta", help="1 - confidence of the bound."),
+    out_path: Path | None = typer.Option(None, "--out", help="Write the monitor with the certified α here."),
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+    json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Choose α so the false-safe rate is <= ε with confidence 1 - δ; report bound and Safe accuracy."""
+    from prism_core.calibration import calibrate
+    from prism_core.monitor import Monitor
+
+    mon = Monitor.load(monitor)
+    if mon.scenario != scenario:
+        raise InputError(f"monitor is for scenario '{mon.scenario}', not '{scenario}'")
+    with _progress() as p:
+        sess, x, y = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
+    if mon.scenario_version != sess.scenario.version:
+        raise InputError(
+            f"monitor was trained on {scenario} version {mon.scenario_version}, "
+            f"the scenario is now version {sess.scenario.version}"
+        )
+    cal = calibrate(mon.predict(x), y, epsilon, delta)
+    if out_path is not None:
+        mon.alpha = cal.alpha
+        mon.metrics["calibration"] = cal.to_dict()
+        mon.save(out_path)
+    if json:
+        print_json(cal.to_dict())
+        return
+    out.print(f"certified α = {cal.alpha:.6f}: false-safe rate <= {epsilon} with confidence {1 - delta:.0%}")
+    out.print(
+        f"  calibration: {cal.n_unsafe} unsafe / {cal.n_safe} safe states; "
+        f"{cal.false_safe_on_calibration} unsafe scored >= α (allowed {cal.allowed_false_safe}); "
+        f"Clopper-Pearson bound {cal.false_safe_bound:.4f}"
+    )
+    out.print(
+        f"  Safe accuracy at α: {cal.safe_acc:.3f} (95% CI {cal.safe_acc_ci[0]:.3f}-{cal.safe_acc_ci[1]:.3f})"
+    )

@@ -1,0 +1,162 @@
+"""What every experiment shares: scenario presets, a cached labeling session, report writing."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from prism_core.baselines import ensure_labels, ensure_trajectories, uniform_requests
+from prism_core.campaign import CampaignConfig, CampaignPlanner, LabelKey, MemoryStore
+from prism_core.campaign_run import LocalExecutor
+from prism_core.labelcache import CachedExecutor, LabelCache
+from prism_core.metrics import pct
+from prism_core.scenarios import get_scenario
+
+Progress = Callable[[str, int, int], None]
+
+#: the paper's G1 trajectories have ~7500 states; strides quoted in it are scaled by our length
+PAPER_TRAJECTORY_STATES = 7500
+
+#: defaults of Table I per scenario (strides in states of our trajectories)
+PRESETS: dict[str, dict[str, Any]] = {
+    "block_brake": dict(
+        n0=3,
+        n_i=3,
+        iterations=8,
+        init_stride=3,
+        coarse_stride=12,
+        fine_stride=1,
+        window=6,
+        delta=0.1,
+        beta=0.5,
+        n_val=4,
+        n_test=30,
+        val_stride=3,
+        test_stride=1,
+    ),
+    "g1_conveyor": dict(
+        # 1700-state trajectories (34 s at 50 Hz): stride 7 gives the paper's ~240 uniform labels each
+        n0=3,
+        n_i=3,
+        iterations=17,
+        init_stride=7,
+        coarse_stride=14,
+        fine_stride=2,
+        window=10,
+        delta=0.2,
+        beta=0.5,
+        n_val=3,
+        n_test=6,
+        val_stride=8,
+        test_stride=8,
+    ),
+}
+
+
+def default_cache_dir() -> Path:
+    return Path(os.environ.get("PRISM_CACHE", Path.home() / ".cache" / "prism" / "labels"))
+
+
+def preset_config(scenario: str, **overrides: Any) -> CampaignConfig:
+    base = dict(PRESETS.get(scenario, PRESETS["block_brake"]))
+    base.update({k: v for k, v in overrides.items() if v is not None})
+    return CampaignConfig.from_dict({"scenario": scenario, **base})
+
+
+@dataclass
+class Session:
+    """One scenario, one DR setting: planner + in-memory store + executor reading the label cache."""
+
+    config: CampaignConfig
+    cache_dir: Path
+    nthread: int | None = None
+    progress: Progress | None = None
+    store: MemoryStore = field(default_factory=MemoryStore)
+
+    def __post_init__(self) -> None:
+        self.scenario = get_scenario(self.config.scenario)
+        self.planner = CampaignPlanner(self.config, self.scenario)
+        cache = LabelCache(self.cache_dir, self.scenario.name, self.scenario.version, self.config.dr_ranges())
+        self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
+
+    def with_config(self, config: CampaignConfig) -> Session:
+        """Same cache, fresh store (trajectories carried over: they do not depend on DR)."""
+        s = Session(config, self.cache_dir, self.nthread, self.progress)
+        s.store.trajectories.update(self.store.trajectories)
+        return s
+
+    def trajectories(self, keys: Sequence[str]) -> None:
+        ensure_trajectories(self.store, self.executor, keys)
+
+    def uniform(self, keys: Sequence[str], stride: int, purpose: str) -> list[LabelKey]:
+        self.trajectories(keys)
+        sel = uniform_requests(self.planner, self.store, keys, stride)
+        ensure_labels(self.store, self.executor, sel, purpose)
+        return sel
+
+    def test_requests(self) -> list[LabelKey]:
+        return self.uniform(self.config.roles().test, self.config.test_stride, "test set")
+
+    def mean_length(self, keys: Sequence[str]) -> float:
+        self.trajectories(keys)
+        return float(np.mean([len(self.store.trajectories[k]) for k in keys]))
+
+
+def scaled_stride(paper_stride: int, mean_states: float) -> int:
+    """A paper stride (on ~7500-state trajectories) mapped to trajectories of ``mean_states``."""
+    return max(1, round(paper_stride * mean_states / PAPER_TRAJECTORY_STATES))
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, float) and (math.isnan(obj) or math.isinf(obj)):
+        return None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _clean(obj.item())
+    return obj
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(
+    out: Path, name: str, data: dict[str, Any], markdown: str, figures: dict[str, Any]
+) -> list[Path]:
+    """Write ``name``.json, ``name``.md and one PNG per figure into ``out``; returns the paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{name}.json", out / f"{name}.md"]
+    paths[0].write_text(json.dumps(_clean(data), indent=2, sort_keys=True) + "\n")
+    body = markdown
+    for fname, fig in figures.items():
+        p = out / f"{fname}.png"
+        fig.savefig(p, dpi=120, bbox_inches="tight")
+        paths.append(p)
+        body += f"\n![{fname}]({p.name})\n"
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    paths[1].write_text(body)
+    return paths
+
+
+def acc_cells(m: Any) -> list[str]:
+    """Safe / Unsafe accuracy (%) with Wilson intervals, false-safe rate, AUROC."""
+    return [
+        f"{pct(m.safe_acc)} [{pct(m.safe_acc_ci[0])}, {pct(m.safe_acc_ci[1])}]",
+        f"{pct(m.unsafe_acc)} [{pct(m.unsafe_acc_ci[0])}, {pct(m.unsafe_acc_ci[1])}]",
+        pct(m.false_safe_rate),
+        "—" if m.auroc is None or math.isnan(m.auroc) else f"{m.auroc:.3f}",
+    ]
