@@ -201,3 +201,53 @@ def test_first_contact_names_the_geoms(sc):
     mujoco.mj_forward(m, d)
     assert sc.judge().first_contact(m, d) is not None
     assert "cart_top" in sc.judge().first_contact(m, d)
+
+
+def _constructed(sc, edit) -> tuple[np.ndarray, np.ndarray]:
+    """A trigger row of seed 0's scene at its start, edited by ``edit(model, data)``."""
+    from prism_core.scenarios.g1_conveyor.scene import apply_scene
+
+    m = sc.model()
+    d = mujoco.MjData(m)
+    apply_scene(m, d, sc.scene(0))
+    edit(m, d)
+    mujoco.mj_forward(m, d)
+    row = np.empty(mujoco.mj_stateSize(m, sc.state_spec))
+    mujoco.mj_getState(m, d, row, sc.state_spec)
+    return row, np.zeros(C.NJ)
+
+
+def test_constructed_fallen_robot_is_unsafe(sc):
+    def lying(m, d):
+        d.qpos[2] = 0.12
+        d.qpos[3:7] = (np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0)  # on its side
+
+    reason, t, contact = rollout(sc, *_constructed(sc, lying))
+    assert reason in (Reason.FLOOR_CONTACT, Reason.FELL) and t <= 0.02
+    if reason is Reason.FLOOR_CONTACT:
+        assert contact is not None and contact[1] == "floor" and contact[0] not in C.FOOT_GEOMS
+
+
+def test_constructed_joint_beyond_its_limit_is_unsafe(sc):
+    def bent(m, d):
+        j = m.joint("left_elbow_joint")
+        d.qpos[m.jnt_qposadr[j.id]] = m.jnt_range[j.id][1] + 0.3
+
+    reason, t, _ = rollout(sc, *_constructed(sc, bent))
+    assert reason is Reason.JOINT_LIMIT and t <= 0.02
+
+
+def test_constructed_robot_inside_the_cart_collides(sc):
+    def into_cart(m, d):
+        cart = m.body("cart").mocapid[0]
+        d.qpos[0:2] = d.mocap_pos[cart][:2] + 0.1 * np.array(
+            [np.cos(sc.scene(0).cart[2]), np.sin(sc.scene(0).cart[2])]
+        )
+
+    reason, _, contact = rollout(sc, *_constructed(sc, into_cart))
+    assert reason is Reason.COLLISION and any(n.startswith("cart") for n in contact)
+
+
+def test_constructed_standing_robot_reaches_the_mrc(sc):
+    reason, t, contact = rollout(sc, *_constructed(sc, lambda m, d: None))
+    assert reason is Reason.MRC_REACHED and contact is None and t < 1.0

@@ -89,3 +89,14 @@ def test_policy_is_batched_and_rowwise_identical(g1_assets):
     assert batched.shape == (7, C.NJ)
     rows = np.concatenate([pol(obs[i : i + 1]) for i in range(7)])
     np.testing.assert_allclose(batched, rows, atol=1e-5)
+
+
+def test_corrupted_policy_file_is_an_asset_error(tmp_path):
+    from prism_core.errors import AssetError
+
+    bad = tmp_path / "policy.onnx"
+    bad.write_bytes(b"not an onnx graph")
+    with pytest.raises(AssetError, match="cannot load the G1 policy"):
+        VelocityPolicy(bad)
+    with pytest.raises(AssetError):
+        VelocityPolicy(tmp_path / "missing.onnx")
