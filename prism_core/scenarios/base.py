@@ -78,7 +78,13 @@ class OutcomeJudge(ABC):
 
     @abstractmethod
     def judge(self, rec: dict[str, np.ndarray], t: np.ndarray, memory: np.ndarray, t_max: float) -> Verdict:
-        """rec[field] is (B, nsub, ...); t is (B, nsub) time since trigger after each substep."""
+        """rec[field] is (B, nsub, ...); t is (B, nsub) time since trigger after each substep.
+
+        Records are MjData as ``mj_step`` leaves it after each substep (``Batch.rollout``): state
+        fields (qpos, qvel, eq_active) are the new state, derived fields (sensordata, contacts)
+        were computed at the state *before* that substep, i.e. one substep (one timestep) behind.
+        The replay for ``first_contact`` reproduces exactly that MjData.
+        """
 
     def first_contact(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, str] | None:
         """The offending geom pair of a collision verdict, from a replayed MjData; None if none."""
