@@ -123,3 +123,15 @@ def test_nominal_bad_seeds_exit_2(tmp_path, seeds):
     res = runner.invoke(app, args)
     assert res.exit_code == 2
     assert "seed" in res.stderr
+
+
+def test_label_several_trajectories_as_one_job(trajdir):
+    files = [str(trajdir / f"block_brake_seed000{i}.npz") for i in range(3)]
+    args = ["label", "--scenario", "block_brake", "--stride", "4", "--json"]
+    for f in files:
+        args += ["--trajectory", f]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.stdout)
+    assert s["trajectories"] == 3
+    assert s["count"] == sum(len(range(0, len(Trajectory.load(f)), 4)) for f in files)

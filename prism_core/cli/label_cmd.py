@@ -6,6 +6,7 @@ import json as jsonlib
 import time
 from pathlib import Path
 
+import numpy as np
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
@@ -24,7 +25,9 @@ from prism_core.trajectory import Trajectory
 @friendly_errors
 def label_cmd(
     scenario: str = typer.Option(..., "--scenario", help="Scenario the trajectory belongs to."),
-    trajectory: Path = typer.Option(..., "--trajectory", help="A PRISM trajectory file (.npz)."),
+    trajectory: list[Path] = typer.Option(
+        ..., "--trajectory", help="A PRISM trajectory file (.npz); repeat to label several as one job."
+    ),
     stride: int = typer.Option(10, "--stride", help="Label every stride-th state."),
     out_path: Path | None = typer.Option(None, "--out", help="Write the labels here (JSON lines)."),
     dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization (paper ranges)."),
@@ -36,21 +39,32 @@ def label_cmd(
 ) -> None:
     """Run the fallback from every stride-th state; print count, unsafe ratio per phase, reasons."""
     sc = get_scenario(scenario)
-    traj = Trajectory.load(trajectory)
-    sc.check_trajectory(traj)
+    trajs = [Trajectory.load(p) for p in trajectory]
+    for p, traj in zip(trajectory, trajs, strict=True):
+        try:
+            sc.check_trajectory(traj)
+        except InputError as exc:
+            raise InputError(f"{p}: {exc}") from None
     if out_path is not None and out_path.is_dir():
         raise InputError(f"--out {out_path} is a directory; give a file name such as labels.jsonl")
-    rows, refs, draws = trajectory_requests(
-        traj, stride=stride, dr=DRRanges() if dr else None, seed=seed, repeats=repeats
-    )
+    physics, controller, refs, draws = [], [], [], []
+    for traj in trajs:
+        rows, r, d = trajectory_requests(
+            traj, stride=stride, dr=DRRanges() if dr else None, seed=seed, repeats=repeats
+        )
+        physics.append(traj.physics[rows])
+        controller.append(traj.controller[rows])
+        refs += r
+        draws += d
     stats = EngineStats()
     t0 = time.perf_counter()
+    name = str(trajectory[0]) if len(trajectory) == 1 else f"{len(trajectory)} trajectories"
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   transient=True, console=console) as progress:
-        task = progress.add_task(f"labeling {trajectory.name}", total=len(rows))
+        task = progress.add_task(f"labeling {Path(name).name}", total=len(refs))
         labels = label_states(
-            sc, traj.physics[rows], traj.controller[rows], draws, t_max=t_max, refs=refs, slots=slots,
-            progress=lambda k: progress.advance(task, k), stats=stats,
+            sc, np.concatenate(physics), np.concatenate(controller), draws, t_max=t_max, refs=refs,
+            slots=slots, progress=lambda k: progress.advance(task, k), stats=stats,
         )
     wall = time.perf_counter() - t0
     if out_path is not None:
@@ -62,8 +76,9 @@ def label_cmd(
         tmp.replace(out_path)
     summary = summarize(labels)
     summary.update({
-        "scenario": sc.name, "scenario_version": sc.version, "trajectory": str(trajectory),
-        "stride": stride, "repeats": repeats, "dr": dr, "seed": seed, "wall_s": wall,
+        "scenario": sc.name, "scenario_version": sc.version, "trajectory": name,
+        "trajectories": len(trajectory), "stride": stride, "repeats": repeats, "dr": dr, "seed": seed,
+        "wall_s": wall,
         "rollouts_per_s": len(labels) / wall if wall > 0 else 0.0,
         "steps_per_rollout": stats.steps_simulated / max(1, stats.rollouts),
         "out": str(out_path) if out_path else None,
