@@ -73,7 +73,8 @@ def execute_train(
     k = action.iteration
     x, y = planner.xy(store, action.selection)
     monitor = store.get_monitor(k)
-    if monitor is None:  # a restart after the monitor was stored but before its row
+    fresh = monitor is None
+    if monitor is None:  # else: a restart found it stored without its row; reuse it
         monitor = train_monitor(
             x,
             y,
@@ -83,7 +84,6 @@ def execute_train(
             config=cfg.monitor.config(seed=cfg.seed + k),
             alpha=cfg.alpha,
         )
-        store.put_monitor(k, monitor)
     _, test_req, _ = planner.base_requests(store)
     row: dict[str, Any] = {
         "iteration": k,
@@ -110,7 +110,9 @@ def execute_train(
             "unsafe_acc_ci": m.unsafe_acc_ci,
         }
     result = IterationResult(**row)
-    monitor.metrics["iteration"] = result.model_dump(mode="json")
+    if fresh:  # monitor first, row second: a row always has its monitor stored
+        monitor.metrics["iteration"] = result.model_dump(mode="json")
+        store.put_monitor(k, monitor)
     store.put_iteration(result)
     return monitor, result
 
