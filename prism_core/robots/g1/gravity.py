@@ -37,8 +37,6 @@ def _cross(a: np.ndarray, g: np.ndarray) -> np.ndarray:
 class UpperBodyGravity:
     """Joint-space gravity torques (what the servos must add) of the waist and arm joints."""
 
-    ROOT_CHILDREN = ("waist_yaw_link",)
-
     def __init__(self, model: mujoco.MjModel) -> None:
         pelvis = model.body("pelvis").id
         bodies: list[int] = []
@@ -112,7 +110,7 @@ class UpperBodyGravity:
         q = model.qpos0.copy()
         q[3:7] = (1, 0, 0, 0)
         q[self.qadr] = C.DEFAULT_POSE[self.joint_slot]
-        _, _, coms, rs, ps = self._kinematics(q[None])
+        _, ps, coms, rs = self._kinematics(q[None])
         arm_mc = np.einsum("n,nj->j", self.mass * self.arm_bodies, coms[0])
         self.arm_mass = float((self.mass * self.arm_bodies).sum())
         self.arm_com_torso = rs[0, self.torso].T @ (arm_mc / self.arm_mass - ps[0, self.torso])
@@ -125,8 +123,8 @@ class UpperBodyGravity:
             b = int(model.body_parentid[b])
         return False
 
-    def _kinematics(self, qpos: np.ndarray):
-        """World joint axes, anchors and body COMs (B, n, 3), and body rotations / positions."""
+    def _kinematics(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """World joint axes, joint anchors (= body origins), body COMs (B, n, 3), rotations (B, n, 3, 3)."""
         bsz = qpos.shape[0]
         n = len(self.bodies)
         rs = np.empty((bsz, n, 3, 3))
@@ -151,7 +149,7 @@ class UpperBodyGravity:
         both = rs @ self.axis_ipos
         axes = both[..., 0]
         coms = ps + both[..., 1]
-        return axes, ps, coms, rs, ps
+        return axes, ps, coms, rs
 
     @staticmethod
     def _joint_torques(axes, anchors, m_sub, mc_sub, gravity) -> np.ndarray:
@@ -159,7 +157,7 @@ class UpperBodyGravity:
         return -np.einsum("bij,bij->bi", axes, _cross(lever, gravity))
 
     def _torques(self, qpos: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        axes, anchors, coms, _, _ = self._kinematics(qpos)
+        axes, anchors, coms, _ = self._kinematics(qpos)
         mw = self.mass * weights
         mc_sub = (self.sub * mw) @ coms
         return self._joint_torques(axes, anchors, self.sub @ mw, mc_sub, self.gravity)
@@ -177,7 +175,7 @@ class UpperBodyGravity:
         the actual arm pose minus that with the arms at the default pose.
         """
         bsz = qpos.shape[0]
-        axes, anchors, coms, rs, ps = self._kinematics(qpos)
+        axes, anchors, coms, rs = self._kinematics(qpos)
         mw = self.mass
         mc = coms * mw[:, None]
         mc_sub = self.sub @ mc
@@ -185,7 +183,7 @@ class UpperBodyGravity:
         waist = np.isin(self.joint_slot, C.WAIST)
         arm = ~waist
         arm_mc = self.arm_bodies @ mc  # every arm body is below each waist joint
-        def_mc = self.arm_mass * (ps[:, self.torso] + rs[:, self.torso] @ self.arm_com_torso)
+        def_mc = self.arm_mass * (anchors[:, self.torso] + rs[:, self.torso] @ self.arm_com_torso)
         w_axes = axes[:, waist]
         waist_tau = -np.einsum("bij,bij->bi", w_axes, _cross((arm_mc - def_mc)[:, None], self.gravity))
         out = np.zeros((bsz, C.NJ))
