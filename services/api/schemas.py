@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Generic, TypeVar
+from typing import Annotated, Any, Generic, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
 T = TypeVar("T")
+MAX_ID = 2**31 - 1  # primary keys are 32-bit integers on PostgreSQL
+Id = Annotated[int, Field(ge=1, le=MAX_ID)]
+Seed = Annotated[int, Field(ge=0, le=2**62)]
 
 FloatRow = list[float]
 
@@ -33,7 +36,7 @@ class TrajectoryIn(BaseModel):
     scenario_version: str | None = Field(
         default=None, max_length=32, description="default: the scenario's own"
     )
-    seed: int | None = None
+    seed: Seed | None = None
     rate_hz: float = Field(gt=0, allow_inf_nan=False)
     state_spec: int | None = Field(default=None, description="default: the scenario's own")
     phase_names: list[str] = Field(min_length=1)
@@ -99,10 +102,10 @@ class TrajectoryCreated(TrajectoryOut):
 class CampaignIn(BaseModel):
     name: str = Field(default="", max_length=128)
     scenario: str = Field(min_length=1, max_length=64)
-    seeds: list[int] = Field(
+    seeds: list[Seed] = Field(
         default_factory=list, description="nominal seeds to simulate", max_length=100_000
     )
-    trajectory_ids: list[int] = Field(default_factory=list, description="uploaded trajectories to draw from")
+    trajectory_ids: list[Id] = Field(default_factory=list, description="uploaded trajectories to draw from")
     config: dict[str, Any] = Field(default_factory=dict, description="prism_core CampaignConfig fields")
     model_config = ConfigDict(
         json_schema_extra={

@@ -23,6 +23,21 @@ from services.worker.context import configure, preload
 log = logging.getLogger("prism.worker")
 
 
+class PrismWorker(SimpleWorker):
+    """SimpleWorker whose command-channel thread wakes every second.
+
+    rq polls its pubsub with a 60 s timeout and, with redis-py 8, shutting down waits for that
+    poll to return, so a stopping worker hung for up to a minute; one second keeps exit prompt.
+    """
+
+    def subscribe(self) -> None:
+        self.pubsub = self.connection.pubsub()
+        self.pubsub.subscribe(**{self.pubsub_channel_name: self.handle_payload})
+        self.pubsub_thread = self.pubsub.run_in_thread(
+            sleep_time=1, daemon=True, exception_handler=self._pubsub_exception_handler
+        )
+
+
 def run_worker(
     settings: Settings, *, scenarios: list[str], burst: bool = False, max_jobs: int | None = None
 ) -> None:
@@ -31,7 +46,7 @@ def run_worker(
     while True:
         redis = Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
         try:
-            worker = SimpleWorker([queue(redis, settings)], connection=redis)
+            worker = PrismWorker([queue(redis, settings)], connection=redis)
             worker.work(burst=burst, max_jobs=max_jobs, logging_level="WARNING")
             return
         except RedisError as exc:  # Redis restarted under us: start a fresh worker once it is back

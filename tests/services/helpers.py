@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from redis import Redis
-from rq import SimpleWorker
 
 from services.queueing import queue
 from services.settings import Settings
@@ -13,6 +12,7 @@ from services.store.db import make_engine, session_factory
 from services.trainer.driver import Planners
 from services.trainer.loop import run_pass
 from services.worker.context import configure
+from services.worker.runner import PrismWorker
 
 READ, WRITE = "test-read-key", "test-write-key"
 # small but complete: validation + test + 2 initial trajectories, one refinement iteration
@@ -48,7 +48,7 @@ def drive_in_process(settings: Settings, max_passes: int = 50) -> list[dict[int,
             history.append(did)
             if not did:
                 break
-            SimpleWorker([queue(redis, settings)], connection=redis).work(burst=True, logging_level="WARNING")
+            PrismWorker([queue(redis, settings)], connection=redis).work(burst=True, logging_level="WARNING")
     finally:
         redis.close()
         engine.dispose()

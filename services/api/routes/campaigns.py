@@ -12,7 +12,15 @@ from prism_core.scenarios import get_scenario
 from services.api.deps import ReadKey, SessionDep, WriteKey
 from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import PageDep
-from services.api.schemas import CampaignDetail, CampaignIn, CampaignOut, ChunkCounts, IterationOut, Page
+from services.api.schemas import (
+    MAX_ID,
+    CampaignDetail,
+    CampaignIn,
+    CampaignOut,
+    ChunkCounts,
+    IterationOut,
+    Page,
+)
 from services.api.views import campaign_out, get_campaign, label_count
 from services.campaign_config import build_config
 from services.store.models import (
@@ -27,7 +35,7 @@ from services.store.models import (
 from services.store.repo import chunk_counts, scenario_id
 
 router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"])
-IdPath = Annotated[int, Path(ge=1, le=2**62)]
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
 
 

@@ -14,12 +14,12 @@ from prism_core.scenarios import get_scenario
 from services.api.deps import ReadKey, SessionDep
 from services.api.errors import NotFound, responses
 from services.api.pagination import PageDep
-from services.api.schemas import LabelOut, Page, ScoreIn, ScoreOut
+from services.api.schemas import MAX_ID, LabelOut, Page, ScoreIn, ScoreOut
 from services.api.views import get_campaign, scenario_of
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"])
-IdPath = Annotated[int, Path(ge=1, le=2**62)]
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 IterQuery = Annotated[int | None, Query(ge=0, le=1_000_000, description="default: the latest")]
 
 
@@ -33,7 +33,7 @@ def list_labels(
     iteration: Annotated[int | None, Query(ge=0, le=1_000_000)] = None,
     safe: bool | None = None,
     reason: Annotated[str | None, Query(max_length=32)] = None,
-    trajectory_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
+    trajectory_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
 ) -> Page[LabelOut]:
     camp = get_campaign(session, campaign_id)
     where = [LabelRow.campaign_id == camp.id]

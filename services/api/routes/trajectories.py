@@ -12,13 +12,13 @@ from prism_core.trajectory import Trajectory
 from services.api.deps import ReadKey, SessionDep, WriteKey
 from services.api.errors import NotFound, responses
 from services.api.pagination import PageDep
-from services.api.schemas import Page, TrajectoryCreated, TrajectoryIn, TrajectoryOut
+from services.api.schemas import MAX_ID, Page, TrajectoryCreated, TrajectoryIn, TrajectoryOut
 from services.api.views import trajectory_out
 from services.store.models import TrajectoryRow
 from services.store.repo import add_trajectory
 
 router = APIRouter(prefix="/v1/trajectories", tags=["trajectories"])
-IdPath = Annotated[int, Path(ge=1, le=2**62)]
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
 @router.post(
