@@ -24,6 +24,7 @@ PHASES = ("Approach", "Pick", "Transfer", "Place", "Leave")
 APPROACH, PICK, TRANSFER, PLACE, LEAVE = range(5)
 MAX_SECONDS = 60.0
 BACK_OFF_SECONDS = 1.6
+STALL_PERIODS = 200  # 4 s without getting 1 cm closer
 
 
 @dataclass
@@ -59,11 +60,15 @@ class Script:
     # --- locomotion
     def walk_to(self, phase: int, xy: np.ndarray, stop: float = 0.1) -> Iterator[Step]:
         p = self.p
+        best, since = np.inf, 0
         for _ in range(int(30 / C.CONTROL_DT)):
             q = self.data.qpos
             d = xy - q[:2]
             dist = float(np.hypot(*d))
             if dist < stop:
+                break
+            best, since = (dist, 0) if dist < best - 0.01 else (best, since + 1)
+            if since > STALL_PERIODS:  # blocked: give up on this waypoint rather than push
                 break
             err = _wrap(np.arctan2(d[1], d[0]) - _yaw(q))
             if abs(err) > 0.45:
@@ -136,9 +141,15 @@ class Script:
         yield from self.move_arms(PLACE, release, p.hold_time)
         yield from self.back_up(PLACE, p.leave_back_time)
         yield from self.move_arms(LEAVE, default, p.arm_time)
-        yield from self.face(LEAVE, pyaw + np.pi * 0.75)
-        away = self.data.qpos[:2] + 2.5 * np.array([np.cos(pyaw + 2.4), np.sin(pyaw + 2.4)])
-        yield from self.walk_to(LEAVE, away, stop=0.15)
+        # walk off away from both pieces of furniture
+        here = self.data.qpos[:2].copy()
+        off = sum(
+            (here - xy) / max(float(np.hypot(*(here - xy))), 1e-6)
+            for xy in (np.array([cx, cy]), np.array([px, py]))
+        )
+        heading = float(np.arctan2(off[1], off[0]))
+        yield from self.face(LEAVE, heading)
+        yield from self.walk_to(LEAVE, here + 2.5 * np.array([np.cos(heading), np.sin(heading)]), stop=0.15)
 
 
 def run_nominal(
