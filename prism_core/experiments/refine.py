@@ -54,7 +54,12 @@ def refine(
     match = next(
         (r for r in rows if r.unsafe_acc is not None and r.unsafe_acc >= base_exp.metrics.unsafe_acc), None
     )
+    lo = base_exp.metrics.unsafe_acc_ci[0]  # statistically indistinguishable from the baseline
+    close = next((r for r in rows if r.unsafe_acc is not None and r.unsafe_acc >= lo), None)
     headline = {
+        "baseline_unsafe_acc_ci": list(base_exp.metrics.unsafe_acc_ci),
+        "prism_labels_within_ci": None if close is None else close.n_labels,
+        "fraction_within_ci": None if close is None else close.n_labels / base_exp.n_labels,
         "baseline": base_exp.name,
         "baseline_unsafe_acc": base_exp.metrics.unsafe_acc,
         "baseline_labels": base_exp.n_labels,
@@ -142,6 +147,20 @@ def _baseline_dict(b: Any) -> dict[str, Any]:
 
 
 def _headline_md(h: dict[str, Any]) -> str:
+    return _headline_exact(h) + _headline_ci(h)
+
+
+def _headline_ci(h: dict[str, Any]) -> str:
+    lo, hi = h["baseline_unsafe_acc_ci"]
+    if h["prism_labels_within_ci"] is None:
+        return f"PRISM never entered the baseline's 95% interval [{pct(lo)}, {pct(hi)}]%.\n"
+    return (
+        f"PRISM is first inside the baseline's 95% interval [{pct(lo)}, {pct(hi)}]% with "
+        f"{h['prism_labels_within_ci']} labels = {100 * h['fraction_within_ci']:.0f}% of the baseline's.\n"
+    )
+
+
+def _headline_exact(h: dict[str, Any]) -> str:
     if h["prism_labels"] is None:
         return (
             f"\n**Headline:** PRISM did not reach the {h['baseline']} baseline's Unsafe accuracy "
