@@ -202,7 +202,8 @@ def run_bench(sc: Scenario, *, states: int = 256, slots: int | None = None, nthr
         "bare_held_ctrl_steps_per_s": max(held.rate("period"), held.rate("long")),
         "labeling_steps_per_s": labeling_rate,
         "physics_steps_per_s_inside_rollout": stats.steps_simulated / max(stats.physics_time, 1e-12),
-        "slot_occupancy": stats.slot_periods / max(1, stats.periods * stats.slots),
+        # periods count every group's calls, each over slots / groups sims
+        "slot_occupancy": stats.slot_periods * stats.groups / max(1, stats.periods * stats.slots),
         "rollouts_per_s": stats.rollouts / wall,
         "steps_per_rollout": steps_per_rollout,
         "steps_to_decision_per_rollout": stats.steps_to_decision / max(1, stats.rollouts),

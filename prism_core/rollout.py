@@ -114,7 +114,7 @@ class RolloutEngine:
         self.h = float(self.model.opt.timestep)
         self.decimation = int(scenario.control_decimation)
         self.nthread = int(nthread) if nthread else (os.cpu_count() or 1)
-        self.slots = int(slots) if slots else 256
+        self.slots = int(slots) if slots else None
         self.groups = groups
         self.record_controls = record_controls
         self._controls: dict[int, list[np.ndarray]] = {}
@@ -132,7 +132,10 @@ class RolloutEngine:
         self._controls = {}
         ctl = self.scenario.fallback()
         judge = self.scenario.judge()
-        nslot_total = max(self.groups, min(self.slots, n))
+        # default: an eighth of the job, 16..256; the partly filled batches at the end of a run
+        # (the tail) then stay a small part of it, and a call still has enough sims per thread
+        want = self.slots if self.slots else min(256, max(16, n // 8))
+        nslot_total = max(self.groups, min(want, n))
         sizes = [nslot_total // self.groups + (1 if g < nslot_total % self.groups else 0)
                  for g in range(self.groups)]
         groups = [

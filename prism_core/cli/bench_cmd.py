@@ -21,7 +21,7 @@ app.add_typer(bench_app, name="bench")
 def rollouts_cmd(
     scenario: str = typer.Option("g1_conveyor", "--scenario", help="Scenario to benchmark."),
     states: int = typer.Option(256, "--states", help="Trigger states (one rollout each)."),
-    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default 256)."),
+    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 16..256)."),
     nthread: int | None = typer.Option(None, "--nthread", help="Physics threads (default: all cores)."),
     groups: int = typer.Option(1, "--groups", help="1, or 2 to overlap physics with Python work."),
     dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization of the rollouts."),

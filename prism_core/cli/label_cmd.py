@@ -34,7 +34,7 @@ def label_cmd(
     repeats: int = typer.Option(1, "--repeats", help="Rollouts per state (V_stop as a fraction)."),
     seed: int = typer.Option(0, "--seed", help="Campaign seed the DR seeds derive from."),
     t_max: float | None = typer.Option(None, "--t-max", help="Rollout horizon, s (default: scenario's)."),
-    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default 256)."),
+    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 16..256)."),
     json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Run the fallback from every stride-th state; print count, unsafe ratio per phase, reasons."""
