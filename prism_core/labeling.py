@@ -66,6 +66,11 @@ def _check_inputs(scenario: Scenario, physics: np.ndarray, controller: np.ndarra
     n = physics.shape[0]
     if controller.ndim != 2 or controller.shape[0] != n:
         raise InputError(f"controller must have shape ({n}, C), got {controller.shape}")
+    want = scenario.controller_dim
+    if want is not None and controller.shape[1] != want:
+        raise InputError(
+            f"controller must have shape ({n}, {want}) for scenario '{scenario.name}', got {controller.shape}"
+        )
     for name, arr in (("physics", physics), ("controller", controller)):
         bad = ~np.isfinite(arr)
         if bad.any():

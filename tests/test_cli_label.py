@@ -90,6 +90,7 @@ def _nan(physics):
     ("case", "message"),
     [
         ("wrong_shape", "needs"),
+        ("wrong_controller", "controller rows"),
         ("nan", "NaN"),
         ("wrong_scenario", "some_other_robot"),
         ("not_npz", "not a PRISM trajectory"),
@@ -102,6 +103,8 @@ def test_label_bad_inputs_exit_2(tmp_path, case, message):
     f = tmp_path / f"{case}.npz"
     if case == "wrong_shape":
         _write_npz(f, physics=lambda p: p[:, :-2])
+    elif case == "wrong_controller":
+        _write_npz(f, controller=lambda c: np.zeros((c.shape[0], 3)))
     elif case == "nan":
         _write_npz(f, physics=_nan)
     elif case == "wrong_scenario":

@@ -114,6 +114,8 @@ def test_bad_inputs_are_input_errors(sc):
     bad[0, 1] = np.nan
     with pytest.raises(InputError, match="NaN"):
         label_states(sc, bad, np.zeros((1, 1)), [DRDraw(seed=0)])
+    with pytest.raises(InputError, match="controller"):
+        label_states(sc, phys, np.zeros((1, 4)), [DRDraw(seed=0)])
     with pytest.raises(InputError, match="draw"):
         label_states(sc, phys, np.zeros((1, 1)), [])
 

@@ -100,6 +100,8 @@ class Scenario(ABC):
     control_decimation: ClassVar[int]  # physics steps per controller period
     t_max: ClassVar[float] = 4.0
     state_spec: ClassVar[int] = STATE_SPEC
+    #: width of the controller rows (trajectory ``controller``); None: not checked
+    controller_dim: ClassVar[int | None] = None
 
     @abstractmethod
     def model(self) -> mujoco.MjModel:
@@ -144,6 +146,11 @@ class Scenario(ABC):
             raise InputError(
                 f"trajectory physics rows have {traj.physics.shape[1]} values; "
                 f"scenario '{self.name}' needs {nstate}"
+            )
+        if self.controller_dim is not None and traj.controller.shape[1] != self.controller_dim:
+            raise InputError(
+                f"trajectory controller rows have {traj.controller.shape[1]} values; "
+                f"scenario '{self.name}' needs {self.controller_dim}"
             )
 
     # --- robot logs (optional): defaults use the adapter registered in prism_core.logs.adapters ---

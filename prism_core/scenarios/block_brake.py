@@ -145,6 +145,7 @@ class BlockBrakeScenario(Scenario):
     control_decimation: ClassVar[int] = DECIMATION
     t_max: ClassVar[float] = 4.0
     state_spec: ClassVar[int] = STATE_SPEC
+    controller_dim: ClassVar[int | None] = 1  # the last nominal drive force
 
     def __init__(self) -> None:
         self._model = mujoco.MjModel.from_xml_string(_XML)
