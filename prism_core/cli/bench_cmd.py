@@ -20,12 +20,12 @@ app.add_typer(bench_app, name="bench")
 @friendly_errors
 def rollouts_cmd(
     scenario: str = typer.Option("g1_conveyor", "--scenario", help="Scenario to benchmark."),
-    states: int = typer.Option(256, "--states", help="Trigger states (one rollout each)."),
+    states: int = typer.Option(1024, "--states", help="Trigger states (one rollout each)."),
     slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 16..256)."),
     nthread: int | None = typer.Option(None, "--nthread", help="Physics threads (default: all cores)."),
     groups: int = typer.Option(1, "--groups", help="1, or 2 to overlap physics with Python work."),
     dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization of the rollouts."),
-    rounds: int = typer.Option(3, "--rounds", help="Labeling chunks, each followed by a bare measurement."),
+    rounds: int = typer.Option(2, "--rounds", help="Labeling chunks, each followed by a bare measurement."),
     trajectory: list[Path] | None = typer.Option(
         None, "--trajectory", help="Take trigger states from these files instead of running nominal seeds."
     ),
