@@ -147,3 +147,47 @@ def test_stop_probability_wilson():
     assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == pytest.approx(1.0)
     # known value: Wilson 95 % interval of 7/10 is about (0.397, 0.892)
     assert lo == pytest.approx(0.3968, abs=1e-3) and hi == pytest.approx(0.8922, abs=1e-3)
+
+
+class _TinyArenaBrake(BlockBrakeScenario):
+    """block_brake with an arena too small for the wall contact's solver: MuJoCo raises there."""
+
+    def __init__(self, memory: str) -> None:
+        super().__init__()
+        xml = _xml().replace("<option", f'<size memory="{memory}"/><option')
+        self._model = mujoco.MjModel.from_xml_string(xml)
+
+
+def _raising_arena(sc) -> str:
+    rows = sc.make_states([0.5, -0.01], [0.1, 0.0])  # free, and already pressed into the wall
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: None)  # smaller arenas only warn; keep the cwd clean
+    try:
+        return _search_arena(rows)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _search_arena(rows: np.ndarray) -> str:
+    from mujoco.batch import Batch, SimulationError
+
+    for kb in range(5, 12):
+        m = _TinyArenaBrake(f"{kb}K").model()
+        b = Batch(m, 2, 1)
+        b.state[:] = rows
+        try:
+            b.rollout(4, record=("qpos",))
+        except SimulationError as exc:
+            if list(exc.ids) == [1]:
+                return f"{kb}K"
+    raise AssertionError("no arena size makes only the contact state raise")
+
+
+def test_mujoco_error_is_sim_error_and_isolated(sc):
+    tiny = _TinyArenaBrake(_raising_arena(sc))
+    phys = sc.make_states([1.0, -0.01, 0.3], [0.5, 0.0, 1.0])
+    draws = [DRDraw(seed=i) for i in range(3)]
+    labels = label_states(tiny, phys, np.zeros((3, 1)), draws, slots=3)
+    assert labels[1].reason is Reason.SIM_ERROR and not labels[1].safe
+    normal = label_states(sc, phys[[0, 2]], np.zeros((2, 1)), [draws[0], draws[2]])
+    assert [(x.reason, x.steps) for x in (labels[0], labels[2])] == [(x.reason, x.steps) for x in normal]
