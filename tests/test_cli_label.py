@@ -138,3 +138,23 @@ def test_label_several_trajectories_as_one_job(trajdir):
     s = json.loads(res.stdout)
     assert s["trajectories"] == 3
     assert s["count"] == sum(len(range(0, len(Trajectory.load(f)), 4)) for f in files)
+
+
+@pytest.mark.g1
+def test_nominal_and_label_g1_conveyor(g1_assets, tmp_path):
+    res = runner.invoke(app, ["nominal", "--scenario", "g1_conveyor", "--seeds", "3", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    f = tmp_path / "g1_conveyor_seed0003.npz"
+    res = runner.invoke(app, ["label", "--scenario", "g1_conveyor", "--trajectory", str(f), "--stride", "40",
+                              "--out", str(tmp_path / "l.jsonl"), "--json"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.stdout)
+    assert s["count"] == len(range(0, len(Trajectory.load(f)), 40))
+    assert 0 < s["unsafe"] < s["count"]  # both classes on one seed
+    labels = [Label.from_dict(json.loads(x)) for x in (tmp_path / "l.jsonl").read_text().splitlines()]
+    assert all(lab.contact for lab in labels if lab.reason.value in ("collision", "floor_contact"))
+    # a block_brake file is refused by the G1 scenario
+    other = tmp_path / "bb.npz"
+    get_scenario("block_brake").nominal(0).save(other)
+    res = runner.invoke(app, ["label", "--scenario", "g1_conveyor", "--trajectory", str(other)])
+    assert res.exit_code == 2 and "block_brake" in res.stderr
