@@ -32,12 +32,12 @@ import numpy as np
 
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.control import G1Controller
-from prism_core.scenarios.base import STATE_SPEC, Scenario
+from prism_core.scenarios.base import Scenario
 from prism_core.scenarios.g1_conveyor.fallback import G1Fallback
 from prism_core.scenarios.g1_conveyor.features import FeatureMap
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
 from prism_core.scenarios.g1_conveyor.nominal import PHASES, run_nominal
-from prism_core.scenarios.g1_conveyor.scene import Kinematics, build_scene_spec, sample_scene
+from prism_core.scenarios.g1_conveyor.scene import Kinematics, SceneParams, build_scene_spec, sample_scene
 from prism_core.state_layout import state_slices
 from prism_core.trajectory import Trajectory
 
@@ -57,6 +57,7 @@ class G1ConveyorScenario(Scenario):
         return build_scene_spec(self._asset_dir).compile()
 
     def model(self) -> mujoco.MjModel:
+        """Robot + cart, table, shelf (mocap), object (free) + weld and contact sensors; no meshes."""
         return self._model
 
     @cached_property
@@ -78,7 +79,8 @@ class G1ConveyorScenario(Scenario):
         """The 29 robot joints in policy order (also the order of controller rows)."""
         return list(C.JOINT_NAMES)
 
-    def scene(self, seed: int):
+    def scene(self, seed: int) -> SceneParams:
+        """The randomized scene of one seed (what ``nominal`` stores as the trajectory's ``scene``)."""
         return sample_scene(seed, self._kinematics)
 
     def nominal(self, seed: int) -> Trajectory:
@@ -112,4 +114,4 @@ class G1ConveyorScenario(Scenario):
         return self._features(physics, controller)
 
 
-__all__ = ["STATE_SPEC", "G1ConveyorScenario"]
+__all__ = ["G1ConveyorScenario"]
