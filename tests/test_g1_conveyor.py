@@ -251,3 +251,11 @@ def test_constructed_robot_inside_the_cart_collides(sc):
 def test_constructed_standing_robot_reaches_the_mrc(sc):
     reason, t, contact = rollout(sc, *_constructed(sc, lambda m, d: None))
     assert reason is Reason.MRC_REACHED and contact is None and t < 1.0
+
+
+def test_controller_rows_of_the_wrong_width_are_refused(sc, traj):
+    from prism_core.errors import InputError
+
+    bad = Trajectory(**{**traj.__dict__, "controller": traj.controller[:, :5]})
+    with pytest.raises(InputError, match="controller rows have 5 values"):
+        sc.check_trajectory(bad)

@@ -48,6 +48,7 @@ class G1ConveyorScenario(Scenario):
     phase_names: ClassVar[tuple[str, ...]] = PHASES
     control_decimation: ClassVar[int] = C.DECIMATION
     t_max: ClassVar[float] = 4.0
+    controller_dim: ClassVar[int | None] = C.NJ  # the policy's last raw action
 
     def __init__(self, asset_dir: Path | None = None) -> None:
         self._asset_dir = asset_dir
