@@ -10,6 +10,7 @@ import_present(
     "services.api.cli",
     "services.worker.cli",
     "services.trainer.cli",
+    "services.bench.cli",
     "services.logs_cli",
 )
 

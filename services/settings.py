@@ -26,7 +26,7 @@ class Settings(BaseSettings):
         default="", description="comma-separated key:scope[+scope] list, e.g. k1:read,k2:write"
     )
     max_request_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
-    chunk_size: int = Field(default=16, gt=0, description="rollouts per labeling job")
+    chunk_size: int = Field(default=256, gt=0, description="rollouts per labeling job")
     job_timeout: int = Field(default=600, gt=0, description="seconds before RQ kills a job")
     job_retries: int = Field(default=3, ge=0)
     chunk_max_attempts: int = Field(

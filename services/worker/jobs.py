@@ -31,6 +31,8 @@ from services.store.repo import add_trajectory, insert_labels, mark_chunk
 from services.worker.context import context
 from services.worker.lease import lease
 
+MAX_SLOTS = 256
+
 
 def run_chunk(chunk_id: int) -> dict[str, Any]:
     """Label (or simulate) one chunk; safe to run any number of times for the same id."""
@@ -98,6 +100,7 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
         draws,
         refs=[StateRef(states[s][1], r.state_index, r.phase) for (s, _), r in zip(pairs, rows, strict=True)],
         nthread=1,  # one worker process per core; threads would only contend
+        slots=min(len(rows), MAX_SLOTS),  # the whole chunk in flight: the engine batches better
     )
     # one transaction: the labels and the chunk's 'finished' land together or not at all
     with ctx.sessions() as session, session.begin():

@@ -15,10 +15,11 @@ import time
 from redis import Redis
 from redis.exceptions import RedisError
 from rq import SimpleWorker
+from sqlalchemy import text
 
 from services.queueing import queue
 from services.settings import Settings
-from services.worker.context import configure, preload
+from services.worker.context import WorkerContext, configure, preload
 
 log = logging.getLogger("prism.worker")
 
@@ -38,11 +39,19 @@ class PrismWorker(SimpleWorker):
         )
 
 
+def warm_up(ctx: WorkerContext, scenarios: list[str]) -> None:
+    """Pay every one-time cost before the first job: imports, models, the first DB connection."""
+    import services.worker.jobs  # noqa: F401
+
+    preload(scenarios)
+    with ctx.sessions() as session:
+        session.execute(text("SELECT 1"))
+
+
 def run_worker(
     settings: Settings, *, scenarios: list[str], burst: bool = False, max_jobs: int | None = None
 ) -> None:
-    configure(settings)
-    preload(scenarios)
+    warm_up(configure(settings), scenarios)
     while True:
         redis = Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
         try:

@@ -1,0 +1,265 @@
+"""Labels/s through the whole service (API + Redis + N `prism worker` processes + SQL) against the
+embedded labeler (``label_states`` with N threads) on the same states and the same cores.
+
+The timed service window starts when the chunks are enqueued (workers already up and idle) and
+ends when the API reports every chunk finished, polled over HTTP as a user would; so it includes
+the queue round trips, loading states from SQL, and writing labels back in one transaction each.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import httpx
+import numpy as np
+from redis import Redis
+from rq import Worker
+from rq.worker import WorkerStatus
+
+from prism_core.campaign import LabelKey, dr_seed_for, draw_for, sim_key
+from prism_core.errors import PrismError
+from prism_core.labeling import label_states
+from prism_core.scenarios import get_scenario
+from services.campaign_config import build_config
+from services.queueing import queue
+from services.settings import Settings
+from services.store.campaign_store import SqlCampaignStore
+from services.store.db import make_engine, session_factory
+from services.store.migrate import upgrade
+from services.store.models import CampaignRow, CampaignStatus, ChunkKind
+from services.store.repo import new_chunks, scenario_id
+from services.trainer.reconciler import reconcile
+
+ROOT = Path(__file__).resolve().parents[2]
+KEY = "bench-" + uuid.uuid4().hex[:12]
+
+
+@dataclass
+class Figure:
+    workers: int
+    labels: int
+    embedded_labels_per_s: float
+    service_labels_per_s: float
+
+    @property
+    def ratio(self) -> float:
+        return self.service_labels_per_s / self.embedded_labels_per_s
+
+
+@contextmanager
+def temporary_postgres(admin_url: str) -> Iterator[str]:
+    """A throw-away database created through ``admin_url`` (e.g. postgresql://127.0.0.1/test)."""
+    import psycopg
+    from sqlalchemy.engine import make_url
+
+    u = make_url(admin_url)
+    name = f"prism_bench_{uuid.uuid4().hex[:10]}"
+    kw = {"host": u.host or "127.0.0.1", "port": u.port or 5432, "dbname": u.database or "postgres"}
+    if u.username:
+        kw["user"] = u.username
+    if u.password:
+        kw["password"] = u.password
+    try:
+        with psycopg.connect(**kw, autocommit=True) as conn:
+            conn.execute(f'CREATE DATABASE "{name}"')
+    except psycopg.Error as exc:
+        raise PrismError(f"cannot create a benchmark database through {admin_url}: {exc}") from exc
+    try:
+        yield u.set(drivername="postgresql+psycopg", database=name).render_as_string(hide_password=False)
+    finally:
+        with psycopg.connect(**kw, autocommit=True) as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Services:
+    """`prism api` and N `prism worker` children sharing one environment."""
+
+    def __init__(self, settings: Settings, log_dir: Path) -> None:
+        self.env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_")}
+        self.env.update(
+            PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
+            PRISM_DATABASE_URL=settings.db_url,
+            PRISM_REDIS_URL=settings.redis_url,
+            PRISM_QUEUE_NAME=settings.queue_name,
+            PRISM_API_KEYS=f"{KEY}:read",
+            PRISM_DATA_DIR=str(log_dir),
+            OMP_NUM_THREADS="1",
+        )
+        self.log_dir = log_dir
+        self.children: list[subprocess.Popen] = []
+
+    def start(self, *args: str, log: str) -> subprocess.Popen:
+        fh = (self.log_dir / log).open("ab")
+        p = subprocess.Popen(
+            [sys.executable, "-m", "services.cli", *args], env=self.env, cwd=ROOT, stdout=fh, stderr=fh
+        )
+        self.children.append(p)
+        return p
+
+    def stop(self, procs: list[subprocess.Popen] | None = None) -> None:
+        for p in procs if procs is not None else list(self.children):
+            if p.poll() is None:
+                p.terminate()
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            self.children.remove(p)
+
+
+def _wait(check: Callable[[], object], what: str, limit: float = 120.0) -> None:
+    end = time.monotonic() + limit
+    while not check():
+        if time.monotonic() > end:
+            raise PrismError(f"benchmark gave up waiting for {what} after {limit:.0f} s")
+        time.sleep(0.1)
+
+
+def make_states(scenario_name: str, n_traj: int):
+    sc = get_scenario(scenario_name)
+    trajs = {sim_key(s): sc.nominal(s) for s in range(n_traj)}
+    return sc, trajs
+
+
+def run(
+    *,
+    scenario: str = "block_brake",
+    trajectories: int = 24,
+    worker_counts: tuple[int, ...] = (1, 2),
+    chunk_size: int = 256,
+    database_url: str,
+    redis_url: str,
+    progress: Callable[[str], None] | None = None,
+) -> list[Figure]:
+    say = progress or (lambda _m: None)
+    sc, trajs = make_states(scenario, trajectories)
+    settings = Settings(
+        database_url=database_url,
+        redis_url=redis_url,
+        queue_name=f"prism-bench-{uuid.uuid4().hex[:8]}",
+        chunk_size=chunk_size,
+        lease_ttl=10,
+    )
+    upgrade(settings.db_url)
+    engine = make_engine(settings.db_url)
+    sessions = session_factory(engine)
+    redis = Redis.from_url(settings.redis_url)
+    figures = []
+    with tempfile.TemporaryDirectory(prefix="prism-bench-") as tmp:
+        svc = Services(settings, Path(tmp))
+        try:
+            port = _free_port()
+            svc.start("api", "--host", "127.0.0.1", "--port", str(port), "--no-migrate", log="api.log")
+            http = httpx.Client(
+                base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {KEY}"}
+            )
+            _wait(lambda: _answers(http), "the API")
+            for n in worker_counts:
+                # a fresh campaign per round, so every label is new work for the service
+                cid, keys = _campaign(sessions, sc, trajs, settings, round_seed=n)
+                physics, controller, draws = _embedded_inputs(sessions, cid, trajs, keys)
+                say(f"embedded: {len(keys)} labels, {n} thread(s)")
+                t0 = time.perf_counter()
+                label_states(sc, physics, controller, draws, nthread=n)
+                embedded = len(keys) / (time.perf_counter() - t0)
+                say(f"service: starting {n} worker(s)")
+                workers = [
+                    svc.start("worker", f"--scenario={scenario}", log=f"worker{n}_{i}.log") for i in range(n)
+                ]
+                _wait(
+                    lambda n=n: len(Worker.all(queue=queue(redis, settings))) >= n, f"{n} workers to register"
+                )
+                say(f"service: {len(keys)} labels through {n} worker(s)")
+                t0 = time.perf_counter()
+                reconcile(sessions, redis, settings)
+                _wait(lambda cid=cid: _finished(http, cid), "the chunks to finish", limit=3600)
+                service = len(keys) / (time.perf_counter() - t0)
+                svc.stop(workers)
+                figures.append(Figure(n, len(keys), embedded, service))
+                _wait(lambda: not Worker.all(queue=queue(redis, settings)), "workers to leave", limit=60)
+            http.close()
+        finally:
+            svc.stop()
+            _cleanup_queue(redis, settings)
+            redis.close()
+            engine.dispose()
+    return figures
+
+
+def _idle(redis: Redis, settings: Settings) -> int:
+    return sum(w.get_state() == WorkerStatus.IDLE for w in Worker.all(queue=queue(redis, settings)))
+
+
+def _answers(http: httpx.Client) -> bool:
+    try:
+        return http.get("/readyz").status_code == 200
+    except httpx.TransportError:
+        return False
+
+
+def _finished(http: httpx.Client, cid: int) -> bool:
+    chunks = http.get(f"/v1/campaigns/{cid}").json()["chunks"]
+    if chunks["failed"]:
+        raise PrismError(f"benchmark chunks failed: {chunks}")
+    return chunks["queued"] == 0 and chunks["started"] == 0
+
+
+def _campaign(sessions, sc, trajs, settings: Settings, round_seed: int) -> tuple[int, list[LabelKey]]:
+    cfg = build_config(sc.name, {"seed": round_seed}, [], [])
+    with sessions() as session, session.begin():
+        camp = CampaignRow(
+            name=f"bench {round_seed}",
+            scenario_id=scenario_id(session, sc.name, sc.version),
+            config=cfg.to_dict(),
+            status=CampaignStatus.ACTIVE,
+            current_iteration=0,
+        )
+        session.add(camp)
+        session.flush()
+        store = SqlCampaignStore(session, camp)
+        keys = []
+        for key, traj in trajs.items():
+            store.put_trajectory(key, traj)
+            keys += [LabelKey(key, i, dr_seed_for(cfg.seed, key, i, 0)) for i in range(len(traj))]
+        ids = store.state_ids(keys)
+        items = [[ids[(k.trajectory, k.state_index)], k.dr_seed] for k in keys]
+        new_chunks(session, camp.id, 0, ChunkKind.LABEL, items, settings.chunk_size)
+        return camp.id, keys
+
+
+def _embedded_inputs(sessions, cid: int, trajs, keys: list[LabelKey]):
+    from services.campaign_config import load_config
+
+    with sessions() as session:
+        cfg = load_config(session.get(CampaignRow, cid).config)
+    physics = np.stack([trajs[k.trajectory].physics[k.state_index] for k in keys])
+    controller = np.stack([trajs[k.trajectory].controller[k.state_index] for k in keys])
+    return physics, controller, [draw_for(cfg, k) for k in keys]
+
+
+def _cleanup_queue(redis: Redis, settings: Settings) -> None:
+    q = queue(redis, settings)
+    for job_id in q.finished_job_registry.get_job_ids():
+        redis.delete(f"rq:job:{job_id}")
+    q.delete(delete_jobs=True)
+
+
+def as_dict(fig: Figure) -> dict:
+    return {**asdict(fig), "ratio": fig.ratio}
