@@ -91,7 +91,8 @@ class Trajectory:
             row = int(np.argmax(np.diff(self.time) <= 0)) + 1
             raise InputError(f"trajectory 'time' is not strictly increasing at row {row}")
         if self.phase.size and (self.phase.min() < 0 or self.phase.max() >= len(self.phase_names)):
-            raise InputError(f"trajectory 'phase' codes must index phase_names ({len(self.phase_names)} names)")
+            n_names = len(self.phase_names)
+            raise InputError(f"trajectory 'phase' codes must index phase_names ({n_names} names)")
         if self.rate_hz <= 0 or not np.isfinite(self.rate_hz):
             raise InputError(f"trajectory 'rate_hz' must be positive, got {self.rate_hz}")
 
