@@ -14,11 +14,9 @@ from collections.abc import Iterator
 import psycopg
 import pytest
 import redis
-from sqlalchemy import text
+from svc_helpers import truncate as _truncate
 
-from services.store.db import make_engine
 from services.store.migrate import upgrade
-from services.store.models import Base
 
 PG_HOST = os.environ.get("PRISM_TEST_PG_HOST", "127.0.0.1")
 REDIS_PORT = int(os.environ.get("PRISM_TEST_REDIS_PORT", "6379"))
@@ -61,14 +59,6 @@ def redis_url() -> Iterator[str]:
     finally:
         conn.flushdb()  # only our own index; this also drops the claim
         conn.close()
-
-
-def _truncate(url: str) -> None:
-    engine = make_engine(url)
-    with engine.begin() as conn:
-        names = ", ".join(t.name for t in Base.metadata.sorted_tables)
-        conn.execute(text(f"TRUNCATE {names} RESTART IDENTITY CASCADE"))
-    engine.dispose()
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])

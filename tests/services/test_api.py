@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 from fastapi.testclient import TestClient
-from helpers import READ, SMALL, auth, drive_in_process, make_settings
+from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings
 
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app

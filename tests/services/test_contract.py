@@ -10,8 +10,8 @@ from __future__ import annotations
 import pytest
 import schemathesis
 from fastapi.testclient import TestClient
-from helpers import SMALL, WRITE, auth, drive_in_process, make_settings
 from hypothesis import HealthCheck, given, settings
+from svc_helpers import SMALL, WRITE, auth, drive_in_process, make_settings, truncate
 
 from services.api.app import create_app
 
@@ -20,9 +20,7 @@ pytestmark = pytest.mark.services
 
 @pytest.fixture(scope="module")
 def api_schema(pg_url, redis_url, tmp_path_factory):
-    from conftest import _truncate
-
-    _truncate(pg_url)
+    truncate(pg_url)
     s = make_settings(pg_url, redis_url, tmp_path_factory.mktemp("contract"), max_request_bytes=1_000_000)
     app = create_app(s)
     with TestClient(app) as c:

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import httpx
 import pytest
-from helpers import READ, SMALL, WRITE, auth
-from procs import Proc, free_port, service_env, wait_until
+from svc_helpers import READ, SMALL, WRITE, auth
+from svc_procs import Proc, free_port, service_env, wait_until
 
 pytestmark = pytest.mark.services
 

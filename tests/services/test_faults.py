@@ -9,9 +9,9 @@ import subprocess
 import pytest
 import redis as redis_lib
 from fastapi.testclient import TestClient
-from helpers import SMALL, auth, make_settings
-from procs import Proc, free_port, service_env, wait_until
 from sqlalchemy import func, select
+from svc_helpers import SMALL, auth, make_settings
+from svc_procs import Proc, free_port, service_env, wait_until
 
 from services.api.app import create_app
 from services.queueing import lease_key

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 from fastapi.testclient import TestClient
-from helpers import SMALL, auth, make_settings
 from redis import Redis
 from sqlalchemy import func, select, update
+from svc_helpers import SMALL, auth, make_settings
 
 from prism_core.campaign import draw_for
 from prism_core.labeling import label_states

@@ -23,7 +23,7 @@ def free_port() -> int:
 
 
 def service_env(db_url: str, redis_url: str, data_dir: Path, **extra: str) -> dict[str, str]:
-    from helpers import READ, WRITE
+    from svc_helpers import READ, WRITE
 
     env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_")}
     env.update(

@@ -5,10 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from redis import Redis
+from sqlalchemy import text
 
 from services.queueing import queue
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
+from services.store.models import Base
 from services.trainer.driver import Planners
 from services.trainer.loop import run_pass
 from services.worker.context import configure
@@ -53,3 +55,11 @@ def drive_in_process(settings: Settings, max_passes: int = 50) -> list[dict[int,
         redis.close()
         engine.dispose()
     return history
+
+
+def truncate(url: str) -> None:
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        names = ", ".join(t.name for t in Base.metadata.sorted_tables)
+        conn.execute(text(f"TRUNCATE {names} RESTART IDENTITY CASCADE"))
+    engine.dispose()
