@@ -42,16 +42,17 @@ PRESETS: dict[str, dict[str, Any]] = {
         test_stride=1,
     ),
     "g1_conveyor": dict(
-        # 1700-state trajectories (34 s at 50 Hz): stride 7 gives the paper's ~240 uniform labels each
+        # 1700-state trajectories (34 s at 50 Hz): stride 7 gives the paper's ~240 uniform labels each;
+        # coarse 21 + β = 0.4 gives ~81 + 54 labels per new trajectory (the paper's PRISM: ~130)
         n0=3,
         n_i=3,
         iterations=17,
         init_stride=7,
-        coarse_stride=14,
+        coarse_stride=21,
         fine_stride=2,
         window=10,
         delta=0.2,
-        beta=0.5,
+        beta=0.4,
         n_val=3,
         n_test=6,
         val_stride=8,

@@ -87,7 +87,7 @@ def refine(
             table.append(
                 [name, r.iteration, r.n_labels, pct(r.unsafe_ratio), r.n_trajectories, *_row_cells(r)]
             )
-    for b in (base_vol, base_exp):
+    for b in _distinct(base_vol, base_exp):
         table.append([b.name, "—", b.n_labels, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)])
     n_test = final.n_test
     md = (
@@ -100,7 +100,7 @@ def refine(
         + markdown_table(header, table)
         + _headline_md(headline)
     )
-    fig = _curve_figure(rows, variants, [base_vol, base_exp], config)
+    fig = _curve_figure(rows, variants, _distinct(base_vol, base_exp), config)
     figures = {"refine_curve": fig}
     mon = main.store.monitors[final.iteration]
     test_keys = config.roles().test
@@ -119,6 +119,11 @@ def refine(
     mon.save(out / "refine_monitor.pt")
     data["files"] = [str(p) for p in write_report(out, "refine", data, md, figures)]
     return data
+
+
+def _distinct(vol: Any, exp: Any) -> list[Any]:
+    """Both baselines, or one when matched volume and exposure need the same trajectories."""
+    return [exp] if vol.n_trajectories == exp.n_trajectories else [vol, exp]
 
 
 def _row_cells(r: IterationResult) -> list[str]:
@@ -186,7 +191,7 @@ def _curve_figure(rows, variants, baselines, config):
         n = [r.n_labels for r in rs]
         ax[0].plot(n, [_nan(r.unsafe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
         ax[1].plot(n, [_nan(r.safe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
-    for b, mk in zip(baselines, ("s", "D"), strict=True):
+    for b, mk in zip(baselines, ("s", "D"), strict=False):
         ax[0].plot([b.n_labels], [b.metrics.unsafe_acc], mk, ms=8, label=f"uniform {b.name}")
         ax[1].plot([b.n_labels], [b.metrics.safe_acc], mk, ms=8, label=f"uniform {b.name}")
     for a, t in zip(ax, ("Unsafe accuracy (test)", "Safe accuracy (test)"), strict=True):
