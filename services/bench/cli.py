@@ -15,11 +15,11 @@ from prism_core.cli.bench_cmd import bench_app
 @friendly_errors
 def service_cmd(
     scenario: Annotated[str, typer.Option(help="scenario whose nominal states are labeled")] = "block_brake",
-    trajectories: Annotated[int, typer.Option(min=1, help="nominal seeds; every state is labeled")] = 24,
+    trajectories: Annotated[int, typer.Option(min=1, help="nominal seeds; every state is labeled")] = 64,
     workers: Annotated[
         list[int] | None, typer.Option("--workers", help="worker counts to run (repeatable)")
     ] = None,
-    chunk_size: Annotated[int, typer.Option(min=1, help="rollouts per job")] = 256,
+    chunk_size: Annotated[int, typer.Option(min=1, help="rollouts per job")] = 512,
     database_url: Annotated[
         str | None, typer.Option(help="database to use (default: a temporary PostgreSQL one)")
     ] = None,

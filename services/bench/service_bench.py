@@ -129,7 +129,7 @@ def _wait(check: Callable[[], object], what: str, limit: float = 120.0) -> None:
     while not check():
         if time.monotonic() > end:
             raise PrismError(f"benchmark gave up waiting for {what} after {limit:.0f} s")
-        time.sleep(0.1)
+        time.sleep(0.2)
 
 
 def make_states(scenario_name: str, n_traj: int):
@@ -141,9 +141,9 @@ def make_states(scenario_name: str, n_traj: int):
 def run(
     *,
     scenario: str = "block_brake",
-    trajectories: int = 24,
+    trajectories: int = 64,
     worker_counts: tuple[int, ...] = (1, 2),
-    chunk_size: int = 256,
+    chunk_size: int = 512,
     database_url: str,
     redis_url: str,
     progress: Callable[[str], None] | None = None,
@@ -187,10 +187,11 @@ def run(
                     lambda n=n: len(Worker.all(queue=queue(redis, settings))) >= n, f"{n} workers to register"
                 )
                 say(f"service: {len(keys)} labels through {n} worker(s)")
-                t0 = time.perf_counter()
+                t0 = time.time()
                 reconcile(sessions, redis, settings)
                 _wait(lambda cid=cid: _finished(http, cid), "the chunks to finish", limit=3600)
-                service = len(keys) / (time.perf_counter() - t0)
+                # the end is the last chunk's commit (same clock), not when our poll noticed it
+                service = len(keys) / (_last_finish(sessions, cid) - t0)
                 svc.stop(workers)
                 figures.append(Figure(n, len(keys), embedded, service))
                 _wait(lambda: not Worker.all(queue=queue(redis, settings)), "workers to leave", limit=60)
@@ -201,6 +202,20 @@ def run(
             redis.close()
             engine.dispose()
     return figures
+
+
+def _last_finish(sessions, cid: int) -> float:
+    from sqlalchemy import func, select
+
+    from services.store.models import ChunkRow
+
+    with sessions() as session:
+        last = session.scalar(select(func.max(ChunkRow.finished_at)).where(ChunkRow.campaign_id == cid))
+    if last.tzinfo is None:  # SQLite returns naive UTC
+        from datetime import UTC
+
+        last = last.replace(tzinfo=UTC)
+    return last.timestamp()
 
 
 def _idle(redis: Redis, settings: Settings) -> int:

@@ -127,7 +127,7 @@ class LabelRow(Base):
     dr_seed: Mapped[int] = mapped_column(BigInteger)
     campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
     iteration: Mapped[int] = mapped_column(Integer)
-    chunk_id: Mapped[int | None] = mapped_column(ForeignKey("chunks.id"))
+    chunk_id: Mapped[int | None] = mapped_column(ForeignKey("chunks.id"), index=True)
     safe: Mapped[bool]
     reason: Mapped[str] = mapped_column(String(32))
     decision_time: Mapped[float] = mapped_column(Float)

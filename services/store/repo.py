@@ -128,12 +128,19 @@ def insert_labels(
         }
         for state_id, lab in pairs
     ]
-    stmt = (
-        _insert(session, LabelRow)
-        .on_conflict_do_nothing(index_elements=["state_id", "dr_seed"])
-        .returning(LabelRow.id)  # only rows actually inserted come back
+    stmt = _insert(session, LabelRow.__table__).on_conflict_do_nothing(index_elements=["state_id", "dr_seed"])
+    # Core executemany: the driver pipelines it (RETURNING would make SQLAlchemy render one huge
+    # statement per chunk, which cost more than the rollouts). psycopg reports no rowcount for
+    # executemany, so "how many were new" is a count of the chunk's states before and after.
+    mine = (
+        LabelRow.chunk_id == chunk_id  # indexed; conflicting rows keep their first chunk's id
+        if chunk_id is not None
+        else LabelRow.state_id.in_({sid for sid, _ in pairs})
     )
-    return len(session.execute(stmt, rows).all())
+    count = select(func.count()).select_from(LabelRow).where(mine)
+    before = int(session.scalar(count) or 0)
+    session.connection().execute(stmt, rows)
+    return int(session.scalar(count) or 0) - before
 
 
 def new_chunks(

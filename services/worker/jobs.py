@@ -11,7 +11,7 @@ from sqlalchemy import select
 
 from prism_core.errors import PrismError
 from prism_core.labeling import StateRef, label_states
-from prism_core.randomization import DRDraw
+from prism_core.randomization import DRDraw, DRRanges
 from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
 from services.store.blobs import rows_from_bytes
@@ -67,6 +67,16 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
     return {"chunk": chunk_id, "added": added}
 
 
+_RANGES: dict[int, DRRanges] = {}
+
+
+def _dr_ranges(campaign_id: int, config: dict[str, Any]) -> DRRanges:
+    # a campaign's config never changes, so validate it once per worker process
+    if campaign_id not in _RANGES:
+        _RANGES[campaign_id] = load_config(config).dr_ranges()
+    return _RANGES[campaign_id]
+
+
 def _scenario_name(session: Any, campaign: CampaignRow) -> str:
     sc = session.get(ScenarioRow, campaign.scenario_id)
     assert sc is not None
@@ -91,7 +101,7 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
     if missing:
         raise PrismError(f"chunk {chunk.id} names trigger states that do not exist: {missing[:5]}")
     rows = [states[s][0] for s, _ in pairs]
-    ranges = load_config(campaign.config).dr_ranges()  # the planner's own ranges: draw_for agrees
+    ranges = _dr_ranges(campaign.id, campaign.config)  # the planner's own ranges: draw_for agrees
     draws = [DRDraw.draw(ranges, d) for _, d in pairs]
     labels = label_states(
         scenario,
