@@ -20,10 +20,12 @@ def api_cmd(
     import uvicorn
 
     from services.api.app import create_app
+    from services.reachability import check_database
     from services.settings import Settings
     from services.store.migrate import upgrade
 
     settings = Settings()
+    check_database(settings)  # Redis may come later: /readyz reports it
     if migrate:
         upgrade(settings.db_url)
     application = create_app(settings)

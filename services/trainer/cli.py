@@ -26,7 +26,11 @@ def trainer_cmd(
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING, format="%(asctime)s %(name)s %(message)s"
     )
+    from services.reachability import check_database, check_redis
+
     settings = Settings()
+    check_database(settings)
+    check_redis(settings)
     if migrate:
         upgrade(settings.db_url)
     typer.echo("PRISM trainer running", err=True)

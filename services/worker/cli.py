@@ -40,5 +40,10 @@ def worker_cmd(
                 c.terminate()
             codes = [c.wait() for c in children]
         raise typer.Exit(max(codes))
+    from services.reachability import check_database, check_redis
+
+    settings = Settings()
+    check_redis(settings)
+    check_database(settings)
     typer.echo(f"PRISM worker {os.getpid()} ready (scenarios: {', '.join(names) or 'none'})", err=True)
-    run_worker(Settings(), scenarios=names, burst=burst)
+    run_worker(settings, scenarios=names, burst=burst)
