@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterable, Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select, text, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -128,12 +129,13 @@ def insert_labels(
         }
         for state_id, lab in pairs
     ]
+    if session.get_bind().dialect.name == "postgresql":
+        return _insert_labels_pg(session, rows)
     stmt = _insert(session, LabelRow.__table__).on_conflict_do_nothing(index_elements=["state_id", "dr_seed"])
-    # Core executemany: the driver pipelines it (RETURNING would make SQLAlchemy render one huge
-    # statement per chunk, which cost more than the rollouts). psycopg reports no rowcount for
-    # executemany, so "how many were new" is a count of the chunk's states before and after.
+    # SQLite: Core executemany; it reports no reliable rowcount for this, so "how many were new"
+    # is a count before and after (chunk_id is indexed; a conflicting row keeps its first chunk)
     mine = (
-        LabelRow.chunk_id == chunk_id  # indexed; conflicting rows keep their first chunk's id
+        LabelRow.chunk_id == chunk_id
         if chunk_id is not None
         else LabelRow.state_id.in_({sid for sid, _ in pairs})
     )
@@ -141,6 +143,40 @@ def insert_labels(
     before = int(session.scalar(count) or 0)
     session.connection().execute(stmt, rows)
     return int(session.scalar(count) or 0) - before
+
+
+_PG_COLUMNS = (
+    ("state_id", "int"),
+    ("dr_seed", "bigint"),
+    ("campaign_id", "int"),
+    ("iteration", "int"),
+    ("chunk_id", "int"),
+    ("safe", "bool"),
+    ("reason", "text"),
+    ("decision_time", "float8"),
+    ("steps", "int"),
+    ("contact", "json"),
+    ("margins", "json"),
+    ("dr_factors", "json"),
+    ("created_at", "timestamptz"),
+)
+_JSON = {"contact", "margins", "dr_factors"}
+_PG_INSERT = text(
+    f"INSERT INTO labels ({', '.join(c for c, _ in _PG_COLUMNS)}) "
+    f"SELECT * FROM unnest({', '.join(f'CAST(:{c} AS {t}[])' for c, t in _PG_COLUMNS)}) "
+    "ON CONFLICT (state_id, dr_seed) DO NOTHING"
+)
+
+
+def _insert_labels_pg(session: Session, rows: list[dict[str, Any]]) -> int:
+    """One statement for the whole chunk (arrays through unnest): one round trip, and its
+    rowcount is exactly the number of new labels. Per-row executemany spent more time talking
+    to the server than the rollouts took."""
+    params = {
+        c: [json.dumps(r[c]) if c in _JSON and r[c] is not None else r[c] for r in rows]
+        for c, _ in _PG_COLUMNS
+    }
+    return int(session.connection().execute(_PG_INSERT, params).rowcount)
 
 
 def new_chunks(
