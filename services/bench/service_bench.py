@@ -270,10 +270,14 @@ def _embedded_inputs(sessions, cid: int, trajs, keys: list[LabelKey]):
 
 
 def _cleanup_queue(redis: Redis, settings: Settings) -> None:
+    """Remove every key this run's queue left: jobs, their results, and the queue's registries."""
     q = queue(redis, settings)
-    for job_id in q.finished_job_registry.get_job_ids():
-        redis.delete(f"rq:job:{job_id}")
+    job_ids = q.finished_job_registry.get_job_ids() + q.failed_job_registry.get_job_ids()
+    for job_id in job_ids:
+        redis.delete(f"rq:job:{job_id}", f"rq:results:{job_id}")
     q.delete(delete_jobs=True)
+    for key in redis.scan_iter(match=f"rq:*:{settings.queue_name}"):
+        redis.delete(key)
 
 
 def as_dict(fig: Figure) -> dict:
