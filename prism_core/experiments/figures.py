@@ -74,7 +74,7 @@ def safety_score_figure(session: Any, monitor: Monitor, key: str):
         )
     handles, names = ax.get_legend_handles_labels()
     uniq = dict(zip(names, handles, strict=True))
-    ax.legend(uniq.values(), uniq.keys(), fontsize=7, ncol=4, loc="lower left")
+    ax.legend(uniq.values(), uniq.keys(), fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     ax.set_ylim(-0.08, 1.08)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("V̂ = P(safe stop)")
