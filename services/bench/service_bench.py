@@ -174,10 +174,11 @@ def run(
             for n in worker_counts:
                 # a fresh campaign per round, so every label is new work for the service
                 cid, keys = _campaign(sessions, sc, trajs, settings, round_seed=n)
-                physics, controller, draws = _embedded_inputs(sessions, cid, trajs, keys)
+                physics, controller, cfg = _embedded_inputs(sessions, cid, trajs, keys)
                 say(f"embedded: {len(keys)} labels, {n} thread(s)")
                 t0 = time.perf_counter()
-                label_states(sc, physics, controller, draws, nthread=n)
+                # the DR draws are part of the labeler's work, as in prism_core's LocalExecutor
+                label_states(sc, physics, controller, [draw_for(cfg, k) for k in keys], nthread=n)
                 embedded = len(keys) / (time.perf_counter() - t0)
                 say(f"service: starting {n} worker(s)")
                 workers = [
@@ -266,7 +267,7 @@ def _embedded_inputs(sessions, cid: int, trajs, keys: list[LabelKey]):
         cfg = load_config(session.get(CampaignRow, cid).config)
     physics = np.stack([trajs[k.trajectory].physics[k.state_index] for k in keys])
     controller = np.stack([trajs[k.trajectory].controller[k.state_index] for k in keys])
-    return physics, controller, [draw_for(cfg, k) for k in keys]
+    return physics, controller, cfg
 
 
 def _cleanup_queue(redis: Redis, settings: Settings) -> None:
