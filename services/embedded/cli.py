@@ -1,0 +1,87 @@
+"""`prism campaign run` (a resumable embedded campaign) and `prism demo` (the README's main job)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from prism_core.cli import app, friendly_errors, out, print_json
+from prism_core.cli.progress import stage_progress
+from prism_core.errors import InputError
+
+campaign_app = typer.Typer(
+    help="Embedded PRISM campaigns: SQLite + local worker processes.", no_args_is_help=True
+)
+app.add_typer(campaign_app, name="campaign")
+
+
+def _load_config(scenario: str, config_file: Path | None, overrides: dict[str, int | None]):
+    from prism_core.experiments.common import preset_config
+    from prism_core.scenarios import get_scenario
+
+    get_scenario(scenario)  # an unknown name fails here, listing the known ones
+    extra: dict = {}
+    if config_file is not None:
+        try:
+            extra = json.loads(config_file.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InputError(f"--config {config_file}: {exc}") from exc
+        if not isinstance(extra, dict):
+            raise InputError(f"--config {config_file} must hold a JSON object of campaign settings")
+        extra.pop("scenario", None)
+    return preset_config(scenario, **extra, **overrides)
+
+
+@campaign_app.command("run")
+@friendly_errors
+def run_cmd(
+    scenario: str = typer.Option(..., "--scenario", help="Scenario name (block_brake, g1_conveyor)."),
+    db: str = typer.Option(
+        "prism-campaign.db", "--db", help="SQLite file (or SQLAlchemy URL) to persist in."
+    ),
+    name: str = typer.Option("default", "--name", help="Campaign name inside the store; rerun to resume."),
+    config_file: Path | None = typer.Option(None, "--config", help="JSON file of campaign settings."),
+    iterations: int | None = typer.Option(None, "--iterations", help="Refinement iterations K."),
+    n0: int | None = typer.Option(None, "--n0", help="Initial trajectories."),
+    n_i: int | None = typer.Option(None, "--n-i", help="New trajectories per iteration."),
+    seed: int | None = typer.Option(None, "--seed", help="Campaign seed."),
+    workers: int | None = typer.Option(None, "--workers", help="Local worker processes (default: cores)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the per-iteration rows as JSON."),
+) -> None:
+    """Run (or resume) a PRISM campaign on this machine; prints the per-iteration table."""
+    from prism_core.metrics import pct
+    from services.embedded.runner import run_campaign
+
+    cfg = _load_config(scenario, config_file, {"iterations": iterations, "n0": n0, "n_i": n_i, "seed": seed})
+    with stage_progress() as progress:
+        run = run_campaign(cfg, db, name=name, workers=workers, progress=progress)
+    rows = run.done.rows
+    if as_json:
+        print_json(
+            {
+                "campaign_id": run.campaign_id,
+                "labels_computed": run.labels_computed,
+                "iterations": [r.model_dump(mode="json") for r in rows],
+            }
+        )
+        return
+    from rich.table import Table
+
+    table = Table(
+        title=f"PRISM campaign '{name}' ({scenario}) — {run.labels_computed} labels computed this run"
+    )
+    for col in ("Iter", "Total data", "Unsafe ratio", "Num. traj.", "Safe acc %", "Unsafe acc %", "AUROC"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(
+            str(r.iteration),
+            str(r.n_labels),
+            pct(r.unsafe_ratio),
+            str(r.n_trajectories),
+            pct(r.safe_acc) if r.safe_acc is not None else "—",
+            pct(r.unsafe_acc) if r.unsafe_acc is not None else "—",
+            f"{r.auroc:.3f}" if r.auroc is not None else "—",
+        )
+    out.print(table)

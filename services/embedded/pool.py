@@ -1,0 +1,115 @@
+"""Local worker processes that run prism_core's labeling engine and nominal task.
+
+One process per core, each with a single-threaded engine: physics *and* the policy's inference
+then run in parallel (in one process the ONNX and numpy parts of a control period serialize).
+Each process builds the scenario once, in its initializer, as an RQ worker does at start-up.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from typing import Any
+
+import numpy as np
+
+from prism_core.campaign import CampaignConfig, LabelKey, draw_for
+from prism_core.labels import Label
+from prism_core.trajectory import Trajectory
+
+_SCENARIO: Any = None  # the worker process's scenario, built once by _init
+
+
+def _exit_with_parent(parent: int) -> None:
+    # a killed runner must not leave idle workers behind (the pool cannot tell them to stop)
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(0)
+
+
+def _init(scenario_name: str, parent: int) -> None:
+    global _SCENARIO
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from prism_core.scenarios import get_scenario
+
+    _SCENARIO = get_scenario(scenario_name)
+    _SCENARIO.model()  # compile now, not inside the first job
+
+
+def _nominal(seed: int) -> Trajectory:
+    return _SCENARIO.nominal(seed)
+
+
+def _label(physics: np.ndarray, controller: np.ndarray, draws: list[Any], refs: list[Any]) -> list[Label]:
+    from prism_core.labeling import label_states
+
+    return label_states(_SCENARIO, physics, controller, draws, refs=refs, nthread=1)
+
+
+class ProcessExecutor:
+    """prism_core's Executor on a pool of local processes; ``label`` fans one chunk out to all."""
+
+    def __init__(
+        self,
+        config: CampaignConfig,
+        workers: int | None = None,
+        on_labels: Callable[[int], None] | None = None,
+    ) -> None:
+        self.config = config
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self.on_labels = on_labels
+        self.computed_labels = 0
+        # spawn: a forked child would inherit torch's and onnxruntime's thread pools mid-state
+        self._pool = ProcessPoolExecutor(
+            self.workers,
+            mp_context=mp.get_context("spawn"),
+            initializer=_init,
+            initargs=(config.scenario, os.getpid()),
+        )
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> ProcessExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def nominal(self, seed: int) -> Trajectory:
+        return self._pool.submit(_nominal, seed).result()
+
+    def nominal_many(self, seeds: Sequence[int]) -> Iterator[tuple[int, Trajectory]]:
+        futures: dict[Future[Trajectory], int] = {self._pool.submit(_nominal, s): s for s in seeds}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+        from prism_core.labeling import StateRef
+
+        idx = np.array([r.state_index for r in requests], dtype=np.int64)
+        refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
+        draws = [draw_for(self.config, r) for r in requests]
+        parts = np.array_split(np.arange(len(requests)), min(self.workers, len(requests)))
+        futures = []
+        for part in parts:
+            fut = self._pool.submit(
+                _label,
+                trajectory.physics[idx[part]],
+                trajectory.controller[idx[part]],
+                [draws[i] for i in part],
+                [refs[i] for i in part],
+            )
+            if self.on_labels is not None:
+                fut.add_done_callback(lambda f, n=len(part): self.on_labels(n) if not f.exception() else None)
+            futures.append(fut)
+        out: list[Label] = []
+        for fut in futures:  # in order: labels must line up with the requests
+            out.extend(fut.result())
+        self.computed_labels += len(out)
+        return out

@@ -1,0 +1,113 @@
+"""Run one campaign end to end on this machine, persisting everything in a SQLite (or any SQL) store.
+
+Resumable by construction: the planner asks only for what the store lacks, and every chunk of
+labels, every trajectory, monitor and iteration row is committed as soon as it exists. Rerunning
+the same command after an interruption continues where it stopped, relabeling nothing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from prism_core.campaign import CampaignConfig, CampaignPlanner, Done, IterationResult, LabelKey
+from prism_core.campaign_run import Progress, drive
+from prism_core.errors import InputError
+from prism_core.labels import Label
+from prism_core.monitor import Monitor
+from prism_core.scenarios import get_scenario
+from prism_core.trajectory import Trajectory
+from services.embedded.pool import ProcessExecutor
+from services.store.campaign_store import SqlCampaignStore
+from services.store.db import make_engine, session_factory
+from services.store.migrate import upgrade
+from services.store.models import CampaignRow, CampaignStatus
+from services.store.repo import scenario_id
+
+
+class CommittingStore(SqlCampaignStore):
+    """The SQL campaign store, committing after every write: an interruption loses one chunk at most."""
+
+    def put_trajectory(self, key: str, trajectory: Trajectory) -> None:
+        super().put_trajectory(key, trajectory)
+        self.session.commit()
+
+    def put_labels(self, labels: Sequence[tuple[LabelKey, Label]]) -> None:
+        super().put_labels(labels)
+        self.session.commit()
+
+    def put_monitor(self, iteration: int, monitor: Monitor) -> None:
+        super().put_monitor(iteration, monitor)
+        self.session.commit()
+
+    def put_iteration(self, result: IterationResult) -> None:
+        super().put_iteration(result)
+        self.campaign.current_iteration = result.iteration
+        self.session.commit()
+
+
+def db_url(path_or_url: str | Path) -> str:
+    text = str(path_or_url)
+    return text if "://" in text else f"sqlite:///{Path(text).resolve()}"
+
+
+def open_campaign(session: Session, name: str, config: CampaignConfig) -> CampaignRow:
+    """The stored campaign called ``name``, created if new; a different config under that name is an error."""
+    scenario = get_scenario(config.scenario)
+    row = session.scalar(select(CampaignRow).where(CampaignRow.name == name))
+    wanted = config.to_dict()
+    if row is not None:
+        if CampaignConfig.from_dict(row.config).to_dict() != wanted:
+            raise InputError(
+                f"campaign '{name}' already exists in this store with a different config; "
+                "rerun with the same options to resume it, or give another --name"
+            )
+        return row
+    row = CampaignRow(
+        name=name,
+        scenario_id=scenario_id(session, scenario.name, scenario.version),
+        config=wanted,
+        status=CampaignStatus.ACTIVE,
+        current_iteration=0,
+    )
+    session.add(row)
+    session.commit()
+    return row
+
+
+@dataclass
+class CampaignRun:
+    done: Done
+    labels_computed: int
+    campaign_id: int
+
+
+def run_campaign(
+    config: CampaignConfig,
+    db: str | Path,
+    *,
+    name: str,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    on_labels: Callable[[int], None] | None = None,
+) -> CampaignRun:
+    url = db_url(db)
+    upgrade(url)
+    engine = make_engine(url)
+    try:
+        with session_factory(engine)() as session:
+            row = open_campaign(session, name, config)
+            store = CommittingStore(session, row)
+            planner = CampaignPlanner(config, get_scenario(config.scenario))
+            with ProcessExecutor(config, workers, on_labels=on_labels) as executor:
+                done = drive(planner, store, executor, progress=progress)
+            assert done is not None  # drive without max_actions runs to the end
+            row.status = CampaignStatus.DONE
+            session.commit()
+            return CampaignRun(done, executor.computed_labels, row.id)
+    finally:
+        engine.dispose()
