@@ -35,6 +35,9 @@ class Settings(BaseSettings):
     lease_ttl: float = Field(
         default=20.0, gt=0, description="seconds a running chunk stays claimed without a heartbeat"
     )
+    trainer_lock_ttl: float = Field(
+        default=15.0, gt=0, description="seconds before a dead trainer's lock lapses"
+    )
     trainer_poll: float = Field(default=0.5, gt=0, description="seconds between trainer passes")
     page_limit_max: int = 1000
 

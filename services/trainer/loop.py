@@ -14,6 +14,7 @@ from services.settings import Settings
 from services.store.db import make_engine, session_factory
 from services.store.models import CampaignRow, CampaignStatus
 from services.trainer.driver import Planners, step
+from services.trainer.lock import TrainerLock
 from services.trainer.reconciler import reconcile
 
 log = logging.getLogger("prism.trainer")
@@ -44,13 +45,22 @@ def run_trainer(settings: Settings, *, until: Callable[[dict[int, str]], bool] |
     sessions = session_factory(engine)
     redis = Redis.from_url(settings.redis_url, socket_connect_timeout=3, socket_timeout=10)
     planners = Planners()
+    lock = TrainerLock(redis, settings.queue_name, settings.trainer_lock_ttl)
+    waiting_logged = False
     try:
         while True:
+            if not lock.hold():
+                if not waiting_logged:
+                    log.warning("another trainer is active on queue %r; standing by", settings.queue_name)
+                    waiting_logged = True
+                time.sleep(settings.trainer_poll)
+                continue
             did = run_pass(sessions, redis, settings, planners)
             if until is not None and until(did):
                 return
             if all(v == "waiting" for v in did.values()):
                 time.sleep(settings.trainer_poll)
     finally:
+        lock.release()
         redis.close()
         engine.dispose()

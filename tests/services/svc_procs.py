@@ -35,6 +35,7 @@ def service_env(db_url: str, redis_url: str, data_dir: Path, **extra: str) -> di
         PRISM_QUEUE_NAME=f"prism-e2e-{data_dir.name}",
         PRISM_LEASE_TTL="2",
         PRISM_TRAINER_POLL="0.2",
+        PRISM_TRAINER_LOCK_TTL="3",
         PRISM_CHUNK_SIZE="64",
         OMP_NUM_THREADS="1",
     )
