@@ -58,6 +58,7 @@ class TinyHumanoid:
     phase_names: ClassVar[tuple[str, ...]] = ("walk", "reach")
     control_decimation: ClassVar[int] = 2
     state_spec: ClassVar[int] = STATE_SPEC
+    controller_dim: ClassVar[int | None] = None
 
     joint_names = Scenario.joint_names
     robot_states = Scenario.robot_states
