@@ -12,6 +12,12 @@ unsafe class, equivalently an exact (Clopper-Pearson) binomial bound: k* is the 
 allowed false-safes whose one-sided 1 − δ upper bound stays ≤ ε. α̂ is the least conservative
 threshold with that guarantee, so it keeps as much Safe accuracy as the certificate allows.
 It needs n ≥ ln δ / ln(1 − ε) unsafe states (k* = 0); fewer cannot certify anything.
+
+Caveat: the states of one trajectory are strongly correlated, so exchangeability holds between
+trajectories, not between states. With few calibration trajectories the effective sample is far
+smaller than n and the certificate is optimistic (measured on g1_conveyor: 6 calibration
+trajectories, ε = 0.05 certified, 6.0% false-safe on 6 other trajectories). Calibrate on many
+trajectories with a stride wider than the correlation length.
 """
 
 from __future__ import annotations

@@ -15,6 +15,9 @@ from prism_core.cli import app, console, friendly_errors, out, print_json
 from prism_core.cli.nominal_cmd import parse_seeds
 from prism_core.errors import InputError
 
+#: below this many trajectories the state-level bound overstates its confidence (correlated states)
+MIN_CALIBRATION_TRAJECTORIES = 20
+
 experiment_app = typer.Typer(
     help="Reproduce the paper's tables and figures (JSON + markdown + PNG).", no_args_is_help=True
 )
@@ -278,6 +281,13 @@ def calibrate_cmd(
             f"the scenario is now version {sess.scenario.version}"
         )
     cal = calibrate(mon.predict(x), y, epsilon, delta)
+    n_traj = len(parse_seeds(seeds))
+    if n_traj < MIN_CALIBRATION_TRAJECTORIES:
+        console.print(
+            f"[yellow]warning:[/] only {n_traj} calibration trajectories; states within one are "
+            "correlated, so the bound is optimistic — use at least "
+            f"{MIN_CALIBRATION_TRAJECTORIES}"
+        )
     if out_path is not None:
         mon.alpha = cal.alpha
         mon.metrics["calibration"] = cal.to_dict()
