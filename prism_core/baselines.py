@@ -15,17 +15,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from prism_core.campaign import CampaignPlanner, CampaignStore, LabelKey, NeedLabels, sim_key
-from prism_core.campaign_run import Executor, label_requests
+from prism_core.campaign_run import Executor, label_requests, nominals
 from prism_core.metrics import Metrics, evaluate
 from prism_core.monitor import Monitor, train_monitor
 from prism_core.sampling import class_balanced, uniform_indices
 
 
 def ensure_trajectories(store: CampaignStore, executor: Executor, keys: Sequence[str]) -> None:
-    for key in keys:
-        if store.get_trajectory(key) is None:
-            seed = int(key.removeprefix("sim-"))
-            store.put_trajectory(sim_key(seed), executor.nominal(seed))
+    missing = [int(k.removeprefix("sim-")) for k in keys if store.get_trajectory(k) is None]
+    for seed, traj in nominals(executor, missing):
+        store.put_trajectory(sim_key(seed), traj)
 
 
 def ensure_labels(

@@ -7,7 +7,7 @@ whatever produces trajectories and labels (local engine here, RQ workers in the 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -139,8 +139,8 @@ def drive(
         if isinstance(action, Done):
             return action
         if isinstance(action, NeedTrajectories):
-            for i, seed in enumerate(action.seeds):
-                store.put_trajectory(sim_key(seed), executor.nominal(seed))
+            for i, (seed, traj) in enumerate(nominals(executor, action.seeds)):
+                store.put_trajectory(sim_key(seed), traj)
                 if progress:
                     progress("nominal trajectories", i + 1, len(action.seeds))
         elif isinstance(action, NeedLabels):
@@ -151,6 +151,16 @@ def drive(
                 progress("iterations", action.iteration + 1, planner.cfg.iterations + 1)
         done_actions += 1
     return None
+
+
+def nominals(executor: Executor, seeds: Sequence[int]) -> Iterator[tuple[int, Trajectory]]:
+    """(seed, trajectory) pairs, in parallel where the executor can (``nominal_many``), in any order."""
+    many = getattr(executor, "nominal_many", None)
+    if many is not None:
+        yield from many(seeds)
+    else:
+        for seed in seeds:
+            yield seed, executor.nominal(seed)
 
 
 def label_requests(

@@ -13,11 +13,12 @@ from typing import Any
 import numpy as np
 
 from prism_core.baselines import ensure_labels, ensure_trajectories, uniform_requests
-from prism_core.campaign import CampaignConfig, CampaignPlanner, LabelKey, MemoryStore
+from prism_core.campaign import CampaignConfig, CampaignPlanner, CampaignStore, LabelKey, MemoryStore
 from prism_core.campaign_run import LocalExecutor
 from prism_core.labelcache import CachedExecutor, LabelCache
 from prism_core.metrics import pct
 from prism_core.scenarios import get_scenario
+from prism_core.trajectory import Trajectory
 
 Progress = Callable[[str, int, int], None]
 
@@ -73,24 +74,41 @@ def preset_config(scenario: str, **overrides: Any) -> CampaignConfig:
 
 @dataclass
 class Session:
-    """One scenario, one DR setting: planner + in-memory store + executor reading the label cache."""
+    """One scenario, one DR setting: planner + store + executor.
+
+    By default the store is in memory and the executor reads and fills the on-disk label cache;
+    the embedded demo passes its SQL store and process-pool executor instead.
+    """
 
     config: CampaignConfig
     cache_dir: Path
     nthread: int | None = None
     progress: Progress | None = None
-    store: MemoryStore = field(default_factory=MemoryStore)
+    store: CampaignStore = field(default_factory=MemoryStore)
+    executor: Any = None
 
     def __post_init__(self) -> None:
         self.scenario = get_scenario(self.config.scenario)
         self.planner = CampaignPlanner(self.config, self.scenario)
-        cache = LabelCache(self.cache_dir, self.scenario.name, self.scenario.version, self.config.dr_ranges())
-        self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
+        if self.executor is None:
+            cache = LabelCache(
+                self.cache_dir, self.scenario.name, self.scenario.version, self.config.dr_ranges()
+            )
+            self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
+
+    def trajectory(self, key: str) -> Trajectory:
+        traj = self.store.get_trajectory(key)
+        if traj is None:
+            self.trajectories([key])
+            traj = self.store.get_trajectory(key)
+        assert traj is not None
+        return traj
 
     def with_config(self, config: CampaignConfig) -> Session:
         """Same cache, fresh store (trajectories carried over: they do not depend on DR)."""
         s = Session(config, self.cache_dir, self.nthread, self.progress)
-        s.store.trajectories.update(self.store.trajectories)
+        if isinstance(self.store, MemoryStore) and isinstance(s.store, MemoryStore):
+            s.store.trajectories.update(self.store.trajectories)
         return s
 
     def trajectories(self, keys: Sequence[str]) -> None:
@@ -107,7 +125,7 @@ class Session:
 
     def mean_length(self, keys: Sequence[str]) -> float:
         self.trajectories(keys)
-        return float(np.mean([len(self.store.trajectories[k]) for k in keys]))
+        return float(np.mean([len(self.trajectory(k)) for k in keys]))
 
 
 def scaled_stride(paper_stride: int, mean_states: float) -> int:

@@ -46,7 +46,7 @@ def most_unsafe(session: Any, keys: Sequence[str]) -> str:
 
 def safety_score_figure(session: Any, monitor: Monitor, key: str):
     """V̂ over one full trajectory, phases shaded, true labels of the test states marked."""
-    traj = session.store.trajectories[key]
+    traj = session.trajectory(key)
     feats = session.planner.features(session.store, key)
     v = monitor.predict(feats)
     t = traj.time - traj.time[0]
@@ -87,7 +87,7 @@ def spatial_map_figure(session: Any, monitor: Monitor, keys: Sequence[str], bins
     sc = session.scenario
     phys, feats = [], []
     for k in keys:
-        phys.append(session.store.trajectories[k].physics)
+        phys.append(session.trajectory(k).physics)
         feats.append(session.planner.features(session.store, k))
     phys_a, feats_a = np.concatenate(phys), np.concatenate(feats)
     x, y, xl, yl = plane_coordinates(sc, phys_a, feats_a)
@@ -97,7 +97,7 @@ def spatial_map_figure(session: Any, monitor: Monitor, keys: Sequence[str], bins
     lx, ly, lab = [], [], []
     for r in reqs:
         if r.trajectory in keys:
-            tr = session.store.trajectories[r.trajectory]
+            tr = session.trajectory(r.trajectory)
             f = session.planner.features(session.store, r.trajectory)[r.state_index : r.state_index + 1]
             px, py, _, _ = plane_coordinates(sc, tr.physics[r.state_index : r.state_index + 1], f)
             lx.append(px[0])

@@ -27,9 +27,14 @@ def refine(
     acquisitions: tuple[str, ...] = ("loss",),
     nthread: int | None = None,
     progress: Any = None,
+    session: Session | None = None,
 ) -> dict[str, Any]:
-    """Run PRISM (and optional label-free variants) and both baselines; write refine.{json,md,png}."""
-    main = Session(config, cache_dir, nthread, progress)
+    """Run PRISM (and optional label-free variants) and both baselines; write refine.{json,md,png}.
+
+    ``session`` replaces the default in-memory store + cached local executor (the embedded demo
+    passes its SQL store and worker processes).
+    """
+    main = session or Session(config, cache_dir, nthread, progress)
     rows = run_prism(main)
     final = rows[-1]
     variants: dict[str, list[IterationResult]] = {}
@@ -102,7 +107,8 @@ def refine(
     )
     fig = _curve_figure(rows, variants, _distinct(base_vol, base_exp), config)
     figures = {"refine_curve": fig}
-    mon = main.store.monitors[final.iteration]
+    mon = main.store.get_monitor(final.iteration)
+    assert mon is not None  # drive stored it with its row
     test_keys = config.roles().test
     if test_keys:
         figures["fig3_safety_score"] = safety_score_figure(main, mon, most_unsafe(main, test_keys))

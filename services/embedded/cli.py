@@ -85,3 +85,34 @@ def run_cmd(
             f"{r.auroc:.3f}" if r.auroc is not None else "—",
         )
     out.print(table)
+
+
+@app.command("demo")
+@friendly_errors
+def demo_cmd(
+    out_dir: Path = typer.Option(Path("prism-report"), "--out", help="Report folder (created)."),
+    iterations: int | None = typer.Option(None, "--iterations", help="Refinement iterations (default 9)."),
+    workers: int | None = typer.Option(None, "--workers", help="Local worker processes (default: cores)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
+) -> None:
+    """The main job: a reduced Table I on g1_conveyor (PRISM vs uniform), report in --out."""
+    import time
+
+    from services.embedded.demo import demo_config, run_demo
+
+    started = time.monotonic()
+    cfg = demo_config(iterations=iterations)
+    with stage_progress() as progress:
+        data = run_demo(out_dir, config=cfg, workers=workers, progress=progress)
+    data["wall_seconds"] = round(time.monotonic() - started, 1)
+    if as_json:
+        print_json(data)
+        return
+    md = (out_dir / "refine.md").read_text()
+    out.print(md.split("\n![")[0].rstrip(), markup=False, highlight=False, soft_wrap=True)
+    out.print(
+        f"\nReport: {out_dir}/refine.md, refine.json and figures (*.png); "
+        f"store: {data['database']}; {data['wall_seconds']} s",
+        markup=False,
+        highlight=False,
+    )
