@@ -26,6 +26,9 @@ class Settings(BaseSettings):
         default="", description="comma-separated key:scope[+scope] list, e.g. k1:read,k2:write"
     )
     max_request_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
+    max_upload_bytes: int = Field(
+        default=256 * 1024 * 1024, gt=0, description="limit of one MCAP upload (POST /v1/trajectories/mcap)"
+    )
     chunk_size: int = Field(default=256, gt=0, description="rollouts per labeling job")
     job_timeout: int = Field(default=600, gt=0, description="seconds before RQ kills a job")
     job_retries: int = Field(default=3, ge=0)

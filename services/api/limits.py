@@ -1,26 +1,33 @@
-"""Request size limit as plain ASGI middleware: rejects with 413 before the body is parsed."""
+"""Request size limit as plain ASGI middleware: rejects with 413 before the body is parsed.
+
+Paths in ``overrides`` (the MCAP upload) get their own, larger limit.
+"""
 
 from __future__ import annotations
 
 import json
 from typing import Any
 
+from fastapi import HTTPException
+
 Scope = dict[str, Any]
 
 
 class BodyLimit:
-    def __init__(self, app: Any, max_bytes: int) -> None:
+    def __init__(self, app: Any, max_bytes: int, overrides: dict[str, int] | None = None) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.overrides = dict(overrides or {})
 
     async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.overrides.get(scope.get("path", ""), self.max_bytes)
         headers = dict(scope.get("headers") or [])
         declared = headers.get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
-            await self._reject(send)
+        if declared is not None and declared.isdigit() and int(declared) > limit:
+            await self._reject(send, limit)
             return
         seen = 0
 
@@ -29,17 +36,17 @@ class BodyLimit:
             message = await receive()
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
-                if seen > self.max_bytes:
-                    raise _TooLarge
+                if seen > limit:
+                    raise _TooLarge(limit)
             return message
 
         try:
             await self.app(scope, counted, send)
         except _TooLarge:
-            await self._reject(send)
+            await self._reject(send, limit)
 
-    async def _reject(self, send: Any) -> None:
-        body = json.dumps({"detail": f"request body exceeds the limit of {self.max_bytes} bytes"}).encode()
+    async def _reject(self, send: Any, limit: int) -> None:
+        body = json.dumps({"detail": too_large(limit)}).encode()
         await send(
             {
                 "type": "http.response.start",
@@ -53,5 +60,12 @@ class BodyLimit:
         await send({"type": "http.response.body", "body": body})
 
 
-class _TooLarge(Exception):
-    pass
+def too_large(limit: int) -> str:
+    return f"request body exceeds the limit of {limit} bytes"
+
+
+class _TooLarge(HTTPException):
+    # an HTTPException, so FastAPI's body parsing (JSON or multipart) re-raises it as a 413
+    # instead of turning it into a 400 "error parsing the body"
+    def __init__(self, limit: int) -> None:
+        super().__init__(413, too_large(limit))

@@ -204,3 +204,24 @@ class MonitorRow(Base):
     model: Mapped[bytes] = mapped_column(LargeBinary)  # the trainer's own checkpoint, to resume / score
     metrics: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = _ts()
+
+
+class LogFileRow(Base):
+    """The raw robot-log file an uploaded trajectory was imported from, kept for audit.
+
+    In the database (not the data dir) so that it commits in the same transaction as its
+    trajectory and every API replica and backup sees it.
+    """
+
+    __tablename__ = "log_files"
+    __table_args__ = (UniqueConstraint("sha256"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    trajectory_id: Mapped[int] = mapped_column(ForeignKey("trajectories.id"), index=True)
+    sha256: Mapped[str] = mapped_column(String(64))
+    filename: Mapped[str] = mapped_column(String(255))
+    size: Mapped[int] = mapped_column(BigInteger)
+    encoding: Mapped[str] = mapped_column(String(16))
+    summary: Mapped[dict[str, Any]] = mapped_column(JSON)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+    created_at: Mapped[datetime] = _ts()
