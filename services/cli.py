@@ -12,6 +12,7 @@ import_present(
     "services.trainer.cli",
     "services.bench.cli",
     "services.logs_cli",
+    "services.upload_cli",
 )
 
 

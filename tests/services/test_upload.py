@@ -115,7 +115,11 @@ def _non_monotonic() -> bytes:
 
 
 REJECTIONS = {
-    "not_mcap": (lambda b: b"this is a CSV file\n1,2,3\n" * 10, {}, "not an MCAP file"),
+    "not_mcap": (
+        lambda b: b"this is a CSV file\n1,2,3\n" * 10,
+        {},
+        "the upload 'run.mcap' is not an MCAP file",
+    ),
     "truncated": (_truncated, {}, "truncated"),
     "no_channel": (
         lambda b: json_mcap({"/camera": ("foxglove.CompressedImage", [(T0_NS, {"format": "jpeg"})])}),

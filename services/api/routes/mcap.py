@@ -22,6 +22,7 @@ from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
 from prism_core.logs.convert import import_log
+from prism_core.logs.errors import LogFormatError
 from prism_core.scenarios import get_scenario
 from services.api.deps import SessionDep, WriteKey
 from services.api.errors import responses
@@ -115,7 +116,12 @@ def _ingest(
     rate_hz: float | None,
 ) -> tuple[bool, McapCreated]:
     sc = get_scenario(scenario_name)  # unknown -> InputError naming the available ones
-    traj, summary = import_log(up.path, sc, _scene(scene_text), rate_hz=rate_hz)
+    scene = _scene(scene_text)
+    try:
+        traj, summary = import_log(up.path, sc, scene, rate_hz=rate_hz)
+    except LogFormatError as exc:
+        # name the client's file, not the server's temporary path
+        raise LogFormatError(str(exc).replace(str(up.path), f"the upload '{filename}'")) from None
     sc.check_trajectory(traj)
     row, created = add_trajectory(session, traj)
     summary_dict = summary.to_dict()
