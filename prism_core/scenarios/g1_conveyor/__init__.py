@@ -44,7 +44,8 @@ from prism_core.trajectory import Trajectory
 
 class G1ConveyorScenario(Scenario):
     name: ClassVar[str] = "g1_conveyor"
-    version: ClassVar[str] = "1"
+    # 2: the nominal Leave walks away from both furniture pieces (labels of version 1 mixed both)
+    version: ClassVar[str] = "2"
     phase_names: ClassVar[tuple[str, ...]] = PHASES
     control_decimation: ClassVar[int] = C.DECIMATION
     t_max: ClassVar[float] = 4.0
