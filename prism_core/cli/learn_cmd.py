@@ -1,4 +1,4 @@
-"""`prism experiment refine|dr|stride|alpha`, `prism train`, `prism calibrate`: the learning layer."""
+"""`prism experiment refine|real|dr|stride|alpha`, `prism train`, `prism calibrate`: the learning layer."""
 
 from __future__ import annotations
 
@@ -99,6 +99,36 @@ def refine_cmd(
             cfg, out_dir, cache_dir=_cache(cache), acquisitions=("loss", *extra), nthread=nthread, progress=p
         )
     print_json(data) if json else _show(out_dir / "refine.md")
+
+
+@experiment_app.command("real")
+@friendly_errors
+def real_cmd(
+    scenario: str = SCENARIO,
+    out_dir: Path = OUT,
+    iterations: int | None = typer.Option(None, "--iterations", help="Refinement iterations K."),
+    n0: int | None = typer.Option(None, "--n0", help="Initial trajectories."),
+    n_i: int | None = typer.Option(None, "--n-i", help="New trajectories per iteration."),
+    n_val: int | None = typer.Option(None, "--n-val", help="Validation logs."),
+    n_test: int | None = typer.Option(None, "--n-test", help="Held-out test logs (paper: 5)."),
+    mass: float = typer.Option(1.08, "--mass", help="Stand-in robot: factor on every mass and inertia."),
+    damping: float = typer.Option(1.25, "--damping", help="Stand-in robot: joint damping factor."),
+    friction: float = typer.Option(0.8, "--friction", help="Stand-in robot: friction factor."),
+    noise: float = typer.Option(0.002, "--noise", help="Stand-in robot: encoder noise std (rad)."),
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+    json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
+) -> None:
+    """Table V: PRISM vs uniform on MCAP robot logs of a dynamics-shifted stand-in robot."""
+    from prism_core.experiments.real import real
+    from prism_core.logs.dynamics_shift import DynamicsShift
+
+    shift = DynamicsShift(mass=mass, damping=damping, friction=friction, joint_noise=noise)
+    cfg = _config(scenario, iterations=iterations, n0=n0, n_i=n_i, n_val=n_val, n_test=n_test, seed=seed)
+    with _progress() as p:
+        data = real(cfg, out_dir, cache_dir=_cache(cache), shift=shift, nthread=nthread, progress=p)
+    print_json(data) if json else _show(out_dir / "real.md")
 
 
 def _n_train(scenario: str, n_train: int | None) -> int:
