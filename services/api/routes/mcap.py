@@ -18,17 +18,19 @@ from typing import IO, Annotated, Any
 from fastapi import APIRouter, File, Form, Request, Response, UploadFile, status
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
 from prism_core.logs.convert import import_log
 from prism_core.logs.errors import LogFormatError
 from prism_core.scenarios import get_scenario
+from prism_core.trajectory import Trajectory
 from services.api.deps import SessionDep, WriteKey
 from services.api.errors import responses
 from services.api.mcap_schemas import LogSummaryOut, McapCreated
 from services.api.views import trajectory_out
-from services.store.models import LogFileRow
+from services.store.models import LogFileRow, TrajectoryRow
 from services.store.repo import add_trajectory
 
 PATH = "/v1/trajectories/mcap"
@@ -100,10 +102,14 @@ def _spool(src: IO[bytes], tmp_dir: Path) -> _Spooled:
     digest = hashlib.sha256()
     size = 0
     with tempfile.NamedTemporaryFile("wb", dir=tmp_dir, suffix=".mcap", delete=False) as dst:
-        while block := src.read(_COPY):
-            digest.update(block)
-            size += len(block)
-            dst.write(block)
+        try:
+            while block := src.read(_COPY):
+                digest.update(block)
+                size += len(block)
+                dst.write(block)
+        except BaseException:
+            Path(dst.name).unlink(missing_ok=True)  # e.g. disk full: leave no partial file
+            raise
     return _Spooled(Path(dst.name), digest.hexdigest(), size)
 
 
@@ -123,8 +129,23 @@ def _ingest(
         # name the client's file, not the server's temporary path
         raise LogFormatError(str(exc).replace(str(up.path), f"the upload '{filename}'")) from None
     sc.check_trajectory(traj)
-    row, created = add_trajectory(session, traj)
     summary_dict = summary.to_dict()
+    try:
+        row, created = _store(session, traj, summary_dict, up, filename)
+    except IntegrityError:
+        # a concurrent upload of the same log committed first: answer as for a repeat
+        session.rollback()
+        row, created = _store(session, traj, summary_dict, up, filename)
+    base = trajectory_out(session, row).model_dump()
+    log = LogSummaryOut.from_summary(summary_dict, up.sha256, up.size)
+    return created, McapCreated(**base, created=created, log=log)
+
+
+def _store(
+    session: Session, traj: Trajectory, summary: dict[str, Any], up: _Spooled, filename: str
+) -> tuple[TrajectoryRow, bool]:
+    """The trajectory and the raw file, committed together (or neither)."""
+    row, created = add_trajectory(session, traj)
     known = session.scalar(select(LogFileRow.id).where(LogFileRow.sha256 == up.sha256))
     if known is None:
         session.add(
@@ -133,15 +154,13 @@ def _ingest(
                 sha256=up.sha256,
                 filename=filename[:255],
                 size=up.size,
-                encoding=summary.encoding,
-                summary=summary_dict,
+                encoding=str(summary["encoding"]),
+                summary=summary,
                 data=up.path.read_bytes(),
             )
         )
     session.commit()
-    base = trajectory_out(session, row).model_dump()
-    log = LogSummaryOut.from_summary(summary_dict, up.sha256, up.size)
-    return created, McapCreated(**base, created=created, log=log)
+    return row, created
 
 
 def _scene(text: str | None) -> dict[str, Any]:
