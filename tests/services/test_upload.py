@@ -4,6 +4,7 @@ rejection reason as a 422 naming it with nothing stored, the upload size limit, 
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 
 import pytest
@@ -195,3 +196,25 @@ def test_openapi_declares_the_upload(client):
     doc = client.get("/openapi.json").json()
     created = doc["components"]["schemas"]["McapCreated"]
     assert {"log", "id", "created"} <= set(created["properties"]) and created["examples"]
+
+
+@pytest.fixture(scope="module")
+def g1_log() -> tuple[bytes, str, list[str]]:
+    from prism_core.logs.adapters import adapter_for
+
+    sc = get_scenario("g1_conveyor")
+    traj = sc.nominal(2)
+    data = mcap_bytes(trajectory_to_log(traj, sc), "ros2")
+    return data, json.dumps(adapter_for(sc).log_scene(sc, traj)), sc.joint_names()
+
+
+@pytest.mark.g1
+def test_g1_ros2_log_with_its_scene_is_accepted(settings, g1_log):
+    data, scene, joints = g1_log
+    with TestClient(create_app(settings.model_copy(update={"max_upload_bytes": 64 << 20}))) as client:
+        r = post(client, data, scenario="g1_conveyor", scene=scene)
+    assert r.status_code == 201, r.text
+    log = r.json()["log"]
+    assert log["size_bytes"] == len(data) > UPLOAD_CAP
+    assert log["joints_matched"] == joints and log["has_base"] is True and log["encoding"] == "ros2"
+    assert {"/joint_states", "/odom"} <= {c["topic"] for c in log["channels_used"]}
