@@ -80,6 +80,8 @@ def test_cli_train_calibrate_and_errors(tmp_path):
             "0.1",
             "--delta",
             "0.1",
+            "--unit",
+            "state",
             "--cache",
             cache,
             "--json",
@@ -89,8 +91,16 @@ def test_cli_train_calibrate_and_errors(tmp_path):
     )
     assert res.exit_code == 0, res.output
     cal = json.loads(res.stdout[res.stdout.index("{") :])
-    assert cal["false_safe_bound"] <= 0.1
+    assert cal["false_safe_bound"] <= 0.1 and cal["unit"] == "state"
     assert Monitor.load(tmp_path / "mc.pt").alpha == pytest.approx(cal["alpha"])
+    # the default unit is the trajectory; only 13 of these 40 have unsafe states, so ε = δ = 0.2 (needs 8)
+    base = ["calibrate", str(m), "--scenario", "block_brake", "--seeds", "500:540", "--cache", cache]
+    res = runner.invoke(app, [*base, "--epsilon", "0.2", "--delta", "0.2", "--json"])
+    assert res.exit_code == 0, res.output
+    cal = json.loads(res.stdout[res.stdout.index("{") :])
+    assert (cal["unit"], cal["guarantee"]) == ("trajectory", "mean") and cal["false_safe_bound"] <= 0.2
+    res = runner.invoke(app, [*base, "--epsilon", "0.1", "--delta", "0.1"])
+    assert res.exit_code == 2 and "needs at least 22" in " ".join(res.output.split())
     res = runner.invoke(
         app, ["calibrate", str(m), "--scenario", "block_brake", "--seeds", "500:501", "--cache", cache]
     )

@@ -237,7 +237,7 @@ def _labeled(
     keys = [sim_key(s) for s in parse_seeds(seeds)]
     sel = sess.uniform(keys, stride, "labels")
     x, y = sess.planner.xy(sess.store, sel)
-    return sess, x, y
+    return sess, x, y, [k.trajectory for k in sel]
 
 
 @app.command("train")
@@ -260,7 +260,7 @@ def train_cmd(
     from prism_core.sampling import class_balanced
 
     with _progress() as p:
-        sess, x, y = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
+        sess, x, y, _ = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
     if balanced:
         pick = class_balanced(y, seed)
         x, y = x[pick], y[pick]
@@ -286,10 +286,21 @@ def train_cmd(
 def calibrate_cmd(
     monitor: Path = typer.Argument(..., help="Monitor file (.pt) from `prism train` or a campaign."),
     scenario: str = SCENARIO,
-    seeds: str = typer.Option("500:530", "--seeds", help="Calibration seeds, never trained on."),
+    seeds: str = typer.Option(
+        "500:560", "--seeds", help="Calibration seeds, never trained on (>= 59 for ε = δ = 0.05)."
+    ),
     stride: int = typer.Option(1, "--stride"),
     epsilon: float = typer.Option(0.05, "--epsilon", help="Allowed false-safe rate."),
     delta: float = typer.Option(0.05, "--delta", help="1 - confidence of the bound."),
+    unit: str = typer.Option(
+        "trajectory", "--unit", help="trajectory: trajectories i.i.d. (sound); state: states i.i.d."
+    ),
+    guarantee: str = typer.Option(
+        "mean",
+        "--guarantee",
+        help="trajectory unit: mean = expected per-trajectory false-safe fraction, "
+        "any = P(a trajectory has a false-safe state).",
+    ),
     out_path: Path | None = typer.Option(None, "--out", help="Write the monitor with the certified α here."),
     seed: int = SEED,
     cache: Path | None = CACHE,
@@ -304,15 +315,18 @@ def calibrate_cmd(
     if mon.scenario != scenario:
         raise InputError(f"monitor is for scenario '{mon.scenario}', not '{scenario}'")
     with _progress() as p:
-        sess, x, y = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
+        sess, x, y, traj = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
     if mon.scenario_version != sess.scenario.version:
         raise InputError(
             f"monitor was trained on {scenario} version {mon.scenario_version}, "
             f"the scenario is now version {sess.scenario.version}"
         )
-    cal = calibrate(mon.predict(x), y, epsilon, delta)
-    n_traj = len(parse_seeds(seeds))
-    if n_traj < MIN_CALIBRATION_TRAJECTORIES:
+    if unit not in ("state", "trajectory"):
+        raise InputError(f"--unit must be 'state' or 'trajectory', got {unit!r}")
+    # calibrate() names a bad --guarantee; Literal types cannot be typer options here
+    cal = calibrate(mon.predict(x), y, epsilon, delta, traj, unit, guarantee)  # type: ignore[arg-type]
+    n_traj = len(set(traj))
+    if unit == "state" and n_traj < MIN_CALIBRATION_TRAJECTORIES:
         console.print(
             f"[yellow]warning:[/] only {n_traj} calibration trajectories; states within one are "
             "correlated, so the bound is optimistic — use at least "
@@ -325,11 +339,14 @@ def calibrate_cmd(
     if json:
         print_json(cal.to_dict())
         return
-    out.print(f"certified α = {cal.alpha:.6f}: false-safe rate <= {epsilon} with confidence {1 - delta:.0%}")
+    out.print(f"certified α = {cal.alpha:.6f}: {cal.statement}, with confidence {1 - delta:.0%}")
+    allowed = "" if cal.allowed_false_safe is None else f" (allowed {cal.allowed_false_safe})"
     out.print(
-        f"  calibration: {cal.n_unsafe} unsafe / {cal.n_safe} safe states; "
-        f"{cal.false_safe_on_calibration} unsafe scored >= α (allowed {cal.allowed_false_safe}); "
-        f"Clopper-Pearson bound {cal.false_safe_bound:.4f}"
+        f"  calibration: {cal.n_unsafe} unsafe / {cal.n_safe} safe states in {n_traj} trajectories; "
+        f"the bound counts {cal.n_units} {cal.unit}s{allowed}; "
+        f"{cal.false_safe_on_calibration} unsafe states scored >= α; "
+        f"certified quantity {cal.calibration_risk:.4f} on calibration, "
+        f"1-δ upper bound {cal.false_safe_bound:.4f}"
     )
     out.print(
         f"  Safe accuracy at α: {cal.safe_acc:.3f} (95% CI {cal.safe_acc_ci[0]:.3f}-{cal.safe_acc_ci[1]:.3f})"
