@@ -15,11 +15,18 @@ from prism_core.cli.bench_cmd import bench_app
 @friendly_errors
 def service_cmd(
     scenario: Annotated[str, typer.Option(help="scenario whose nominal states are labeled")] = "block_brake",
-    trajectories: Annotated[int, typer.Option(min=1, help="nominal seeds; every state is labeled")] = 64,
+    trajectories: Annotated[int, typer.Option(min=1, help="nominal seeds, simulated once up front")] = 64,
+    stride: Annotated[
+        int, typer.Option(min=1, help="label every stride-th state of each trajectory (10 suits g1_conveyor)")
+    ] = 1,
     workers: Annotated[
         list[int] | None, typer.Option("--workers", help="worker counts to run (repeatable)")
     ] = None,
     chunk_size: Annotated[int, typer.Option(min=1, help="rollouts per job")] = 512,
+    repeats: Annotated[
+        int,
+        typer.Option(min=1, help="measured (embedded, service) pairs per worker count, order alternating"),
+    ] = 1,
     database_url: Annotated[
         str | None, typer.Option(help="database to use (default: a temporary PostgreSQL one)")
     ] = None,
@@ -41,6 +48,8 @@ def service_cmd(
         figures = run(
             scenario=scenario,
             trajectories=trajectories,
+            stride=stride,
+            repeats=repeats,
             worker_counts=counts,
             chunk_size=chunk_size,
             database_url=url,
@@ -51,9 +60,10 @@ def service_cmd(
         print_json([as_dict(f) for f in figures])
         return
     t = Table(
-        title=f"prism bench service: {scenario}, {figures[0].labels} labels per run, chunks of {chunk_size}"
+        title=f"prism bench service: {scenario}, {figures[0].labels} labels per run, chunks of {chunk_size}, "
+        f"{repeats} pair(s) per row (medians)"
     )
-    for col in ("workers", "embedded labels/s", "service labels/s", "service ÷ embedded"):
+    for col in ("workers", "embedded labels/s", "service labels/s", "service ÷ embedded", "ratio min–max"):
         t.add_column(col, justify="right")
     for f in figures:
         t.add_row(
@@ -61,5 +71,6 @@ def service_cmd(
             f"{f.embedded_labels_per_s:,.0f}",
             f"{f.service_labels_per_s:,.0f}",
             f"{f.ratio:.2f}",
+            f"{min(f.ratios):.2f}–{max(f.ratios):.2f}",
         )
     out.print(t)

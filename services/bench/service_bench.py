@@ -2,8 +2,14 @@
 embedded labeler (``label_states`` with N threads) on the same states and the same cores.
 
 The timed service window starts when the chunks are enqueued (workers already up and idle) and
-ends when the API reports every chunk finished, polled over HTTP as a user would; so it includes
-the queue round trips, loading states from SQL, and writing labels back in one transaction each.
+ends when the last chunk's transaction commits (the API is polled over HTTP as a user would until
+it reports every chunk finished); so it includes the queue round trips, loading states from SQL,
+and writing labels back in one transaction each.
+
+The nominal trajectories are simulated once, up front; each measured pair (embedded, service)
+labels a fresh campaign's states with the same DR draws on both sides. Pairs are repeated and
+their order alternates, so on a shared machine both sides see the same background load; the
+figure reports the median ratio and its spread.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from rq.worker import WorkerStatus
 from prism_core.campaign import LabelKey, dr_seed_for, draw_for, sim_key
 from prism_core.errors import PrismError
 from prism_core.labeling import label_states
+from prism_core.randomization import DRDraw
 from prism_core.scenarios import get_scenario
 from services.campaign_config import build_config
 from services.queueing import queue
@@ -46,14 +53,28 @@ KEY = "bench-" + uuid.uuid4().hex[:12]
 
 @dataclass
 class Figure:
+    """One worker count: ``embedded[r]`` and ``service[r]`` are the labels/s of measured pair r."""
+
     workers: int
     labels: int
-    embedded_labels_per_s: float
-    service_labels_per_s: float
+    embedded: list[float]
+    service: list[float]
+
+    @property
+    def ratios(self) -> list[float]:
+        return [s / e for e, s in zip(self.embedded, self.service, strict=True)]
 
     @property
     def ratio(self) -> float:
-        return self.service_labels_per_s / self.embedded_labels_per_s
+        return float(np.median(self.ratios))
+
+    @property
+    def embedded_labels_per_s(self) -> float:
+        return float(np.median(self.embedded))
+
+    @property
+    def service_labels_per_s(self) -> float:
+        return float(np.median(self.service))
 
 
 @contextmanager
@@ -101,6 +122,8 @@ class Services:
             PRISM_DATA_DIR=str(log_dir),
             OMP_NUM_THREADS="1",
         )
+        if os.environ.get("PRISM_ASSETS"):  # where the G1 model files are; the workers load them
+            self.env["PRISM_ASSETS"] = os.environ["PRISM_ASSETS"]
         self.log_dir = log_dir
         self.children: list[subprocess.Popen] = []
 
@@ -111,6 +134,10 @@ class Services:
         )
         self.children.append(p)
         return p
+
+    def tail(self, log: str, chars: int = 2000) -> str:
+        path = self.log_dir / log
+        return path.read_text(errors="replace")[-chars:] if path.exists() else "(no log)"
 
     def stop(self, procs: list[subprocess.Popen] | None = None) -> None:
         for p in procs if procs is not None else list(self.children):
@@ -132,9 +159,14 @@ def _wait(check: Callable[[], object], what: str, limit: float = 120.0) -> None:
         time.sleep(0.2)
 
 
-def make_states(scenario_name: str, n_traj: int):
+def make_states(scenario_name: str, n_traj: int, progress: Callable[[str], None] | None = None):
+    """The nominal trajectories, simulated once and shared by every measured pair."""
     sc = get_scenario(scenario_name)
-    trajs = {sim_key(s): sc.nominal(s) for s in range(n_traj)}
+    trajs = {}
+    for s in range(n_traj):
+        if progress:
+            progress(f"nominal trajectory {s + 1}/{n_traj}")
+        trajs[sim_key(s)] = sc.nominal(s)
     return sc, trajs
 
 
@@ -142,14 +174,16 @@ def run(
     *,
     scenario: str = "block_brake",
     trajectories: int = 64,
+    stride: int = 1,
     worker_counts: tuple[int, ...] = (1, 2),
     chunk_size: int = 512,
+    repeats: int = 1,
     database_url: str,
     redis_url: str,
     progress: Callable[[str], None] | None = None,
 ) -> list[Figure]:
     say = progress or (lambda _m: None)
-    sc, trajs = make_states(scenario, trajectories)
+    sc, trajs = make_states(scenario, trajectories, say)
     settings = Settings(
         database_url=database_url,
         redis_url=redis_url,
@@ -170,16 +204,12 @@ def run(
             http = httpx.Client(
                 base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {KEY}"}
             )
-            _wait(lambda: _answers(http), "the API")
+            try:
+                _wait(lambda: _answers(http), "the API")
+            except PrismError as exc:
+                raise PrismError(f"{exc}; its log ends:\n{svc.tail('api.log')}") from exc
+            _warm_up(sc, trajs)
             for n in worker_counts:
-                # a fresh campaign per round, so every label is new work for the service
-                cid, keys = _campaign(sessions, sc, trajs, settings, round_seed=n)
-                physics, controller, cfg = _embedded_inputs(sessions, cid, trajs, keys)
-                say(f"embedded: {len(keys)} labels, {n} thread(s)")
-                t0 = time.perf_counter()
-                # the DR draws are part of the labeler's work, as in prism_core's LocalExecutor
-                label_states(sc, physics, controller, [draw_for(cfg, k) for k in keys], nthread=n)
-                embedded = len(keys) / (time.perf_counter() - t0)
                 say(f"service: starting {n} worker(s)")
                 workers = [
                     svc.start("worker", f"--scenario={scenario}", log=f"worker{n}_{i}.log") for i in range(n)
@@ -187,14 +217,22 @@ def run(
                 _wait(
                     lambda n=n: len(Worker.all(queue=queue(redis, settings))) >= n, f"{n} workers to register"
                 )
-                say(f"service: {len(keys)} labels through {n} worker(s)")
-                t0 = time.time()
-                reconcile(sessions, redis, settings)
-                _wait(lambda cid=cid: _finished(http, cid), "the chunks to finish", limit=3600)
-                # the end is the last chunk's commit (same clock), not when our poll noticed it
-                service = len(keys) / (_last_finish(sessions, cid) - t0)
+                fig = Figure(n, 0, [], [])
+                for r in range(repeats):
+                    # a fresh campaign per pair, so every label is new work for the service
+                    cid, keys = _campaign(sessions, sc, trajs, settings, stride, round_seed=1000 * n + r)
+                    fig.labels = len(keys)
+                    tag = f"{n} worker(s), pair {r + 1}/{repeats}: {len(keys)} labels"
+                    # alternate which side goes first, so a drift in background load hits both
+                    sides = ("embedded", "service") if r % 2 == 0 else ("service", "embedded")
+                    for side in sides:
+                        say(f"{side}, {tag}")
+                        if side == "embedded":
+                            fig.embedded.append(_embedded(sessions, sc, cid, trajs, keys, n))
+                        else:
+                            fig.service.append(_service(sessions, redis, settings, http, cid, len(keys)))
                 svc.stop(workers)
-                figures.append(Figure(n, len(keys), embedded, service))
+                figures.append(fig)
                 _wait(lambda: not Worker.all(queue=queue(redis, settings)), "workers to leave", limit=60)
             http.close()
         finally:
@@ -203,6 +241,38 @@ def run(
             redis.close()
             engine.dispose()
     return figures
+
+
+def _warm_up(sc, trajs) -> None:
+    """A few untimed rollouts in this process: the workers pay their one-time costs before the
+    clock starts too (``prism worker --scenario``)."""
+    traj = next(iter(trajs.values()))
+    rows = slice(0, min(4, len(traj)))
+    label_states(
+        sc,
+        traj.physics[rows],
+        traj.controller[rows],
+        [DRDraw(seed=i) for i in range(len(traj.physics[rows]))],
+        nthread=1,
+    )
+
+
+def _embedded(sessions, sc, cid: int, trajs, keys: list[LabelKey], n: int) -> float:
+    physics, controller, cfg = _embedded_inputs(sessions, cid, trajs, keys)
+    t0 = time.perf_counter()
+    # the DR draws are part of the labeler's work, as in prism_core's LocalExecutor
+    label_states(sc, physics, controller, [draw_for(cfg, k) for k in keys], nthread=n)
+    return len(keys) / (time.perf_counter() - t0)
+
+
+def _service(
+    sessions, redis: Redis, settings: Settings, http: httpx.Client, cid: int, n_labels: int
+) -> float:
+    t0 = time.time()
+    reconcile(sessions, redis, settings)  # enqueues the campaign's queued chunks
+    _wait(lambda: _finished(http, cid), "the chunks to finish", limit=3600)
+    # the end is the last chunk's commit (same clock), not when our poll noticed it
+    return n_labels / (_last_finish(sessions, cid) - t0)
 
 
 def _last_finish(sessions, cid: int) -> float:
@@ -237,7 +307,9 @@ def _finished(http: httpx.Client, cid: int) -> bool:
     return chunks["queued"] == 0 and chunks["started"] == 0
 
 
-def _campaign(sessions, sc, trajs, settings: Settings, round_seed: int) -> tuple[int, list[LabelKey]]:
+def _campaign(
+    sessions, sc, trajs, settings: Settings, stride: int, round_seed: int
+) -> tuple[int, list[LabelKey]]:
     cfg = build_config(sc.name, {"seed": round_seed}, [], [])
     with sessions() as session, session.begin():
         camp = CampaignRow(
@@ -253,7 +325,7 @@ def _campaign(sessions, sc, trajs, settings: Settings, round_seed: int) -> tuple
         keys = []
         for key, traj in trajs.items():
             store.put_trajectory(key, traj)
-            keys += [LabelKey(key, i, dr_seed_for(cfg.seed, key, i, 0)) for i in range(len(traj))]
+            keys += [LabelKey(key, i, dr_seed_for(cfg.seed, key, i, 0)) for i in range(0, len(traj), stride)]
         ids = store.state_ids(keys)
         items = [[ids[(k.trajectory, k.state_index)], k.dr_seed] for k in keys]
         new_chunks(session, camp.id, 0, ChunkKind.LABEL, items, settings.chunk_size)
@@ -282,4 +354,13 @@ def _cleanup_queue(redis: Redis, settings: Settings) -> None:
 
 
 def as_dict(fig: Figure) -> dict:
-    return {**asdict(fig), "ratio": fig.ratio}
+    ratios = fig.ratios
+    return {
+        **asdict(fig),
+        "embedded_labels_per_s": fig.embedded_labels_per_s,
+        "service_labels_per_s": fig.service_labels_per_s,
+        "ratios": ratios,
+        "ratio": fig.ratio,
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+    }
