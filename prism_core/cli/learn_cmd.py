@@ -314,15 +314,18 @@ def calibrate_cmd(
     mon = Monitor.load(monitor)
     if mon.scenario != scenario:
         raise InputError(f"monitor is for scenario '{mon.scenario}', not '{scenario}'")
-    with _progress() as p:
-        sess, x, y, traj = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
-    if mon.scenario_version != sess.scenario.version:
+    from prism_core.scenarios import get_scenario
+
+    version = get_scenario(scenario).version  # checked before labeling: a stale monitor wastes no rollouts
+    if mon.scenario_version != version:
         raise InputError(
             f"monitor was trained on {scenario} version {mon.scenario_version}, "
-            f"the scenario is now version {sess.scenario.version}"
+            f"the scenario is now version {version}"
         )
     if unit not in ("state", "trajectory"):
         raise InputError(f"--unit must be 'state' or 'trajectory', got {unit!r}")
+    with _progress() as p:
+        _, x, y, traj = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
     # calibrate() names a bad --guarantee; Literal types cannot be typer options here
     cal = calibrate(mon.predict(x), y, epsilon, delta, traj, unit, guarantee)  # type: ignore[arg-type]
     n_traj = len(set(traj))
