@@ -27,8 +27,9 @@ from services.store.models import (
     TriggerStateRow,
     utcnow,
 )
-from services.store.repo import add_trajectory, insert_labels, mark_chunk
+from services.store.repo import add_trajectory, mark_chunk
 from services.worker.context import context
+from services.worker.label_writer import write_labels
 from services.worker.lease import lease
 
 MAX_SLOTS = 256
@@ -89,10 +90,18 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
     with ctx.sessions() as session:
         scenario = get_scenario(_scenario_name(session, campaign))
         ids = sorted({s for s, _ in pairs})
+        # plain columns in one query: building ORM objects for 512 states cost more than the query
         states = {
-            st.id: (st, key)
-            for st, key in session.execute(
-                select(TriggerStateRow, TrajectoryRow.key)
+            row.id: row
+            for row in session.execute(
+                select(
+                    TriggerStateRow.id,
+                    TrajectoryRow.key,
+                    TriggerStateRow.state_index,
+                    TriggerStateRow.phase,
+                    TriggerStateRow.physics,
+                    TriggerStateRow.controller,
+                )
                 .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
                 .where(TriggerStateRow.id.in_(ids))
             ).all()
@@ -100,7 +109,7 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
     missing = [s for s in ids if s not in states]
     if missing:
         raise PrismError(f"chunk {chunk.id} names trigger states that do not exist: {missing[:5]}")
-    rows = [states[s][0] for s, _ in pairs]
+    rows = [states[s] for s, _ in pairs]
     ranges = _dr_ranges(campaign.id, campaign.config)  # the planner's own ranges: draw_for agrees
     draws = [DRDraw.draw(ranges, d) for _, d in pairs]
     labels = label_states(
@@ -108,13 +117,13 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
         rows_from_bytes([r.physics for r in rows]),
         rows_from_bytes([r.controller for r in rows]).reshape(len(rows), -1),
         draws,
-        refs=[StateRef(states[s][1], r.state_index, r.phase) for (s, _), r in zip(pairs, rows, strict=True)],
+        refs=[StateRef(r.key, r.state_index, r.phase) for r in rows],
         nthread=1,  # one worker process per core; threads would only contend
         slots=min(len(rows), MAX_SLOTS),  # the whole chunk in flight: the engine batches better
     )
     # one transaction: the labels and the chunk's 'finished' land together or not at all
     with ctx.sessions() as session, session.begin():
-        added = insert_labels(
+        added = write_labels(
             session,
             chunk.campaign_id,
             chunk.iteration,
