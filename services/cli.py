@@ -11,7 +11,6 @@ import_present(
     "services.worker.cli",
     "services.trainer.cli",
     "services.bench.cli",
-    "services.logs_cli",
     "services.upload_cli",
 )
 

@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from prism_core.cli import app, console, friendly_errors, out, print_json
 from prism_core.cli.nominal_cmd import parse_seeds
+from prism_core.cli.progress import stage_progress
 from prism_core.errors import InputError
 
 #: below this many trajectories the state-level bound overstates its confidence (correlated states)
@@ -22,27 +20,6 @@ experiment_app = typer.Typer(
     help="Reproduce the paper's tables and figures (JSON + markdown + PNG).", no_args_is_help=True
 )
 app.add_typer(experiment_app, name="experiment")
-
-
-@contextmanager
-def _progress() -> Iterator[Any]:
-    """A rich bar per stage; the callback signature is (stage, done, total)."""
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=False,
-    ) as bar:
-        tasks: dict[str, Any] = {}
-
-        def update(stage: str, done: int, total: int) -> None:
-            if stage not in tasks:
-                tasks[stage] = bar.add_task(stage, total=total)
-            bar.update(tasks[stage], completed=done, total=total)
-
-        yield update
 
 
 def _cache(cache: Path | None) -> Path:
@@ -94,7 +71,7 @@ def refine_cmd(
     if bad:
         raise InputError(f"--compare takes margin and/or ensemble, got {bad[0]!r}")
     cfg = _config(scenario, iterations=iterations, n0=n0, n_i=n_i, n_test=n_test, seed=seed)
-    with _progress() as p:
+    with stage_progress() as p:
         data = refine(
             cfg, out_dir, cache_dir=_cache(cache), acquisitions=("loss", *extra), nthread=nthread, progress=p
         )
@@ -126,7 +103,7 @@ def real_cmd(
 
     shift = DynamicsShift(mass=mass, damping=damping, friction=friction, joint_noise=noise)
     cfg = _config(scenario, iterations=iterations, n0=n0, n_i=n_i, n_val=n_val, n_test=n_test, seed=seed)
-    with _progress() as p:
+    with stage_progress() as p:
         data = real(cfg, out_dir, cache_dir=_cache(cache), shift=shift, nthread=nthread, progress=p)
     print_json(data) if json else _show(out_dir / "real.md")
 
@@ -149,7 +126,7 @@ def dr_cmd(
     from prism_core.experiments.ablations import dr
 
     cfg = _config(scenario, seed=seed)
-    with _progress() as p:
+    with stage_progress() as p:
         dr(
             cfg,
             out_dir,
@@ -182,7 +159,7 @@ def stride_cmd(
     if given is not None and min(given) < 1:
         raise InputError("--strides must be >= 1")
     cfg = _config(scenario, seed=seed)
-    with _progress() as p:
+    with stage_progress() as p:
         stride(
             cfg,
             out_dir,
@@ -210,7 +187,7 @@ def alpha_cmd(
     from prism_core.experiments.ablations import alpha
 
     cfg = _config(scenario, seed=seed)
-    with _progress() as p:
+    with stage_progress() as p:
         alpha(
             cfg,
             out_dir,
@@ -259,7 +236,7 @@ def train_cmd(
     from prism_core.monitor import MonitorConfig, train_monitor
     from prism_core.sampling import class_balanced
 
-    with _progress() as p:
+    with stage_progress() as p:
         sess, x, y, _ = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
     if balanced:
         pick = class_balanced(y, seed)
@@ -324,7 +301,7 @@ def calibrate_cmd(
         )
     if unit not in ("state", "trajectory"):
         raise InputError(f"--unit must be 'state' or 'trajectory', got {unit!r}")
-    with _progress() as p:
+    with stage_progress() as p:
         _, x, y, traj = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
     # calibrate() names a bad --guarantee; Literal types cannot be typer options here
     cal = calibrate(mon.predict(x), y, epsilon, delta, traj, unit, guarantee)  # type: ignore[arg-type]
