@@ -323,7 +323,7 @@ def calibrate_cmd(
     allowed = "" if cal.allowed_false_safe is None else f" (allowed {cal.allowed_false_safe})"
     out.print(
         f"  calibration: {cal.n_unsafe} unsafe / {cal.n_safe} safe states in {n_traj} trajectories; "
-        f"the bound counts {cal.n_units} {cal.unit}s{allowed}; "
+        f"the bound counts {cal.n_units} {'states' if cal.unit == 'state' else 'trajectories'}{allowed}; "
         f"{cal.false_safe_on_calibration} unsafe states scored >= α; "
         f"certified quantity {cal.calibration_risk:.4f} on calibration, "
         f"1-δ upper bound {cal.false_safe_bound:.4f}"
