@@ -160,23 +160,27 @@ _PG_COLUMNS = (
     ("dr_factors", "json"),
     ("created_at", "timestamptz"),
 )
-_JSON = {"contact", "margins", "dr_factors"}
+_PG_NAMES = ", ".join(c for c, _ in _PG_COLUMNS)
 _PG_INSERT = text(
-    f"INSERT INTO labels ({', '.join(c for c, _ in _PG_COLUMNS)}) "
-    f"SELECT * FROM unnest({', '.join(f'CAST(:{c} AS {t}[])' for c, t in _PG_COLUMNS)}) "
-    "ON CONFLICT (state_id, dr_seed) DO NOTHING"
+    f"INSERT INTO labels ({_PG_NAMES}) SELECT {_PG_NAMES} FROM json_to_recordset(CAST(:rows AS json)) "
+    f"AS r({', '.join(f'{c} {t}' for c, t in _PG_COLUMNS)}) ON CONFLICT (state_id, dr_seed) DO NOTHING"
 )
 
 
+def _json_float(x: float) -> float | str:
+    # JSON has no NaN / inf; float8's text input accepts them spelled out
+    return x if math.isfinite(x) else str(x).replace("inf", "Infinity").replace("nan", "NaN")
+
+
 def _insert_labels_pg(session: Session, rows: list[dict[str, Any]]) -> int:
-    """One statement for the whole chunk (arrays through unnest): one round trip, and its
-    rowcount is exactly the number of new labels. Per-row executemany spent more time talking
-    to the server than the rollouts took."""
-    params = {
-        c: [json.dumps(r[c]) if c in _JSON and r[c] is not None else r[c] for r in rows]
-        for c, _ in _PG_COLUMNS
-    }
-    return int(session.connection().execute(_PG_INSERT, params).rowcount)
+    """The whole chunk as one JSON document the server unpacks (json_to_recordset): one round trip,
+    rowcount = labels that were new. Typed arrays cost psycopg ~0.1 s per 512 labels to build in
+    Python, as much as labeling a block_brake chunk; one json.dumps runs at C speed."""
+    doc = [
+        r | {"decision_time": _json_float(r["decision_time"]), "created_at": r["created_at"].isoformat()}
+        for r in rows
+    ]
+    return int(session.connection().execute(_PG_INSERT, {"rows": json.dumps(doc)}).rowcount)
 
 
 def new_chunks(

@@ -27,9 +27,8 @@ from services.store.models import (
     TriggerStateRow,
     utcnow,
 )
-from services.store.repo import add_trajectory, mark_chunk
+from services.store.repo import add_trajectory, insert_labels, mark_chunk
 from services.worker.context import context
-from services.worker.label_writer import write_labels
 from services.worker.lease import lease
 
 MAX_SLOTS = 256
@@ -123,7 +122,7 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
     )
     # one transaction: the labels and the chunk's 'finished' land together or not at all
     with ctx.sessions() as session, session.begin():
-        added = write_labels(
+        added = insert_labels(
             session,
             chunk.campaign_id,
             chunk.iteration,

@@ -1,5 +1,5 @@
-"""The worker's PostgreSQL label write (one JSON document) stores exactly what the store's typed-array
-insert stores, non-finite numbers included, and ignores a repeated (state, dr_seed) like it does."""
+"""The PostgreSQL label insert (one JSON document per chunk) stores every field of every label,
+non-finite numbers included, and a repeated (state, dr_seed) adds nothing."""
 
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ from services.bench.service_bench import _campaign, make_states
 from services.store.db import make_engine, session_factory
 from services.store.models import ChunkRow, LabelRow, TriggerStateRow
 from services.store.repo import insert_labels
-from services.worker.label_writer import write_labels
 
 pytestmark = pytest.mark.services
 
@@ -45,26 +44,39 @@ def _stored(sessions, chunk_id: int) -> list[tuple]:
         ]
 
 
+def _expected(labels: list[Label]) -> list[tuple]:
+    return [
+        (
+            lab.dr_seed,
+            lab.safe,
+            str(lab.reason),
+            repr(lab.decision_time),
+            lab.steps,
+            list(lab.contact) if lab.contact else None,
+            {k: (v if math.isfinite(v) else None) for k, v in lab.margins.items()},
+            lab.dr_factors,
+        )
+        for lab in labels
+    ]
+
+
 @pytest.mark.parametrize("db_url", ["postgresql"], indirect=True)
-def test_json_write_matches_the_array_insert_and_ignores_repeats(db_url, redis_url, tmp_path):
+def test_json_insert_stores_every_field_and_ignores_repeats(db_url, redis_url, tmp_path):
     settings = make_settings(db_url, redis_url, tmp_path, chunk_size=100)
     engine = make_engine(db_url)
     sessions = session_factory(engine)
     sc, trajs = make_states("block_brake", 1)
     cid, _ = _campaign(sessions, sc, trajs, settings, 1, round_seed=0)
     with sessions() as s:
-        ids = list(s.scalars(select(TriggerStateRow.id).order_by(TriggerStateRow.id).limit(12)))
-        chunk_a, chunk_b = s.scalars(
-            select(ChunkRow.id).where(ChunkRow.campaign_id == cid).order_by(ChunkRow.id).limit(2)
-        )
+        ids = list(s.scalars(select(TriggerStateRow.id).order_by(TriggerStateRow.id).limit(6)))
+        chunk = s.scalar(select(ChunkRow.id).where(ChunkRow.campaign_id == cid).order_by(ChunkRow.id))
     labels = [_label(i) for i in range(6)]
+    pairs = list(zip(ids, labels, strict=True))
     with sessions() as s, s.begin():
-        assert insert_labels(s, cid, 0, chunk_a, list(zip(ids[:6], labels, strict=True))) == 6
-    with sessions() as s, s.begin():
-        assert write_labels(s, cid, 0, chunk_b, list(zip(ids[6:], labels, strict=True))) == 6
+        assert insert_labels(s, cid, 0, chunk, pairs) == 6
     with sessions() as s, s.begin():  # a retried chunk: the same (state, dr_seed) adds nothing
-        assert write_labels(s, cid, 0, chunk_b, list(zip(ids[6:], labels, strict=True))) == 0
-    by_array, by_json = _stored(sessions, chunk_a), _stored(sessions, chunk_b)
-    assert len(by_json) == 6 and by_json == by_array
-    assert by_json[2][3] == "nan" and by_json[3][6]["gap"] is None
+        assert insert_labels(s, cid, 0, chunk, pairs) == 0
+    stored = _stored(sessions, chunk)
+    assert stored == _expected(labels)
+    assert stored[2][3] == "nan" and stored[3][6]["gap"] is None
     engine.dispose()
