@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from services.api.schemas import TrajectoryCreated
+from services.api.schemas import TRAJECTORY_EXAMPLE, TrajectoryCreated
 
 
 class ChannelOut(BaseModel):
@@ -64,17 +64,8 @@ class McapCreated(TrajectoryCreated):
     model_config = ConfigDict(
         json_schema_extra={
             "examples": [
-                {
-                    "id": 1,
-                    "key": "up:3f2a…",
-                    "scenario": "block_brake",
-                    "scenario_version": "1",
-                    "source": "uploaded",
-                    "seed": None,
-                    "n_states": 250,
-                    "rate_hz": 50.0,
-                    "campaign_id": None,
-                    "created_at": "2026-01-01T00:00:00Z",
+                TRAJECTORY_EXAMPLE
+                | {
                     "created": True,
                     "log": {
                         "duration_s": 4.98,

@@ -64,6 +64,20 @@ class TrajectoryIn(BaseModel):
     )
 
 
+TRAJECTORY_EXAMPLE: dict[str, Any] = {
+    "id": 1,
+    "key": "up:3f2a…",
+    "scenario": "block_brake",
+    "scenario_version": "1",
+    "source": "uploaded",
+    "seed": None,
+    "n_states": 250,
+    "rate_hz": 50.0,
+    "campaign_id": None,
+    "created_at": "2026-01-01T00:00:00Z",
+}
+
+
 class TrajectoryOut(BaseModel):
     id: int
     key: str
@@ -75,24 +89,7 @@ class TrajectoryOut(BaseModel):
     rate_hz: float
     campaign_id: int | None
     created_at: datetime
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [
-                {
-                    "id": 1,
-                    "key": "up:3f2a…",
-                    "scenario": "block_brake",
-                    "scenario_version": "1",
-                    "source": "uploaded",
-                    "seed": None,
-                    "n_states": 250,
-                    "rate_hz": 50.0,
-                    "campaign_id": None,
-                    "created_at": "2026-01-01T00:00:00Z",
-                }
-            ]
-        }
-    )
+    model_config = ConfigDict(json_schema_extra={"examples": [TRAJECTORY_EXAMPLE]})
 
 
 class TrajectoryCreated(TrajectoryOut):
