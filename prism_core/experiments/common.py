@@ -179,3 +179,43 @@ def acc_cells(m: Any) -> list[str]:
         pct(m.false_safe_rate),
         "—" if m.auroc is None or math.isnan(m.auroc) else f"{m.auroc:.3f}",
     ]
+
+
+#: the columns of Table I (and of Table V, which has the same structure)
+TABLE_I_HEADER = [
+    "Sampling",
+    "Iter",
+    "Total Data",
+    "Unsafe Ratio",
+    "Num. Traj.",
+    "Safe acc % [95% CI]",
+    "Unsafe acc % [95% CI]",
+    "False-safe %",
+    "AUROC",
+]
+
+
+def _nan(x: float | None) -> float:
+    return float("nan") if x is None else x
+
+
+def iteration_row(name: str, r: Any) -> list[Any]:
+    """A Table I row of one PRISM iteration (an IterationResult)."""
+    ci_s = r.safe_acc_ci or (float("nan"),) * 2
+    ci_u = r.unsafe_acc_ci or (float("nan"),) * 2
+    return [
+        name,
+        r.iteration,
+        r.n_labels,
+        pct(r.unsafe_ratio),
+        r.n_trajectories,
+        f"{pct(_nan(r.safe_acc))} [{pct(ci_s[0])}, {pct(ci_s[1])}]",
+        f"{pct(_nan(r.unsafe_acc))} [{pct(ci_u[0])}, {pct(ci_u[1])}]",
+        pct(_nan(r.false_safe_rate)),
+        "—" if r.auroc is None else f"{r.auroc:.3f}",
+    ]
+
+
+def baseline_row(b: Any) -> list[Any]:
+    """A Table I row of a uniform baseline (a BaselineResult)."""
+    return [b.name, "—", b.n_labels, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)]

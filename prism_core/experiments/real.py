@@ -16,7 +16,15 @@ from typing import Any
 
 from prism_core.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
 from prism_core.campaign import CampaignConfig, IterationResult
-from prism_core.experiments.common import Progress, Session, acc_cells, markdown_table, write_report
+from prism_core.experiments.common import (
+    TABLE_I_HEADER,
+    Progress,
+    Session,
+    baseline_row,
+    iteration_row,
+    markdown_table,
+    write_report,
+)
 from prism_core.experiments.refine import run_prism
 from prism_core.logs.convert import import_log
 from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
@@ -97,31 +105,7 @@ def real(
     base_exp = uniform_baseline(p, st, ex, n_exp, cfg.init_stride, f"{n_exp} Traj.")
     baselines = [base_exp] if n_vol == n_exp else [base_vol, base_exp]
 
-    header = [
-        "Sampling",
-        "Iter",
-        "Total Data",
-        "Unsafe Ratio",
-        "Num. Traj.",
-        "Safe acc % [95% CI]",
-        "Unsafe acc % [95% CI]",
-        "False-safe %",
-        "AUROC",
-    ]
-    table = [
-        [
-            "PRISM",
-            final.iteration,
-            final.n_labels,
-            pct(final.unsafe_ratio),
-            final.n_trajectories,
-            *_cells(final),
-        ]
-    ]
-    table += [
-        [b.name, "—", b.n_labels, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)]
-        for b in baselines
-    ]
+    table = [iteration_row("PRISM", final)] + [baseline_row(b) for b in baselines]
     roles = cfg.roles()
     md = (
         f"# Table V — progressive refinement on robot logs ({cfg.scenario}, stand-in robot)\n\n"
@@ -131,7 +115,7 @@ def real(
         f"on, every {cfg.test_stride}th state ({final.n_test} labels). PRISM: N0 = {cfg.n0}, "
         f"N_I = {cfg.n_i}, K = {cfg.iterations}. Baselines: uniform stride {cfg.init_stride} on the "
         f"first logs of the same training stream.\n\n"
-        + markdown_table(header, table)
+        + markdown_table(TABLE_I_HEADER, table)
         + "\nPRISM by iteration:\n\n"
         + markdown_table(
             ["Iter", "Total Data", "Num. Traj.", "Safe acc %", "Unsafe acc %"],
@@ -157,17 +141,6 @@ def real(
 
 def _f(x: float | None) -> float:
     return float("nan") if x is None else x
-
-
-def _cells(r: IterationResult) -> list[str]:
-    ci_s = r.safe_acc_ci or (float("nan"),) * 2
-    ci_u = r.unsafe_acc_ci or (float("nan"),) * 2
-    return [
-        f"{pct(_f(r.safe_acc))} [{pct(ci_s[0])}, {pct(ci_s[1])}]",
-        f"{pct(_f(r.unsafe_acc))} [{pct(ci_u[0])}, {pct(ci_u[1])}]",
-        pct(_f(r.false_safe_rate)),
-        "—" if r.auroc is None else f"{r.auroc:.3f}",
-    ]
 
 
 def _shift_text(s: DynamicsShift) -> str:

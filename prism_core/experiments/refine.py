@@ -8,7 +8,14 @@ from typing import Any
 from prism_core.baselines import matched_volume_trajectories, uniform_baseline
 from prism_core.campaign import CampaignConfig, IterationResult
 from prism_core.campaign_run import drive
-from prism_core.experiments.common import Session, acc_cells, markdown_table, write_report
+from prism_core.experiments.common import (
+    TABLE_I_HEADER,
+    Session,
+    baseline_row,
+    iteration_row,
+    markdown_table,
+    write_report,
+)
 from prism_core.experiments.figures import most_unsafe, safety_score_figure, spatial_map_figure
 from prism_core.metrics import pct
 
@@ -73,27 +80,14 @@ def refine(
         "fraction_of_baseline_labels": None if match is None else match.n_labels / base_exp.n_labels,
         "final_prism_labels_fraction": final.n_labels / base_exp.n_labels,
     }
-    header = [
-        "Sampling",
-        "Iter",
-        "Total Data",
-        "Unsafe Ratio",
-        "Num. Traj.",
-        "Safe acc % [95% CI]",
-        "Unsafe acc % [95% CI]",
-        "False-safe %",
-        "AUROC",
-    ]
     table = []
     for name, rs in [(f"PRISM ({config.acquisition})", rows)] + [
         (f"PRISM ({a})", v) for a, v in variants.items()
     ]:
         for r in rs:
-            table.append(
-                [name, r.iteration, r.n_labels, pct(r.unsafe_ratio), r.n_trajectories, *_row_cells(r)]
-            )
+            table.append(iteration_row(name, r))
     for b in _distinct(base_vol, base_exp):
-        table.append([b.name, "—", b.n_labels, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)])
+        table.append(baseline_row(b))
     n_test = final.n_test
     md = (
         f"# Table I — progressive refinement ({config.scenario})\n\n"
@@ -102,7 +96,7 @@ def refine(
         f"init stride {config.init_stride}, coarse {config.coarse_stride}, fine {config.fine_stride}, "
         f"window ±{config.window}, δ = {config.delta}, β = {config.beta}. Baselines: uniform stride "
         f"{config.init_stride} on the first trajectories of the same stream.\n\n"
-        + markdown_table(header, table)
+        + markdown_table(TABLE_I_HEADER, table)
         + _headline_md(headline)
     )
     fig = _curve_figure(rows, variants, _distinct(base_vol, base_exp), config)
@@ -130,17 +124,6 @@ def refine(
 def _distinct(vol: Any, exp: Any) -> list[Any]:
     """Both baselines, or one when matched volume and exposure need the same trajectories."""
     return [exp] if vol.n_trajectories == exp.n_trajectories else [vol, exp]
-
-
-def _row_cells(r: IterationResult) -> list[str]:
-    ci_s = r.safe_acc_ci or (float("nan"),) * 2
-    ci_u = r.unsafe_acc_ci or (float("nan"),) * 2
-    return [
-        f"{pct(_nan(r.safe_acc))} [{pct(ci_s[0])}, {pct(ci_s[1])}]",
-        f"{pct(_nan(r.unsafe_acc))} [{pct(ci_u[0])}, {pct(ci_u[1])}]",
-        pct(_nan(r.false_safe_rate)),
-        "—" if r.auroc is None else f"{r.auroc:.3f}",
-    ]
 
 
 def _nan(x: float | None) -> float:
