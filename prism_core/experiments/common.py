@@ -195,7 +195,8 @@ TABLE_I_HEADER = [
 ]
 
 
-def _nan(x: float | None) -> float:
+def nan_if_none(x: float | None) -> float:
+    """A metric that could not be computed (None in the JSON rows) as NaN, for tables and plots."""
     return float("nan") if x is None else x
 
 
@@ -209,9 +210,9 @@ def iteration_row(name: str, r: Any) -> list[Any]:
         r.n_labels,
         pct(r.unsafe_ratio),
         r.n_trajectories,
-        f"{pct(_nan(r.safe_acc))} [{pct(ci_s[0])}, {pct(ci_s[1])}]",
-        f"{pct(_nan(r.unsafe_acc))} [{pct(ci_u[0])}, {pct(ci_u[1])}]",
-        pct(_nan(r.false_safe_rate)),
+        f"{pct(nan_if_none(r.safe_acc))} [{pct(ci_s[0])}, {pct(ci_s[1])}]",
+        f"{pct(nan_if_none(r.unsafe_acc))} [{pct(ci_u[0])}, {pct(ci_u[1])}]",
+        pct(nan_if_none(r.false_safe_rate)),
         "—" if r.auroc is None else f"{r.auroc:.3f}",
     ]
 
@@ -219,3 +220,14 @@ def iteration_row(name: str, r: Any) -> list[Any]:
 def baseline_row(b: Any) -> list[Any]:
     """A Table I row of a uniform baseline (a BaselineResult)."""
     return [b.name, "—", b.n_labels, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)]
+
+
+def baseline_dict(b: Any) -> dict[str, Any]:
+    """A uniform baseline (a BaselineResult) as it is stored in the experiments' JSON."""
+    return {
+        "name": b.name,
+        "n_trajectories": b.n_trajectories,
+        "n_labels": b.n_labels,
+        "unsafe_ratio": b.unsafe_ratio,
+        "metrics": b.metrics.to_dict(),
+    }

@@ -20,9 +20,11 @@ from prism_core.experiments.common import (
     TABLE_I_HEADER,
     Progress,
     Session,
+    baseline_dict,
     baseline_row,
     iteration_row,
     markdown_table,
+    nan_if_none,
     write_report,
 )
 from prism_core.experiments.refine import run_prism
@@ -120,7 +122,13 @@ def real(
         + markdown_table(
             ["Iter", "Total Data", "Num. Traj.", "Safe acc %", "Unsafe acc %"],
             [
-                [r.iteration, r.n_labels, r.n_trajectories, pct(_f(r.safe_acc)), pct(_f(r.unsafe_acc))]
+                [
+                    r.iteration,
+                    r.n_labels,
+                    r.n_trajectories,
+                    pct(nan_if_none(r.safe_acc)),
+                    pct(nan_if_none(r.unsafe_acc)),
+                ]
                 for r in rows
             ],
         )
@@ -131,7 +139,7 @@ def real(
         "logs": logs,
         "test_logs": roles.test,
         "prism": [r.model_dump(mode="json") for r in rows],
-        "baselines": [_baseline(b) for b in baselines],
+        "baselines": [baseline_dict(b) for b in baselines],
         "labels_computed": ex.computed_labels,
     }
     figures = {"real_accuracy": _figure(final, baselines, cfg.scenario)}
@@ -139,25 +147,11 @@ def real(
     return data
 
 
-def _f(x: float | None) -> float:
-    return float("nan") if x is None else x
-
-
 def _shift_text(s: DynamicsShift) -> str:
     return (
         f"damping ×{s.damping:g}, kp ×{s.kp:g}, kd ×{s.kd:g}, friction ×{s.friction:g}, "
         f"masses ×{s.mass:g}, encoder noise {s.joint_noise:g} rad"
     )
-
-
-def _baseline(b: BaselineResult) -> dict[str, Any]:
-    return {
-        "name": b.name,
-        "n_trajectories": b.n_trajectories,
-        "n_labels": b.n_labels,
-        "unsafe_ratio": b.unsafe_ratio,
-        "metrics": b.metrics.to_dict(),
-    }
 
 
 def _figure(final: IterationResult, baselines: list[BaselineResult], scenario: str) -> Any:
@@ -170,8 +164,8 @@ def _figure(final: IterationResult, baselines: list[BaselineResult], scenario: s
     names = [f"PRISM\n({final.n_labels} labels)"] + [
         f"uniform {b.name}\n({b.n_labels} labels)" for b in baselines
     ]
-    safe = [_f(final.safe_acc)] + [b.metrics.safe_acc for b in baselines]
-    unsafe = [_f(final.unsafe_acc)] + [b.metrics.unsafe_acc for b in baselines]
+    safe = [nan_if_none(final.safe_acc)] + [b.metrics.safe_acc for b in baselines]
+    unsafe = [nan_if_none(final.unsafe_acc)] + [b.metrics.unsafe_acc for b in baselines]
     x = np.arange(len(names))
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
     ax.bar(x - 0.18, safe, 0.36, label="Safe accuracy")

@@ -11,9 +11,11 @@ from prism_core.campaign_run import drive
 from prism_core.experiments.common import (
     TABLE_I_HEADER,
     Session,
+    baseline_dict,
     baseline_row,
     iteration_row,
     markdown_table,
+    nan_if_none,
     write_report,
 )
 from prism_core.experiments.figures import most_unsafe, safety_score_figure, spatial_map_figure
@@ -111,7 +113,7 @@ def refine(
         "config": config.to_dict(),
         "prism": [r.model_dump(mode="json") for r in rows],
         "variants": {a: [r.model_dump(mode="json") for r in v] for a, v in variants.items()},
-        "baselines": [_baseline_dict(b) for b in (base_vol, base_exp)],
+        "baselines": [baseline_dict(b) for b in (base_vol, base_exp)],
         "headline": headline,
         "labels_computed": main.executor.computed_labels,
     }
@@ -124,20 +126,6 @@ def refine(
 def _distinct(vol: Any, exp: Any) -> list[Any]:
     """Both baselines, or one when matched volume and exposure need the same trajectories."""
     return [exp] if vol.n_trajectories == exp.n_trajectories else [vol, exp]
-
-
-def _nan(x: float | None) -> float:
-    return float("nan") if x is None else x
-
-
-def _baseline_dict(b: Any) -> dict[str, Any]:
-    return {
-        "name": b.name,
-        "n_trajectories": b.n_trajectories,
-        "n_labels": b.n_labels,
-        "unsafe_ratio": b.unsafe_ratio,
-        "metrics": b.metrics.to_dict(),
-    }
 
 
 def _headline_md(h: dict[str, Any]) -> str:
@@ -178,8 +166,8 @@ def _curve_figure(rows, variants, baselines, config):
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     for name, rs in [(config.acquisition, rows), *variants.items()]:
         n = [r.n_labels for r in rs]
-        ax[0].plot(n, [_nan(r.unsafe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
-        ax[1].plot(n, [_nan(r.safe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
+        ax[0].plot(n, [nan_if_none(r.unsafe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
+        ax[1].plot(n, [nan_if_none(r.safe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
     for b, mk in zip(baselines, ("s", "D"), strict=False):
         ax[0].plot([b.n_labels], [b.metrics.unsafe_acc], mk, ms=8, label=f"uniform {b.name}")
         ax[1].plot([b.n_labels], [b.metrics.safe_acc], mk, ms=8, label=f"uniform {b.name}")
