@@ -17,10 +17,7 @@ from prism_core.campaign_run import Progress
 from prism_core.experiments.common import Session, preset_config
 from prism_core.experiments.refine import refine
 from services.embedded.pool import ProcessExecutor
-from services.embedded.runner import CommittingStore, db_url, open_campaign
-from services.store.db import make_engine, session_factory
-from services.store.migrate import upgrade
-from services.store.models import CampaignStatus
+from services.embedded.runner import campaign_store
 
 DEMO_SCENARIO = "g1_conveyor"
 DEMO_SETTINGS: dict[str, Any] = {"iterations": 9, "n_test": 6}
@@ -36,19 +33,11 @@ def run_demo(
     out: Path, *, config: CampaignConfig, workers: int | None = None, progress: Progress | None = None
 ) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
-    url = db_url(out / "prism.db")
-    upgrade(url)
-    engine = make_engine(url)
-    try:
-        with session_factory(engine)() as db:
-            row = open_campaign(db, "demo", config)
-            store = CommittingStore(db, row)
-            with ProcessExecutor(config, workers) as executor:
-                session = Session(config, out, progress=progress, store=store, executor=executor)
-                data = refine(config, out, cache_dir=out, progress=progress, session=session)
-            row.status = CampaignStatus.DONE
-            db.commit()
-    finally:
-        engine.dispose()
+    with (
+        campaign_store(out / "prism.db", "demo", config) as store,
+        ProcessExecutor(config, workers) as executor,
+    ):
+        session = Session(config, out, progress=progress, store=store, executor=executor)
+        data = refine(config, out, cache_dir=out, progress=progress, session=session)
     data["database"] = str(out / "prism.db")
     return data

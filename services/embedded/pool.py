@@ -11,7 +11,7 @@ import multiprocessing as mp
 import os
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from typing import Any
 
@@ -58,11 +58,9 @@ class ProcessExecutor:
         self,
         config: CampaignConfig,
         workers: int | None = None,
-        on_labels: Callable[[int], None] | None = None,
     ) -> None:
         self.config = config
         self.workers = max(1, workers or os.cpu_count() or 1)
-        self.on_labels = on_labels
         self.computed_labels = 0
         # spawn: a forked child would inherit torch's and onnxruntime's thread pools mid-state
         self._pool = ProcessPoolExecutor(
@@ -105,8 +103,6 @@ class ProcessExecutor:
                 [draws[i] for i in part],
                 [refs[i] for i in part],
             )
-            if self.on_labels is not None:
-                fut.add_done_callback(lambda f, n=len(part): self.on_labels(n) if not f.exception() else None)
             futures.append(fut)
         out: list[Label] = []
         for fut in futures:  # in order: labels must line up with the requests

@@ -7,7 +7,8 @@ the same command after an interruption continues where it stopped, relabeling no
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,6 +80,22 @@ def open_campaign(session: Session, name: str, config: CampaignConfig) -> Campai
     return row
 
 
+@contextmanager
+def campaign_store(db: str | Path, name: str, config: CampaignConfig) -> Iterator[CommittingStore]:
+    """The named campaign's store in ``db`` (migrated to head, created if new); marked done on success."""
+    url = db_url(db)
+    upgrade(url)
+    engine = make_engine(url)
+    try:
+        with session_factory(engine)() as session:
+            store = CommittingStore(session, open_campaign(session, name, config))
+            yield store
+            store.campaign.status = CampaignStatus.DONE
+            session.commit()
+    finally:
+        engine.dispose()
+
+
 @dataclass
 class CampaignRun:
     done: Done
@@ -93,21 +110,10 @@ def run_campaign(
     name: str,
     workers: int | None = None,
     progress: Progress | None = None,
-    on_labels: Callable[[int], None] | None = None,
 ) -> CampaignRun:
-    url = db_url(db)
-    upgrade(url)
-    engine = make_engine(url)
-    try:
-        with session_factory(engine)() as session:
-            row = open_campaign(session, name, config)
-            store = CommittingStore(session, row)
-            planner = CampaignPlanner(config, get_scenario(config.scenario))
-            with ProcessExecutor(config, workers, on_labels=on_labels) as executor:
-                done = drive(planner, store, executor, progress=progress)
-            assert done is not None  # drive without max_actions runs to the end
-            row.status = CampaignStatus.DONE
-            session.commit()
-            return CampaignRun(done, executor.computed_labels, row.id)
-    finally:
-        engine.dispose()
+    with campaign_store(db, name, config) as store:
+        planner = CampaignPlanner(config, get_scenario(config.scenario))
+        with ProcessExecutor(config, workers) as executor:
+            done = drive(planner, store, executor, progress=progress)
+        assert done is not None  # drive without max_actions runs to the end
+        return CampaignRun(done, executor.computed_labels, store.campaign.id)
