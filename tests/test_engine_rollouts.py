@@ -149,45 +149,39 @@ def test_stop_probability_wilson():
     assert lo == pytest.approx(0.3968, abs=1e-3) and hi == pytest.approx(0.8922, abs=1e-3)
 
 
-class _TinyArenaBrake(BlockBrakeScenario):
-    """block_brake with an arena too small for the wall contact's solver: MuJoCo raises there."""
+class _PoisonPlan(DRPlan):
+    """block_brake's DR plan plus MuJoCo's integrator as a per-simulation field: the draw whose
+    seed is ``poison`` gets an integrator code MuJoCo does not know, so ``mj_step`` raises in that
+    simulation alone (mju_error "invalid integrator"); every other draw keeps the model's own."""
 
-    def __init__(self, memory: str) -> None:
+    def __init__(self, inner: DRPlan, integrator: int, poison: int) -> None:
+        base = {**inner.base, "opt.integrator": np.array(integrator)}
+        super().__init__(base=base, which=dict(inner.which))
+        self.inner, self.integrator, self.poison = inner, integrator, poison
+
+    def values(self, draws):
+        vals = self.inner.values(draws)
+        vals["opt.integrator"] = np.array([999 if d.seed == self.poison else self.integrator for d in draws])
+        return vals
+
+
+class _PoisonedBrake(BlockBrakeScenario):
+    def __init__(self, poison: int) -> None:
         super().__init__()
-        xml = _xml().replace("<option", f'<size memory="{memory}"/><option')
-        self._model = mujoco.MjModel.from_xml_string(xml)
+        self.poison = poison
 
-
-def _raising_arena(sc) -> str:
-    rows = sc.make_states([0.5, -0.01], [0.1, 0.0])  # free, and already pressed into the wall
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(lambda msg: None)  # smaller arenas only warn; keep the cwd clean
-    try:
-        return _search_arena(rows)
-    finally:
-        mujoco.set_mju_user_warning(previous)
-
-
-def _search_arena(rows: np.ndarray) -> str:
-    from mujoco.batch import Batch, SimulationError
-
-    for kb in range(5, 12):
-        m = _TinyArenaBrake(f"{kb}K").model()
-        b = Batch(m, 2, 1)
-        b.state[:] = rows
-        try:
-            b.rollout(4, record=("qpos",))
-        except SimulationError as exc:
-            if list(exc.ids) == [1]:
-                return f"{kb}K"
-    raise AssertionError("no arena size makes only the contact state raise")
+    def dr_plan(self) -> DRPlan:
+        return _PoisonPlan(super().dr_plan(), int(self.model().opt.integrator), self.poison)
 
 
 def test_mujoco_error_is_sim_error_and_isolated(sc):
-    tiny = _TinyArenaBrake(_raising_arena(sc))
-    phys = sc.make_states([1.0, -0.01, 0.3], [0.5, 0.0, 1.0])
+    """A simulation in which MuJoCo raises (mju_error) is labeled sim_error; its batch neighbours
+    are labeled exactly as they are without it."""
+    phys = sc.make_states([1.0, 0.4, 0.3], [0.5, 1.5, 1.0])
     draws = [DRDraw(seed=i) for i in range(3)]
-    labels = label_states(tiny, phys, np.zeros((3, 1)), draws, slots=3)
+    poisoned = _PoisonedBrake(poison=1)
+    labels = label_states(poisoned, phys, np.zeros((3, 1)), draws, slots=3)
     assert labels[1].reason is Reason.SIM_ERROR and not labels[1].safe
-    normal = label_states(sc, phys[[0, 2]], np.zeros((2, 1)), [draws[0], draws[2]])
-    assert [(x.reason, x.steps) for x in (labels[0], labels[2])] == [(x.reason, x.steps) for x in normal]
+    normal = label_states(sc, phys, np.zeros((3, 1)), draws, slots=3)
+    assert normal[1].reason is not Reason.SIM_ERROR  # the state itself is fine
+    assert [labels[0].to_dict(), labels[2].to_dict()] == [normal[0].to_dict(), normal[2].to_dict()]
