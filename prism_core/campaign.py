@@ -28,14 +28,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, NamedTuple, Protocol
+from functools import cached_property
+from typing import TYPE_CHECKING, Annotated, Any, Literal, NamedTuple, Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from prism_core.errors import InputError
 from prism_core.labels import Label
-from prism_core.monitor import Monitor, MonitorConfig, bce
+from prism_core.losses import bce
+from prism_core.monitor_config import MonitorConfig
 from prism_core.randomization import DRDraw, DRRanges
 from prism_core.sampling import (
     WindowRule,
@@ -47,6 +49,9 @@ from prism_core.sampling import (
 )
 from prism_core.trajectory import Trajectory
 
+if TYPE_CHECKING:  # the monitor (torch) is only handled here, never built: workers import this module
+    from prism_core.monitor import Monitor
+
 SIM_PREFIX = "sim-"
 
 
@@ -54,14 +59,34 @@ def sim_key(seed: int) -> str:
     return f"{SIM_PREFIX}{int(seed)}"
 
 
-class MonitorSettings(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+#: upper bounds of a campaign's size fields. They keep one request from asking for unbounded work
+#: (a planner step walks every trajectory of every iteration); the total label count has its own
+#: cap, set by whoever runs campaigns (``PRISM_MAX_CAMPAIGN_LABELS`` in the service).
+MAX_TRAJECTORIES = 10_000
+MAX_ITERATIONS = 200
+MAX_STRIDE = 100_000
+MAX_REPEATS = 64
+MAX_SEED = 2**31 - 1  # campaign seeds feed torch and numpy seeds derived as seed * 1000 + k
+MAX_SIM_SEED = 2**62  # trajectory seeds are stored in 64-bit columns
+MAX_LAYERS = 8
+MAX_WIDTH = 1024
+MAX_EPOCHS = 10_000
+MAX_MEMBERS = 16
 
-    hidden: tuple[int, ...] = (64, 64)
-    lr: float = Field(3e-3, gt=0)
-    max_epochs: int = Field(200, ge=1)
-    patience: int = Field(20, ge=1)
-    members: int = Field(1, ge=1)
+Count = Annotated[int, Field(ge=1, le=MAX_TRAJECTORIES)]
+Stride = Annotated[int, Field(ge=1, le=MAX_STRIDE)]
+Width = Annotated[int, Field(ge=1, le=MAX_WIDTH)]
+SimSeed = Annotated[int, Field(ge=0, le=MAX_SIM_SEED)]
+
+
+class MonitorSettings(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    hidden: tuple[Width, ...] = Field((64, 64), min_length=1, max_length=MAX_LAYERS)
+    lr: float = Field(3e-3, gt=0, le=1)
+    max_epochs: int = Field(200, ge=1, le=MAX_EPOCHS)
+    patience: int = Field(20, ge=1, le=MAX_EPOCHS)
+    members: int = Field(1, ge=1, le=MAX_MEMBERS)
 
     def config(self, seed: int) -> MonitorConfig:
         return MonitorConfig(
@@ -75,34 +100,40 @@ class MonitorSettings(BaseModel):
 
 
 class CampaignConfig(BaseModel):
-    """Everything that determines a campaign; two equal configs ask for equal work."""
+    """Everything that determines a campaign; two equal configs ask for equal work.
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    Defaults here are generic; a scenario's own (``Scenario.campaign_defaults``) come first, see
+    ``scenario_config``.
+    """
 
-    scenario: str
-    n0: int = Field(3, ge=1, description="initial trajectories (iteration 0)")
-    n_i: int = Field(3, ge=1, description="new trajectories per refinement iteration")
-    iterations: int = Field(17, ge=0, description="refinement iterations K; monitors 0..K")
-    init_stride: int = Field(10, ge=1, description="uniform stride of the n0 initial trajectories")
-    coarse_stride: int = Field(20, ge=1)
-    fine_stride: int = Field(2, ge=1)
-    window: int = Field(20, ge=0, description="half-width of a fine window, in states")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    scenario: str = Field(min_length=1, max_length=64)
+    n0: Count = Field(3, description="initial trajectories (iteration 0)")
+    n_i: Count = Field(3, description="new trajectories per refinement iteration")
+    iterations: int = Field(17, ge=0, le=MAX_ITERATIONS, description="refinement iterations K; monitors 0..K")
+    init_stride: Stride = Field(10, description="uniform stride of the n0 initial trajectories")
+    coarse_stride: Stride = 20
+    fine_stride: Stride = 2
+    window: int = Field(20, ge=0, le=MAX_STRIDE, description="half-width of a fine window, in states")
     delta: float = Field(0.2, gt=0, lt=1, description="importance region: loss >= (1-δ) quantile")
     beta: float = Field(0.5, ge=0, lt=1, description="fraction of new labels spent on fine windows")
     alpha: float = Field(0.5, gt=0, lt=1, description="decision threshold V̂ >= α")
     acquisition: Literal["loss", "margin", "ensemble"] = "loss"
-    n_val: int = Field(3, ge=1)
-    n_test: int = Field(3, ge=0)
-    val_stride: int = Field(10, ge=1)
-    test_stride: int = Field(10, ge=1)
+    n_val: Count = 3
+    n_test: int = Field(3, ge=0, le=MAX_TRAJECTORIES)
+    val_stride: Stride = 10
+    test_stride: Stride = 10
     dr: dict[str, tuple[float, float]] = Field(
         default_factory=lambda: {k: (v[0], v[1]) for k, v in DRRanges().to_dict().items()}
     )
-    repeats: int = Field(1, ge=1)
-    seed: int = 0
-    sim_seed_start: int = Field(0, ge=0)
-    sim_seeds: list[int] | None = None
-    uploaded: list[str] = Field(default_factory=list)
+    repeats: int = Field(1, ge=1, le=MAX_REPEATS)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
+    sim_seed_start: SimSeed = 0
+    sim_seeds: list[SimSeed] | None = Field(None, max_length=MAX_TRAJECTORIES)
+    uploaded: list[Annotated[str, Field(min_length=1, max_length=96)]] = Field(
+        default_factory=list, max_length=MAX_TRAJECTORIES
+    )
     monitor: MonitorSettings = Field(default_factory=MonitorSettings)
 
     @field_validator("dr")
@@ -120,6 +151,13 @@ class CampaignConfig(BaseModel):
             raise ValueError(f"fine_stride ({self.fine_stride}) exceeds coarse_stride ({self.coarse_stride})")
         if self.acquisition == "ensemble" and self.monitor.members < 2:
             raise ValueError("acquisition 'ensemble' needs monitor.members >= 2")
+        if self.n_trajectories > MAX_TRAJECTORIES:
+            raise ValueError(
+                f"the campaign needs {self.n_trajectories} trajectories (n_val + n_test + n0 + "
+                f"iterations * n_i); the limit is {MAX_TRAJECTORIES}"
+            )
+        if self.sim_seed_start + self.n_trajectories > MAX_SIM_SEED:
+            raise ValueError(f"sim_seed_start + trajectories exceeds the largest seed {MAX_SIM_SEED}")
         if len(set(self.uploaded)) != len(self.uploaded):
             raise ValueError("uploaded trajectory ids contain duplicates")
         if any(u.startswith(SIM_PREFIX) for u in self.uploaded):
@@ -162,18 +200,27 @@ class CampaignConfig(BaseModel):
 
     def source_keys(self) -> list[str]:
         """Every trajectory key of the campaign, in role order."""
+        return list(self._keys)
+
+    @cached_property
+    def _keys(self) -> tuple[str, ...]:
+        # derived once per config (the planner asks for roles on every step)
         n_sim = max(0, self.n_trajectories - len(self.uploaded))
         seeds = (
             self.sim_seeds[:n_sim]
             if self.sim_seeds is not None
             else range(self.sim_seed_start, self.sim_seed_start + n_sim)
         )
-        return (list(self.uploaded) + [sim_key(s) for s in seeds])[: self.n_trajectories]
+        return tuple((list(self.uploaded) + [sim_key(s) for s in seeds])[: self.n_trajectories])
 
-    def roles(self) -> Roles:
-        keys = self.source_keys()
+    @cached_property
+    def _roles(self) -> Roles:
+        keys = list(self._keys)
         v, t = self.n_val, self.n_val + self.n_test
         return Roles(val=keys[:v], test=keys[v:t], train=keys[t:])
+
+    def roles(self) -> Roles:
+        return self._roles
 
     def train_keys(self, iteration: int) -> list[str]:
         """Training trajectories exposed up to and including ``iteration``."""
@@ -186,6 +233,25 @@ class CampaignConfig(BaseModel):
             return train[: self.n0]
         start = self.n0 + (iteration - 1) * self.n_i
         return train[start : start + self.n_i]
+
+    def label_bound(self, states: Sequence[int]) -> int:
+        """An upper bound on the labels this campaign requests, given each trajectory's state count
+        (in role order, ``len(states) == n_trajectories``): uniform roles label every stride-th
+        state, a refinement trajectory at most its coarse grid plus every fine-stride state."""
+        if len(states) != self.n_trajectories:
+            raise ValueError(f"need {self.n_trajectories} trajectory lengths, got {len(states)}")
+        n_val, n_test = self.n_val, self.n_test
+        total = 0
+        for i, n in enumerate(states):
+            if i < n_val:
+                total += -(-n // self.val_stride)
+            elif i < n_val + n_test:
+                total += -(-n // self.test_stride)
+            elif i < n_val + n_test + self.n0:
+                total += -(-n // self.init_stride)
+            else:
+                total += min(n, -(-n // self.coarse_stride) + -(-n // self.fine_stride))
+        return total * self.repeats
 
 
 @dataclass(frozen=True)
@@ -232,6 +298,10 @@ class IterationResult(BaseModel):
     auroc: float | None = None
     safe_acc_ci: tuple[float, float] | None = None
     unsafe_acc_ci: tuple[float, float] | None = None
+    #: why a metric is missing or weak, e.g. a test set without unsafe labels (never silent nulls)
+    warnings: list[str] = Field(default_factory=list)
+    #: prism version, git commit, library and scenario versions that computed the row
+    provenance: dict[str, Any] | None = None
 
     @field_validator("*", mode="before")
     @classmethod
@@ -504,6 +574,31 @@ def _missing(store: CampaignStore, keys: Sequence[LabelKey]) -> list[LabelKey]:
             seen.add(k)
             out.append(k)
     return out
+
+
+def merge_settings(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``overrides`` on top of ``base``; nested settings (``monitor``, ``dr``) merge key by key and
+    None means "keep the default"."""
+    out = dict(base)
+    for k, v in overrides.items():
+        if v is None:
+            continue
+        out[k] = merge_settings(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def scenario_config(scenario: str, **overrides: Any) -> CampaignConfig:
+    """A scenario's campaign: its own defaults (``Scenario.campaign_defaults``), then ``overrides``.
+
+    The one place defaults come from: the API, ``prism campaign run``, the demo and the experiments
+    all start here, so a campaign with only a scenario is the same campaign everywhere.
+    """
+    from prism_core.scenarios import get_scenario  # the registry imports MuJoCo; only needed here
+
+    sc = get_scenario(scenario)
+    settings = merge_settings(dict(sc.campaign_defaults), overrides)
+    settings.pop("scenario", None)
+    return CampaignConfig.from_dict({"scenario": sc.name, **settings})
 
 
 def draw_for(config: CampaignConfig, key: LabelKey) -> DRDraw:

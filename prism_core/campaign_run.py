@@ -28,6 +28,7 @@ from prism_core.campaign import (
 from prism_core.labels import Label
 from prism_core.metrics import evaluate
 from prism_core.monitor import Monitor, train_monitor
+from prism_core.provenance import provenance
 from prism_core.trajectory import Trajectory
 
 
@@ -84,7 +85,7 @@ def execute_train(
             config=cfg.monitor.config(seed=cfg.seed + k),
             alpha=cfg.alpha,
         )
-    _, test_req, _ = planner.base_requests(store)
+    val_req, test_req, _ = planner.base_requests(store)
     row: dict[str, Any] = {
         "iteration": k,
         "n_trajectories": len(cfg.train_keys(k)),
@@ -96,9 +97,15 @@ def execute_train(
         "threshold": action.stats.get("threshold"),
         "unsafe_ratio": float((~y).mean()) if y.size else 0.0,
         "n_test": len(test_req),
+        "provenance": provenance(planner.scenario),
     }
+    _, y_val = planner.xy(store, val_req)
+    warnings = class_warnings("validation", y_val) + class_warnings("training", y)
+    if not test_req:
+        warnings.append("no test set (n_test = 0): no accuracy is reported")
     if test_req:
         xt, yt = planner.xy(store, test_req)
+        warnings += class_warnings("test", yt)
         m = evaluate(monitor.predict(xt), yt, cfg.alpha)
         row |= {
             "test_unsafe_ratio": m.unsafe_ratio,
@@ -109,12 +116,21 @@ def execute_train(
             "safe_acc_ci": m.safe_acc_ci,
             "unsafe_acc_ci": m.unsafe_acc_ci,
         }
-    result = IterationResult(**row)
+    result = IterationResult(**row, warnings=warnings)
     if fresh:  # monitor first, row second: a row always has its monitor stored
         monitor.metrics["iteration"] = result.model_dump(mode="json")
         store.put_monitor(k, monitor)
     store.put_iteration(result)
     return monitor, result
+
+
+def class_warnings(role: str, y: np.ndarray) -> list[str]:
+    """Say so when a label set holds one class only: its accuracy for the other is undefined (null)
+    and, for validation, PRISM's importance region then only ever targets the class it has."""
+    if y.size == 0:
+        return [f"the {role} set holds no labels"]
+    missing = [name for name, present in (("unsafe", (~y).any()), ("safe", y.any())) if not present]
+    return [f"the {role} set holds no {name} label ({y.size} labels)" for name in missing]
 
 
 Progress = Callable[[str, int, int], None]

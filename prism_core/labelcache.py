@@ -1,37 +1,56 @@
 """An on-disk cache of nominal trajectories and labels, so experiments never relabel a state.
 
-Labels live in one SQLite file keyed by (scenario, scenario version, trajectory key, state index,
-dr seed) — everything a label is a pure function of, given the DR ranges hashed into the key of
-the draw (the dr seed is derived from the campaign seed, so a changed range with the same seed
-would collide: ``dr_tag`` keeps the ranges in the key too). Nominal trajectories are ``.npz``
-files next to it. The embedded campaign runner persists in the SQL store instead; this is only
-for experiments and benchmarks.
+Labels live in one SQLite file keyed by everything a label is a pure function of: the scenario
+and its version, the physics engine's version (a MuJoCo release changes contacts), the DR ranges
+(the dr seed is derived from the campaign seed, so a changed range with the same seed would
+collide: ``dr_tag``), the *content* of the trajectory (a sha256 of its state rows, so a nominal
+run that changed without a version bump can never be served another run's labels), the state
+index and the dr seed. Nominal trajectories are ``.npz`` files next to it, per engine version.
+The embedded campaign runner persists in the SQL store instead; this is only for experiments and
+benchmarks.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sqlite3
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from prism_core.campaign import LabelKey
 from prism_core.campaign_run import Executor
 from prism_core.labels import Label
+from prism_core.provenance import physics_tag
 from prism_core.randomization import DRRanges
 from prism_core.trajectory import Trajectory
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS labels (
-  scenario TEXT NOT NULL, version TEXT NOT NULL, dr_tag TEXT NOT NULL, trajectory TEXT NOT NULL,
-  state_index INTEGER NOT NULL, dr_seed INTEGER NOT NULL, label TEXT NOT NULL,
-  PRIMARY KEY (scenario, version, dr_tag, trajectory, state_index, dr_seed)
+  scenario TEXT NOT NULL, version TEXT NOT NULL, engine TEXT NOT NULL, dr_tag TEXT NOT NULL,
+  content TEXT NOT NULL, state_index INTEGER NOT NULL, dr_seed INTEGER NOT NULL, label TEXT NOT NULL,
+  PRIMARY KEY (scenario, version, engine, dr_tag, content, state_index, dr_seed)
 )
 """
 
 
+CACHE_FILE = "labels-v2.sqlite"  # v1 keyed trajectories by their seed alone
+
+
 def dr_tag(ranges: DRRanges) -> str:
     return json.dumps(ranges.to_dict(), sort_keys=True)
+
+
+def content_digest(traj: Trajectory) -> str:
+    """sha256 of the rows a label starts from (physics and controller state)."""
+    h = hashlib.sha256()
+    for arr in (traj.physics, traj.controller):
+        a = np.ascontiguousarray(arr, dtype="<f8")
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 class LabelCache:
@@ -39,7 +58,8 @@ class LabelCache:
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
         self.scenario, self.version, self.tag = scenario, version, dr_tag(ranges)
-        self._db = sqlite3.connect(self.root / "labels.sqlite")
+        self.engine = physics_tag()
+        self._db = sqlite3.connect(self.root / CACHE_FILE)
         self._db.execute(_SCHEMA)
         self._db.commit()
 
@@ -47,35 +67,34 @@ class LabelCache:
         self._db.close()
 
     def trajectory_path(self, key: str) -> Path:
-        return self.root / f"{self.scenario}-v{self.version}" / f"{key}.npz"
+        # nominal runs depend on the engine too: one folder per scenario version and engine
+        return self.root / f"{self.scenario}-v{self.version}-{self.engine}" / f"{key}.npz"
 
-    def get_labels(self, keys: Sequence[LabelKey]) -> dict[LabelKey, Label]:
+    def get_labels(self, content: str, keys: Sequence[LabelKey]) -> dict[LabelKey, Label]:
+        """Cached labels of ``keys``, all on the trajectory whose ``content_digest`` is ``content``."""
+        rows = self._db.execute(
+            "SELECT state_index, dr_seed, label FROM labels WHERE scenario=? AND version=? AND engine=? "
+            "AND dr_tag=? AND content=?",
+            (self.scenario, self.version, self.engine, self.tag, content),
+        ).fetchall()
+        have = {(int(i), int(s)): lab for i, s, lab in rows}
         out: dict[LabelKey, Label] = {}
-        by_traj: dict[str, list[LabelKey]] = {}
         for k in keys:
-            by_traj.setdefault(k.trajectory, []).append(k)
-        for traj, ks in by_traj.items():
-            rows = self._db.execute(
-                "SELECT state_index, dr_seed, label FROM labels WHERE scenario=? AND version=? AND dr_tag=? "
-                "AND trajectory=?",
-                (self.scenario, self.version, self.tag, traj),
-            ).fetchall()
-            have = {(int(i), int(s)): lab for i, s, lab in rows}
-            for k in ks:
-                got = have.get((k.state_index, k.dr_seed))
-                if got is not None:
-                    out[k] = Label.from_dict(json.loads(got))
+            got = have.get((k.state_index, k.dr_seed))
+            if got is not None:
+                out[k] = Label.from_dict(json.loads(got))
         return out
 
-    def put_labels(self, items: Sequence[tuple[LabelKey, Label]]) -> None:
+    def put_labels(self, content: str, items: Sequence[tuple[LabelKey, Label]]) -> None:
         self._db.executemany(
-            "INSERT OR REPLACE INTO labels VALUES (?, ?, ?, ?, ?, ?, ?)",
+            "INSERT OR REPLACE INTO labels VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
             [
                 (
                     self.scenario,
                     self.version,
+                    self.engine,
                     self.tag,
-                    k.trajectory,
+                    content,
                     k.state_index,
                     k.dr_seed,
                     json.dumps(lab.to_dict()),
@@ -103,11 +122,12 @@ class CachedExecutor:
         return traj
 
     def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
-        have = self.cache.get_labels(requests)
+        content = content_digest(trajectory)
+        have = self.cache.get_labels(content, requests)
         todo = [r for r in requests if r not in have]
         if todo:
             fresh = self.inner.label(trajectory, key, todo)
-            self.cache.put_labels(list(zip(todo, fresh, strict=True)))
+            self.cache.put_labels(content, list(zip(todo, fresh, strict=True)))
             self.computed_labels += len(todo)
             have.update(zip(todo, fresh, strict=True))
         return [have[r] for r in requests]

@@ -27,37 +27,14 @@ import torch
 from torch import nn
 
 from prism_core.errors import InputError
+from prism_core.losses import class_weights
+from prism_core.monitor_config import MonitorConfig
+from prism_core.provenance import provenance
 
 FILE_FORMAT = "prism-monitor"
 FILE_VERSION = 1
 #: below this many held-out states of either class, early stopping is off (see _split)
 MIN_HOLDOUT_PER_CLASS = 5
-
-
-@dataclass(frozen=True)
-class MonitorConfig:
-    """Hyper-parameters of monitor training; defaults train a few thousand samples in seconds."""
-
-    hidden: tuple[int, ...] = (64, 64)
-    lr: float = 3e-3
-    weight_decay: float = 1e-4
-    batch_size: int = 256
-    max_epochs: int = 200
-    patience: int = 20
-    holdout: float = 0.2
-    members: int = 1
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            raise InputError(f"monitor hidden sizes must be positive, got {self.hidden}")
-        if not 0.0 < self.holdout < 0.9:
-            raise InputError(f"monitor holdout fraction must be in (0, 0.9), got {self.holdout}")
-        if self.members < 1:
-            raise InputError(f"monitor members must be >= 1, got {self.members}")
-        for name in ("lr", "batch_size", "max_epochs", "patience"):
-            if getattr(self, name) <= 0:
-                raise InputError(f"monitor {name} must be positive, got {getattr(self, name)}")
 
 
 @dataclass
@@ -87,23 +64,6 @@ def _mlp(n_in: int, hidden: tuple[int, ...]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def class_weights(y: np.ndarray) -> np.ndarray:
-    """ω(y) of eq. (4): n / (2 n_class), so each present class has total weight n/2."""
-    y = np.asarray(y, dtype=bool)
-    n, n_safe = y.size, int(y.sum())
-    n_unsafe = n - n_safe
-    w_safe = n / (2 * n_safe) if n_safe else 0.0
-    w_unsafe = n / (2 * n_unsafe) if n_unsafe else 0.0
-    return np.where(y, w_safe, w_unsafe).astype(np.float64)
-
-
-def bce(v_hat: np.ndarray, y: np.ndarray, eps: float = 1e-7) -> np.ndarray:
-    """Per-sample binary cross-entropy ℓ(V̂, y), y = 1 for safe: the residual of Alg. 1."""
-    p = np.clip(np.asarray(v_hat, dtype=np.float64), eps, 1 - eps)
-    y = np.asarray(y, dtype=np.float64)
-    return -(y * np.log(p) + (1 - y) * np.log(1 - p))
-
-
 @dataclass
 class Monitor:
     """A trained monitor: predict V̂ and decide stoppable iff V̂ ≥ α."""
@@ -116,6 +76,8 @@ class Monitor:
     hidden: tuple[int, ...]
     alpha: float = 0.5
     metrics: dict[str, Any] = field(default_factory=dict)
+    #: prism version, git commit and library versions that trained it (prism_core.provenance)
+    provenance: dict[str, Any] = field(default_factory=dict)
 
     # -- inference ---------------------------------------------------------------------------
 
@@ -163,6 +125,7 @@ class Monitor:
             "hidden": list(self.hidden),
             "alpha": float(self.alpha),
             "metrics": self.metrics,
+            "provenance": self.provenance,
             "nets": [net.state_dict() for net in self.nets],
         }
 
@@ -204,6 +167,7 @@ class Monitor:
             hidden=hidden,
             alpha=float(p["alpha"]),
             metrics=dict(p.get("metrics", {})),
+            provenance=dict(p.get("provenance", {})),
         )
 
     @classmethod
@@ -370,6 +334,7 @@ def train_monitor(
         hidden=tuple(cfg.hidden),
         alpha=alpha,
         metrics=metrics,
+        provenance=provenance() | {"scenario": scenario, "scenario_version": scenario_version},
     )
 
 
@@ -418,11 +383,15 @@ def _onnx_graph(mon: Monitor):
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
+    prov = mon.provenance
     meta = {
         "scenario": mon.scenario,
         "scenario_version": mon.scenario_version,
         "alpha": str(mon.alpha),
         "feature_names": ",".join(mon.feature_names),
+        "prism_version": str(prov.get("prism", "unknown")),
+        "git_commit": str(prov.get("git_commit") or "unknown"),
+        **{f"{lib}_version": str(v) for lib, v in prov.get("libraries", {}).items()},
     }
     for k, v in meta.items():
         model.metadata_props.add(key=k, value=v)

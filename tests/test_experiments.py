@@ -7,8 +7,8 @@ import json
 import pytest
 from typer.testing import CliRunner
 
+from prism_core.campaign import scenario_config
 from prism_core.cli import app
-from prism_core.experiments.common import preset_config
 from prism_core.experiments.refine import refine
 from prism_core.monitor import Monitor
 
@@ -17,7 +17,7 @@ SMALL = dict(iterations=1, n_test=6, n_val=2)
 
 
 def test_refine_writes_table_i_and_figures_and_reuses_the_cache(tmp_path):
-    cfg = preset_config("block_brake", **SMALL)
+    cfg = scenario_config("block_brake", **SMALL)
     cache = tmp_path / "cache"
     data = refine(cfg, tmp_path / "a", cache_dir=cache)
     for f in (

@@ -8,7 +8,7 @@ from typing import Any
 
 import typer
 
-from prism_core.cli import app, console, friendly_errors, out, print_json
+from prism_core.cli import app, console, examples, friendly_errors, out, print_json
 from prism_core.cli.nominal_cmd import parse_seeds
 from prism_core.cli.progress import stage_progress
 from prism_core.errors import InputError
@@ -29,11 +29,9 @@ def _cache(cache: Path | None) -> Path:
 
 
 def _config(scenario: str, **kw: Any):
-    from prism_core.experiments.common import preset_config
-    from prism_core.scenarios import get_scenario
+    from prism_core.campaign import scenario_config
 
-    get_scenario(scenario)  # unknown names fail here with the list of known ones
-    return preset_config(scenario, **kw)
+    return scenario_config(scenario, **kw)  # an unknown name fails here, listing the known ones
 
 
 def _show(md_path: Path) -> None:
@@ -48,7 +46,13 @@ NTHREAD = typer.Option(None, "--nthread", help="Rollout threads (default: all co
 N_TRAIN = typer.Option(None, "--n-train", help="Training trajectories (default: per scenario).")
 
 
-@experiment_app.command("refine")
+@experiment_app.command(
+    "refine",
+    epilog=examples(
+        "prism experiment refine --scenario g1_conveyor --out results/refine",
+        "prism experiment refine --scenario block_brake --iterations 4 --out /tmp/refine --json",
+    ),
+)
 @friendly_errors
 def refine_cmd(
     scenario: str = SCENARIO,
@@ -217,7 +221,12 @@ def _labeled(
     return sess, x, y, [k.trajectory for k in sel]
 
 
-@app.command("train")
+@app.command(
+    "train",
+    epilog=examples(
+        "prism train --scenario block_brake --seeds 100:115 --out monitor.pt --onnx monitor.onnx",
+    ),
+)
 @friendly_errors
 def train_cmd(
     scenario: str = SCENARIO,
@@ -258,7 +267,12 @@ def train_cmd(
     print_json(summary) if json else out.print(summary)
 
 
-@app.command("calibrate")
+@app.command(
+    "calibrate",
+    epilog=examples(
+        "prism calibrate monitor.pt --scenario block_brake --seeds 500:560 --epsilon 0.05 --delta 0.05",
+    ),
+)
 @friendly_errors
 def calibrate_cmd(
     monitor: Path = typer.Argument(..., help="Monitor file (.pt) from `prism train` or a campaign."),

@@ -1,4 +1,4 @@
-"""What every experiment shares: scenario presets, a cached labeling session, report writing."""
+"""What every experiment shares: a cached labeling session and report writing."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from prism_core.campaign import CampaignConfig, CampaignPlanner, CampaignStore, 
 from prism_core.campaign_run import LocalExecutor
 from prism_core.labelcache import CachedExecutor, LabelCache
 from prism_core.metrics import pct
+from prism_core.provenance import provenance, summary_line
 from prism_core.scenarios import get_scenario
 from prism_core.trajectory import Trajectory
 
@@ -25,51 +26,8 @@ Progress = Callable[[str, int, int], None]
 #: the paper's G1 trajectories have ~7500 states; strides quoted in it are scaled by our length
 PAPER_TRAJECTORY_STATES = 7500
 
-#: defaults of Table I per scenario (strides in states of our trajectories)
-PRESETS: dict[str, dict[str, Any]] = {
-    "block_brake": dict(
-        n0=3,
-        n_i=3,
-        iterations=8,
-        init_stride=3,
-        coarse_stride=12,
-        fine_stride=1,
-        window=6,
-        delta=0.1,
-        beta=0.5,
-        n_val=4,
-        n_test=30,
-        val_stride=3,
-        test_stride=1,
-    ),
-    "g1_conveyor": dict(
-        # 1700-state trajectories (34 s at 50 Hz): stride 7 gives the paper's ~240 uniform labels each;
-        # coarse 21 + β = 0.4 gives ~81 + 54 labels per new trajectory (the paper's PRISM: ~130)
-        n0=3,
-        n_i=3,
-        iterations=17,
-        init_stride=7,
-        coarse_stride=21,
-        fine_stride=2,
-        window=10,
-        delta=0.2,
-        beta=0.4,
-        n_val=3,
-        n_test=6,
-        val_stride=8,
-        test_stride=8,
-    ),
-}
-
-
 def default_cache_dir() -> Path:
     return Path(os.environ.get("PRISM_CACHE", Path.home() / ".cache" / "prism" / "labels"))
-
-
-def preset_config(scenario: str, **overrides: Any) -> CampaignConfig:
-    base = dict(PRESETS.get(scenario, PRESETS["block_brake"]))
-    base.update({k: v for k, v in overrides.items() if v is not None})
-    return CampaignConfig.from_dict({"scenario": scenario, **base})
 
 
 @dataclass
@@ -154,11 +112,18 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 def write_report(
     out: Path, name: str, data: dict[str, Any], markdown: str, figures: dict[str, Any]
 ) -> list[Path]:
-    """Write ``name``.json, ``name``.md and one PNG per figure into ``out``; returns the paths."""
+    """Write ``name``.json, ``name``.md and one PNG per figure into ``out``; returns the paths.
+
+    Both files record the provenance (prism version, git commit, library and scenario versions) of
+    the run that produced them, so a figure is never read without the versions behind it.
+    """
     out.mkdir(parents=True, exist_ok=True)
+    scenario_name = data.get("config", {}).get("scenario")
+    prov = provenance(get_scenario(scenario_name) if scenario_name else None)
+    data["provenance"] = prov  # the caller's dict too: what it returns says the same
     paths = [out / f"{name}.json", out / f"{name}.md"]
     paths[0].write_text(json.dumps(_clean(data), indent=2, sort_keys=True) + "\n")
-    body = markdown
+    body = markdown.rstrip("\n") + f"\n\n{summary_line(prov)}\n"
     for fname, fig in figures.items():
         p = out / f"{fname}.png"
         fig.savefig(p, dpi=120, bbox_inches="tight")

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import mujoco
 import numpy as np
@@ -102,6 +102,11 @@ class Scenario(ABC):
     state_spec: ClassVar[int] = STATE_SPEC
     #: width of the controller rows (trajectory ``controller``); None: not checked
     controller_dim: ClassVar[int | None] = None
+    #: the most states one nominal run can record (bounds a campaign's work before it runs)
+    max_nominal_states: ClassVar[int]
+    #: this task's campaign settings (``prism_core.campaign.scenario_config`` starts from them): a
+    #: campaign started with only the scenario's name is the same whichever front end starts it
+    campaign_defaults: ClassVar[dict[str, Any]] = {}
 
     @abstractmethod
     def model(self) -> mujoco.MjModel:

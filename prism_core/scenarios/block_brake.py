@@ -24,7 +24,7 @@ fallback can have states from which an E-stop hits the wall.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
@@ -146,6 +146,24 @@ class BlockBrakeScenario(Scenario):
     t_max: ClassVar[float] = 4.0
     state_spec: ClassVar[int] = STATE_SPEC
     controller_dim: ClassVar[int | None] = 1  # the last nominal drive force
+    # the longest plan: 2.53 m at >= 0.8 m/s cruise, accelerations >= 1 m/s², rest <= 0.8 s is
+    # under 9.2 s, i.e. 460 states at 50 Hz
+    max_nominal_states: ClassVar[int] = 600
+    campaign_defaults: ClassVar[dict[str, Any]] = {
+        "n0": 3,
+        "n_i": 3,
+        "iterations": 8,
+        "init_stride": 3,
+        "coarse_stride": 12,
+        "fine_stride": 1,
+        "window": 6,
+        "delta": 0.1,
+        "beta": 0.5,
+        "n_val": 4,
+        "n_test": 30,
+        "val_stride": 3,
+        "test_stride": 1,
+    }
 
     def __init__(self) -> None:
         self._model = mujoco.MjModel.from_xml_string(_XML)

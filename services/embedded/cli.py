@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from prism_core.cli import app, friendly_errors, out, print_json
+from prism_core.cli import app, examples, friendly_errors, out, print_json
 from prism_core.cli.progress import stage_progress
 from prism_core.errors import InputError
 
@@ -18,10 +18,8 @@ app.add_typer(campaign_app, name="campaign")
 
 
 def _load_config(scenario: str, config_file: Path | None, overrides: dict[str, int | None]):
-    from prism_core.experiments.common import preset_config
-    from prism_core.scenarios import get_scenario
+    from prism_core.campaign import merge_settings, scenario_config
 
-    get_scenario(scenario)  # an unknown name fails here, listing the known ones
     extra: dict = {}
     if config_file is not None:
         try:
@@ -31,10 +29,17 @@ def _load_config(scenario: str, config_file: Path | None, overrides: dict[str, i
         if not isinstance(extra, dict):
             raise InputError(f"--config {config_file} must hold a JSON object of campaign settings")
         extra.pop("scenario", None)
-    return preset_config(scenario, **extra, **overrides)
+    # an unknown scenario fails in scenario_config, listing the known ones
+    return scenario_config(scenario, **merge_settings(extra, overrides))
 
 
-@campaign_app.command("run")
+@campaign_app.command(
+    "run",
+    epilog=examples(
+        "prism campaign run --scenario g1_conveyor --db prism.db",
+        "prism campaign run --scenario block_brake --iterations 4 --name quick --json",
+    ),
+)
 @friendly_errors
 def run_cmd(
     scenario: str = typer.Option(..., "--scenario", help="Scenario name (block_brake, g1_conveyor)."),
@@ -87,7 +92,10 @@ def run_cmd(
     out.print(table)
 
 
-@app.command("demo")
+@app.command(
+    "demo",
+    epilog=examples("prism demo --out prism-report", "prism demo --iterations 3 --out /tmp/demo --json"),
+)
 @friendly_errors
 def demo_cmd(
     out_dir: Path = typer.Option(Path("prism-report"), "--out", help="Report folder (created)."),

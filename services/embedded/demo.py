@@ -12,9 +12,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from prism_core.campaign import CampaignConfig
+from prism_core.campaign import CampaignConfig, scenario_config
 from prism_core.campaign_run import Progress
-from prism_core.experiments.common import Session, preset_config
+from prism_core.experiments.common import Session
 from prism_core.experiments.refine import refine
 from services.embedded.pool import ProcessExecutor
 from services.embedded.runner import campaign_store
@@ -24,7 +24,7 @@ DEMO_SETTINGS: dict[str, Any] = {"iterations": 9, "n_test": 6}
 
 
 def demo_config(**overrides: Any) -> CampaignConfig:
-    return preset_config(
+    return scenario_config(
         DEMO_SCENARIO, **(DEMO_SETTINGS | {k: v for k, v in overrides.items() if v is not None})
     )
 

@@ -9,13 +9,13 @@ read; the trainer makes a fresh one per pass to see new labels.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from prism_core.campaign import SIM_PREFIX, IterationResult, LabelKey
 from prism_core.labels import Label, Reason
-from prism_core.monitor import Monitor
 from prism_core.trajectory import Trajectory
 from services.store.blobs import trajectory_from_bytes
 from services.store.models import (
@@ -30,6 +30,9 @@ from services.store.models import (
     utcnow,
 )
 from services.store.repo import add_trajectory, ensure_states, insert_labels, json_safe
+
+if TYPE_CHECKING:  # torch: imported where a monitor is read, never by workers that share this module
+    from prism_core.monitor import Monitor
 
 
 def sim_row_key(campaign_id: int, seed: int) -> str:
@@ -146,6 +149,8 @@ class SqlCampaignStore:
     # -- monitors and iteration rows ---------------------------------------------------------
 
     def get_monitor(self, iteration: int) -> Monitor | None:
+        from prism_core.monitor import Monitor
+
         row = self._monitor_row(iteration)
         return Monitor.from_bytes(row.model) if row is not None else None
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from functools import cached_property
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
@@ -36,7 +36,7 @@ from prism_core.scenarios.base import Scenario
 from prism_core.scenarios.g1_conveyor.fallback import G1Fallback
 from prism_core.scenarios.g1_conveyor.features import FeatureMap
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
-from prism_core.scenarios.g1_conveyor.nominal import PHASES, run_nominal
+from prism_core.scenarios.g1_conveyor.nominal import MAX_SECONDS, PHASES, run_nominal
 from prism_core.scenarios.g1_conveyor.scene import Kinematics, SceneParams, build_scene_spec, sample_scene
 from prism_core.state_layout import state_slices
 from prism_core.trajectory import Trajectory
@@ -50,6 +50,26 @@ class G1ConveyorScenario(Scenario):
     control_decimation: ClassVar[int] = C.DECIMATION
     t_max: ClassVar[float] = 4.0
     controller_dim: ClassVar[int | None] = C.NJ  # the policy's last raw action
+    # the script stops after MAX_SECONDS; one state per 20 ms control period, plus the last
+    max_nominal_states: ClassVar[int] = int(MAX_SECONDS / C.CONTROL_DT) + 2
+    campaign_defaults: ClassVar[dict[str, Any]] = {
+        # Table I's settings. 1700-state trajectories (34 s at 50 Hz): stride 7 gives the paper's
+        # ~240 uniform labels each; coarse 21 + β = 0.4 gives ~81 + 54 labels per new trajectory
+        # (the paper's PRISM: ~130)
+        "n0": 3,
+        "n_i": 3,
+        "iterations": 17,
+        "init_stride": 7,
+        "coarse_stride": 21,
+        "fine_stride": 2,
+        "window": 10,
+        "delta": 0.2,
+        "beta": 0.4,
+        "n_val": 3,
+        "n_test": 6,
+        "val_stride": 8,
+        "test_stride": 8,
+    }
 
     def __init__(self, asset_dir: Path | None = None) -> None:
         self._asset_dir = asset_dir
