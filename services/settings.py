@@ -42,6 +42,12 @@ class Settings(BaseSettings):
         default=15.0, gt=0, description="seconds before a dead trainer's lock lapses"
     )
     trainer_poll: float = Field(default=0.5, gt=0, description="seconds between trainer passes")
+    trainer_plan_budget: float = Field(
+        default=60.0, ge=0, description="seconds one campaign's planning may take before it fails (0: off)"
+    )
+    max_campaign_labels: int = Field(
+        default=2_000_000, gt=0, description="the most labels one campaign may request (checked at creation)"
+    )
     page_limit_max: int = 1000
 
     @field_validator("data_dir")

@@ -4,10 +4,18 @@ NeedTrajectories -> nominal chunks, NeedLabels -> label chunks (workers do both)
 and store monitor + Table I row here, Done -> the campaign is done. While any chunk of the
 campaign is unfinished the step waits, so a step never asks twice for the same work; every
 decision is re-derived from SQL, which is why the trainer may be restarted at any moment.
+
+Planning runs under a time budget (``PRISM_TRAINER_PLAN_BUDGET``): the trainer serves campaigns
+one after another, so one campaign whose planning hangs or raises must fail alone (see
+``loop.run_pass``), never stall the others.
 """
 
 from __future__ import annotations
 
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from sqlalchemy import func, select
@@ -36,9 +44,45 @@ class Planners:
             self.by_campaign[campaign.id] = CampaignPlanner(cfg, get_scenario(cfg.scenario))
         return self.by_campaign[campaign.id]
 
+    def forget(self, campaign_id: int) -> None:
+        self.by_campaign.pop(campaign_id, None)
+
+
+class PlanningTimeout(PrismError):
+    pass
+
+
+@contextmanager
+def time_budget(seconds: float, what: str) -> Iterator[None]:
+    """Raise PlanningTimeout in the code inside once ``seconds`` of wall time have passed.
+
+    SIGALRM interrupts pure-Python work at the next bytecode, which is where a planner spends
+    its time; it only exists in the main thread (the trainer's), elsewhere the budget is off.
+    """
+    if seconds <= 0 or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(_signum: int, _frame: object) -> None:
+        raise PlanningTimeout(
+            f"{what} took longer than its budget of {seconds:g} s (PRISM_TRAINER_PLAN_BUDGET)"
+        )
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
 
 def step(session: Session, campaign: CampaignRow, planners: Planners, settings: Settings) -> str:
-    """Advance ``campaign`` by at most one action; returns what it did (for logs and tests)."""
+    """Advance ``campaign`` by at most one action; returns what it did (for logs and tests).
+
+    Raises when the campaign cannot go on (bad data, a planning error or timeout); the caller
+    rolls this step back and fails the campaign with the error.
+    """
     counts = dict(
         session.execute(
             select(ChunkRow.status, func.count())
@@ -57,35 +101,31 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
         return "failed"
     if counts.get(ChunkStatus.QUEUED) or counts.get(ChunkStatus.STARTED):
         return "waiting"
-    planner = planners.get(campaign)
     store = SqlCampaignStore(session, campaign)
-    try:
+    with time_budget(settings.trainer_plan_budget, f"planning campaign {campaign.id}"):
+        planner = planners.get(campaign)
         action = planner.next_action(store)
-        k = _trained(session, campaign.id)
-        campaign.current_iteration = min(k, planner.cfg.iterations)
-        if isinstance(action, NeedTrajectories):
-            new_chunks(session, campaign.id, campaign.current_iteration, ChunkKind.NOMINAL, action.seeds, 1)
-            return f"nominal x{len(action.seeds)}"
-        if isinstance(action, NeedLabels):
-            _open_iteration(session, campaign.id, campaign.current_iteration)
-            ids = store.state_ids(action.requests)
-            items = [[ids[(r.trajectory, r.state_index)], r.dr_seed] for r in action.requests]
-            new_chunks(
-                session, campaign.id, campaign.current_iteration, ChunkKind.LABEL, items, settings.chunk_size
-            )
-            return f"label x{len(items)} ({action.purpose})"
-        if isinstance(action, Train):
-            _open_iteration(session, campaign.id, action.iteration)
-            execute_train(planner, store, action)
-            campaign.current_iteration = min(action.iteration + 1, planner.cfg.iterations)
-            return f"trained {action.iteration}"
-        assert isinstance(action, Done)
-        campaign.status = CampaignStatus.DONE
-        return "done"
-    except PrismError as exc:  # the campaign's own data cannot go on (e.g. a bad upload)
-        campaign.status = CampaignStatus.FAILED
-        campaign.error = str(exc)
-        return "failed"
+    k = _trained(session, campaign.id)
+    campaign.current_iteration = min(k, planner.cfg.iterations)
+    if isinstance(action, NeedTrajectories):
+        new_chunks(session, campaign.id, campaign.current_iteration, ChunkKind.NOMINAL, action.seeds, 1)
+        return f"nominal x{len(action.seeds)}"
+    if isinstance(action, NeedLabels):
+        _open_iteration(session, campaign.id, campaign.current_iteration)
+        ids = store.state_ids(action.requests)
+        items = [[ids[(r.trajectory, r.state_index)], r.dr_seed] for r in action.requests]
+        new_chunks(
+            session, campaign.id, campaign.current_iteration, ChunkKind.LABEL, items, settings.chunk_size
+        )
+        return f"label x{len(items)} ({action.purpose})"
+    if isinstance(action, Train):
+        _open_iteration(session, campaign.id, action.iteration)
+        execute_train(planner, store, action)
+        campaign.current_iteration = min(action.iteration + 1, planner.cfg.iterations)
+        return f"trained {action.iteration}"
+    assert isinstance(action, Done)
+    campaign.status = CampaignStatus.DONE
+    return "done"
 
 
 def _trained(session: Session, campaign_id: int) -> int:

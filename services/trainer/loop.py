@@ -8,8 +8,10 @@ from collections.abc import Callable
 
 from redis import Redis
 from redis.exceptions import RedisError
-from sqlalchemy import select
+from sqlalchemy import select, update
+from sqlalchemy.exc import DBAPIError, OperationalError
 
+from prism_core.errors import PrismError
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 from services.store.models import CampaignRow, CampaignStatus
@@ -26,11 +28,21 @@ def run_pass(sessions, redis: Redis, settings: Settings, planners: Planners) -> 
     with sessions() as session:
         ids = list(session.scalars(select(CampaignRow.id).where(CampaignRow.status == CampaignStatus.ACTIVE)))
     for cid in ids:
-        with sessions() as session, session.begin():
-            campaign = session.get(CampaignRow, cid, with_for_update=False)
-            if campaign is None or campaign.status is not CampaignStatus.ACTIVE:
-                continue
-            did[cid] = step(session, campaign, planners, settings)
+        try:
+            with sessions() as session, session.begin():
+                campaign = session.get(CampaignRow, cid, with_for_update=False)
+                if campaign is None or campaign.status is not CampaignStatus.ACTIVE:
+                    continue
+                did[cid] = step(session, campaign, planners, settings)
+        except (OperationalError, DBAPIError) as exc:
+            # the database is away or restarting: nothing is wrong with the campaign; next pass
+            log.warning("campaign %d: database error, retried next pass: %s", cid, exc)
+            did[cid] = "waiting"
+            continue
+        except Exception as exc:  # this campaign's data or planning is broken: it fails alone
+            log.exception("campaign %d failed", cid)
+            did[cid] = _fail(sessions, cid, exc, planners)
+            continue
         if did[cid] != "waiting":
             log.info("campaign %d: %s", cid, did[cid])
     try:
@@ -38,6 +50,21 @@ def run_pass(sessions, redis: Redis, settings: Settings, planners: Planners) -> 
     except RedisError as exc:  # Redis away: chunks stay in SQL; the next pass re-queues them
         log.warning("reconcile skipped, Redis unreachable: %s", exc)
     return did
+
+
+def _fail(sessions, cid: int, exc: Exception, planners: Planners) -> str:
+    """Mark the campaign failed with the error (the failed step itself was rolled back)."""
+    planners.forget(cid)
+    reason = str(exc) or type(exc).__name__
+    if not isinstance(exc, PrismError):  # a bug rather than bad data: keep the type in the message
+        reason = f"{type(exc).__name__}: {reason}"
+    with sessions() as session, session.begin():
+        session.execute(
+            update(CampaignRow)
+            .where(CampaignRow.id == cid, CampaignRow.status == CampaignStatus.ACTIVE)
+            .values(status=CampaignStatus.FAILED, error=reason[-2000:])
+        )
+    return "failed"
 
 
 def run_trainer(settings: Settings, *, until: Callable[[dict[int, str]], bool] | None = None) -> None:
