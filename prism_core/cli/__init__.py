@@ -44,6 +44,32 @@ def friendly_errors(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def examples(*lines: str) -> str:
+    """A command's help epilog listing example invocations (one paragraph each: rich keeps them apart)."""
+    return "Examples:\n\n" + "\n\n".join(f"  {line}" for line in lines)
+
+
+def _print_version(value: bool) -> None:
+    if not value:
+        return
+    from prism_core.provenance import provenance
+
+    prov = provenance()
+    libs = ", ".join(f"{k} {v or 'not installed'}" for k, v in prov["libraries"].items())
+    commit = f" (commit {prov['git_commit']})" if prov["git_commit"] else ""
+    typer.echo(f"prism {prov['prism']}{commit}\n{libs}")
+    raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True, help="Print versions and exit."
+    ),
+) -> None:
+    """PRISM: would the robot survive the emergency stop? Label, learn and refine stoppability monitors."""
+
+
 def print_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
 

@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from prism_core.bench import run_bench
-from prism_core.cli import app, console, friendly_errors, out, print_json
+from prism_core.cli import app, console, examples, friendly_errors, out, print_json
 from prism_core.scenarios import get_scenario
 from prism_core.trajectory import Trajectory
 
@@ -16,7 +16,10 @@ bench_app = typer.Typer(help="Benchmarks (figures only; nothing is asserted).")
 app.add_typer(bench_app, name="bench")
 
 
-@bench_app.command("rollouts")
+@bench_app.command(
+    "rollouts",
+    epilog=examples("prism bench rollouts --scenario g1_conveyor", "prism bench rollouts --json"),
+)
 @friendly_errors
 def rollouts_cmd(
     scenario: str = typer.Option("g1_conveyor", "--scenario", help="Scenario to benchmark."),

@@ -11,7 +11,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from prism_core.cli import app, console, friendly_errors, out, print_json
+from prism_core.cli import app, console, examples, friendly_errors, out, print_json
 from prism_core.errors import InputError
 from prism_core.label_summary import summarize
 from prism_core.labeling import label_states, trajectory_requests
@@ -21,7 +21,13 @@ from prism_core.scenarios import get_scenario
 from prism_core.trajectory import Trajectory
 
 
-@app.command("label")
+@app.command(
+    "label",
+    epilog=examples(
+        "prism label --scenario g1_conveyor --trajectory runs/g1_conveyor-seed0.npz --stride 10",
+        "prism label --scenario block_brake --trajectory t.npz --repeats 4 --out labels.jsonl --json",
+    ),
+)
 @friendly_errors
 def label_cmd(
     scenario: str = typer.Option(..., "--scenario", help="Scenario the trajectory belongs to."),

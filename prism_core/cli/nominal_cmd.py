@@ -10,7 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from prism_core.cli import app, console, friendly_errors, out, print_json
+from prism_core.cli import app, console, examples, friendly_errors, out, print_json
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 
@@ -36,7 +36,13 @@ def trajectory_filename(scenario: str, seed: int) -> str:
     return f"{scenario}_seed{seed:04d}.npz"
 
 
-@app.command("nominal")
+@app.command(
+    "nominal",
+    epilog=examples(
+        "prism nominal --scenario g1_conveyor --seeds 0:10 --out runs/",
+        "prism nominal --scenario block_brake --seeds 3,5,8 --out runs/",
+    ),
+)
 @friendly_errors
 def nominal_cmd(
     scenario: str = typer.Option(..., "--scenario", help="Scenario name (see `prism label --help`)."),
