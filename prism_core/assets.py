@@ -156,6 +156,18 @@ def g1_asset_dir() -> Path:
     return _verified(str(g1_dir.resolve()), where)
 
 
+@dataclass(frozen=True)
+class AssetSet:
+    """A pinned set of files a scenario loads: its name in messages and how to find it verified."""
+
+    title: str
+    #: the verified directory; raises AssetError saying what is missing and how to fix it
+    locate: Callable[[], Path]
+
+
+G1_ASSETS = AssetSet("the Unitree G1 assets", g1_asset_dir)
+
+
 @cache
 def _verified(g1_dir: str, where: str) -> Path:
     path = Path(g1_dir)
@@ -172,20 +184,26 @@ def _verified(g1_dir: str, where: str) -> Path:
         raise AssetError(f"{exc}; re-run `prism assets fetch` (from {where})") from None
 
 
-def fetch(timeout: float = 30.0, on_file: Callable[[AssetFile, str], None] | None = None) -> Path:
+def fetch(
+    timeout: float = 30.0,
+    on_file: Callable[[AssetFile, str], None] | None = None,
+    into: Path | None = None,
+) -> Path:
     """Make the verified asset directory available, downloading what the cache lacks.
 
-    With PRISM_ASSETS set nothing is downloaded: the mirror is verified. ``on_file(file, status)``
+    With PRISM_ASSETS set nothing is downloaded: the mirror is verified. ``into`` downloads into
+    ``into/unitree_g1`` instead of the cache (PRISM_ASSETS is then ignored), so that ``into`` can
+    serve as a PRISM_ASSETS mirror, e.g. a volume shared by containers. ``on_file(file, status)``
     reports each file as "ok" (already good) or "downloaded".
     """
     mirror = mirror_root()
-    if mirror is not None:
+    if into is None and mirror is not None:
         verify_dir = mirror / G1_DIRNAME
         if not verify_dir.is_dir():
             raise AssetError(f"{ENV_MIRROR}={mirror} does not contain {G1_DIRNAME}/")
         _verified.cache_clear()
         return verify(verify_dir)
-    g1_dir = cache_root() / G1_DIRNAME
+    g1_dir = (into.expanduser() if into is not None else cache_root()) / G1_DIRNAME
     for f in G1_FILES:
         dest = g1_dir / f.path
         if dest.is_file() and sha256_of(dest) == f.sha256:

@@ -99,6 +99,28 @@ def test_fetch_reuses_good_cached_files(mirror_copy, tmp_path, monkeypatch):
     assert seen == ["ok"] * len(assets.G1_FILES)
 
 
+def test_fetch_into_fills_a_directory_that_then_serves_as_the_mirror(mirror_copy, tmp_path, monkeypatch):
+    # what the compose `assets` init service does with its empty volume; PRISM_ASSETS (set by
+    # mirror_copy) is ignored. The "upstream" is a local tree served over file:// URLs.
+    upstream = tmp_path / "upstream"
+    for f in assets.G1_FILES:
+        (upstream / f.upstream_path).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(mirror_copy / f.path, upstream / f.upstream_path)
+    monkeypatch.setattr(assets, "RAW_URL", upstream.as_uri() + "/{path}")
+    into = tmp_path / "volume"
+    res = CliRunner().invoke(app, ["assets", "fetch", "--into", str(into)])
+    assert res.exit_code == 0, res.output
+    assert assets.problems(into / assets.G1_DIRNAME) == []
+    monkeypatch.setenv(assets.ENV_MIRROR, str(into))
+    assets._verified.cache_clear()
+    assert assets.g1_asset_dir() == (into / assets.G1_DIRNAME).resolve()
+    # a rerun (a restarted stack) finds every file good and needs no upstream
+    shutil.rmtree(upstream)
+    seen = []
+    assets.fetch(into=into, on_file=lambda f, s: seen.append(s))
+    assert seen == ["ok"] * len(assets.G1_FILES)
+
+
 def test_cli_verify_and_path(mirror_copy):
     runner = CliRunner()
     res = runner.invoke(app, ["assets", "path"])

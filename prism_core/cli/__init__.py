@@ -38,7 +38,8 @@ def friendly_errors(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except PrismError as exc:
-            console.print(f"[bold red]error:[/] {exc}", highlight=False)
+            # soft_wrap: one line whatever the width (rich wraps at 80 columns without a terminal)
+            console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
             raise typer.Exit(code=2) from None
 
     return wrapper  # type: ignore[return-value]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
@@ -14,13 +16,22 @@ app.add_typer(assets_app, name="assets")
 
 @assets_app.command("fetch")
 @friendly_errors
-def fetch_cmd(timeout: float = typer.Option(30.0, help="Seconds per download before giving up.")) -> None:
+def fetch_cmd(
+    timeout: float = typer.Option(30.0, help="Seconds per download before giving up."),
+    into: Path | None = typer.Option(
+        None,
+        help="Download into DIR/unitree_g1 instead of the cache (ignores PRISM_ASSETS); "
+        "DIR can then be used as PRISM_ASSETS, e.g. a shared docker volume.",
+        file_okay=False,
+        metavar="DIR",
+    ),
+) -> None:
     """Download the pinned files into the user cache (or verify the PRISM_ASSETS mirror)."""
     with Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), transient=True
     ) as progress:
         task = progress.add_task("G1 assets", total=len(assets.G1_FILES))
-        path = assets.fetch(timeout=timeout, on_file=lambda f, status: progress.advance(task))
+        path = assets.fetch(timeout=timeout, on_file=lambda f, status: progress.advance(task), into=into)
     out.print(f"G1 assets ready: {path}", highlight=False)
 
 

@@ -24,6 +24,7 @@ from prism_core.labels import Reason
 from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:
+    from prism_core.assets import AssetSet
     from prism_core.dr_apply import DRPlan
 
 if TYPE_CHECKING:
@@ -123,6 +124,14 @@ class Scenario(ABC):
     @abstractmethod
     def features(self, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
         """Monitor inputs (N, F) of trigger states (N rows of physics and controller)."""
+
+    def required_assets(self) -> tuple[AssetSet, ...]:
+        """The pinned asset sets (``prism_core.assets``) this scenario loads; none by default.
+
+        Services check them before serving, so a missing file is one line at start-up rather than
+        failed jobs later. Must stay cheap: no model build, no heavy import.
+        """
+        return ()
 
     def dr_plan(self) -> DRPlan:
         """Which model elements each DR factor scales; the default reads them off the model.

@@ -30,6 +30,7 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from prism_core.assets import G1_ASSETS, AssetSet
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.control import G1Controller
 from prism_core.scenarios.base import Scenario
@@ -53,6 +54,10 @@ class G1ConveyorScenario(Scenario):
 
     def __init__(self, asset_dir: Path | None = None) -> None:
         self._asset_dir = asset_dir
+
+    def required_assets(self) -> tuple[AssetSet, ...]:
+        # an explicit asset_dir is the caller's to check; the default location must hold the G1 files
+        return () if self._asset_dir is not None else (G1_ASSETS,)
 
     @cached_property
     def _model(self) -> mujoco.MjModel:
