@@ -5,7 +5,7 @@ from __future__ import annotations
 from functools import cache
 from pathlib import Path
 
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from prism_core.errors import InputError
@@ -43,11 +43,37 @@ class Settings(BaseSettings):
     )
     trainer_poll: float = Field(default=0.5, gt=0, description="seconds between trainer passes")
     page_limit_max: int = 1000
+    scenarios: str = Field(
+        default="",
+        description="comma-separated scenarios this process serves; empty = every available scenario",
+    )
 
     @field_validator("data_dir")
     @classmethod
     def _expand(cls, v: Path) -> Path:
         return v.expanduser()
+
+    @field_validator("scenarios")
+    @classmethod
+    def _known_scenarios(cls, v: str) -> str:
+        # imported here: the registry pulls in mujoco, which settings alone should not need
+        from prism_core.scenarios import available
+
+        names = [n.strip() for n in v.split(",") if n.strip()]
+        known = available()
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise ValueError(f"unknown scenario(s) {', '.join(unknown)}; available: {', '.join(known)}")
+        return ",".join(dict.fromkeys(names))
+
+    @property
+    def served_scenarios(self) -> list[str]:
+        """PRISM_SCENARIOS as a list (every available scenario when it is empty)."""
+        if self.scenarios:
+            return self.scenarios.split(",")
+        from prism_core.scenarios import available
+
+        return available()
 
     @property
     def db_url(self) -> str:
@@ -74,6 +100,16 @@ def parse_api_keys(text: str) -> dict[str, frozenset[str]]:
             wanted.add("read")
         keys[key] = frozenset(wanted)
     return keys
+
+
+def load_settings() -> Settings:
+    """Settings for a CLI entry point: a malformed PRISM_ variable is one InputError line."""
+    try:
+        return Settings()
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = f"PRISM_{str(err['loc'][0]).upper()}" if err["loc"] else "a PRISM_ variable"
+        raise InputError(f"{where}: {err['msg'].removeprefix('Value error, ')}") from None
 
 
 @cache

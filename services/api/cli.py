@@ -17,14 +17,19 @@ def api_cmd(
     migrate: Annotated[bool, typer.Option(help="apply database migrations first")] = True,
     log_level: Annotated[str, typer.Option(help="uvicorn log level")] = "warning",
 ) -> None:
+    from services.assets_check import check_scenario_assets
+    from services.settings import load_settings
+
+    settings = load_settings()
+    # first: a missing asset needs no backend to report (uploads and scoring load the scenarios)
+    check_scenario_assets(settings.served_scenarios)
+
     import uvicorn
 
     from services.api.app import create_app
     from services.reachability import check_database
-    from services.settings import Settings
     from services.store.migrate import upgrade
 
-    settings = Settings()
     check_database(settings)  # Redis may come later: /readyz reports it
     if migrate:
         upgrade(settings.db_url)

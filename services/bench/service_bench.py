@@ -111,9 +111,10 @@ def _free_port() -> int:
 class Services:
     """`prism api` and N `prism worker` children sharing one environment."""
 
-    def __init__(self, settings: Settings, log_dir: Path) -> None:
+    def __init__(self, settings: Settings, log_dir: Path, scenario: str) -> None:
         self.env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_")}
         self.env.update(
+            PRISM_SCENARIOS=scenario,  # the one benched: its assets are checked, no other's
             PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
             PRISM_DATABASE_URL=settings.db_url,
             PRISM_REDIS_URL=settings.redis_url,
@@ -197,7 +198,7 @@ def run(
     redis = Redis.from_url(settings.redis_url)
     figures = []
     with tempfile.TemporaryDirectory(prefix="prism-bench-") as tmp:
-        svc = Services(settings, Path(tmp))
+        svc = Services(settings, Path(tmp), scenario)
         try:
             port = _free_port()
             svc.start("api", "--host", "127.0.0.1", "--port", str(port), "--no-migrate", log="api.log")

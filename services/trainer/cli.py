@@ -19,7 +19,13 @@ def trainer_cmd(
     exit_when_idle: Annotated[bool, typer.Option(help="stop once no campaign is active")] = False,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="log every campaign step")] = False,
 ) -> None:
-    from services.settings import Settings
+    from services.assets_check import check_scenario_assets
+    from services.settings import load_settings
+
+    settings = load_settings()
+    # first: a missing asset needs no backend to report (the trainer computes monitor features)
+    check_scenario_assets(settings.served_scenarios)
+
     from services.store.migrate import upgrade
     from services.trainer.loop import run_trainer
 
@@ -28,7 +34,6 @@ def trainer_cmd(
     )
     from services.reachability import check_database, check_redis
 
-    settings = Settings()
     check_database(settings)
     check_redis(settings)
     if migrate:

@@ -19,15 +19,18 @@ def worker_cmd(
         int, typer.Option(min=1, help="worker processes; one per core uses the machine")
     ] = 1,
     scenario: Annotated[
-        list[str] | None, typer.Option(help="scenario to load before the first job (repeatable)")
+        list[str] | None,
+        typer.Option(help="scenario to check and load first (repeatable); default: PRISM_SCENARIOS"),
     ] = None,
     burst: Annotated[bool, typer.Option(help="exit when the queue is empty")] = False,
 ) -> None:
-    from prism_core.scenarios import available
-    from services.settings import Settings
-    from services.worker.runner import run_worker
+    from services.assets_check import check_scenario_assets
+    from services.settings import load_settings
 
-    names = scenario or [n for n in available() if n == "block_brake"]
+    settings = load_settings()
+    names = list(dict.fromkeys(scenario)) if scenario else settings.served_scenarios
+    # first, and once in the parent: a missing asset needs no backend to report
+    check_scenario_assets(names, chosen_by="--scenario" if scenario else "PRISM_SCENARIOS")
     if processes > 1:  # N independent single-process workers; each loads its own models
         argv = [sys.executable, "-m", "services.cli", "worker", *(f"--scenario={n}" for n in names)]
         if burst:
@@ -41,8 +44,8 @@ def worker_cmd(
             codes = [c.wait() for c in children]
         raise typer.Exit(max(codes))
     from services.reachability import check_database, check_redis
+    from services.worker.runner import run_worker
 
-    settings = Settings()
     check_redis(settings)
     check_database(settings)
     typer.echo(f"PRISM worker {os.getpid()} ready (scenarios: {', '.join(names) or 'none'})", err=True)

@@ -37,6 +37,8 @@ def service_env(db_url: str, redis_url: str, data_dir: Path, **extra: str) -> di
         PRISM_TRAINER_POLL="0.2",
         PRISM_TRAINER_LOCK_TTL="3",
         PRISM_CHUNK_SIZE="64",
+        # these tests run block_brake campaigns: serving only it keeps them free of the G1 assets
+        PRISM_SCENARIOS="block_brake",
         OMP_NUM_THREADS="1",
     )
     env.update(extra)

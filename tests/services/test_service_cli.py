@@ -9,7 +9,8 @@ from services.cli import app
 
 
 def _run(args: list[str], env: dict[str, str]):
-    result = CliRunner().invoke(app, args, env=env)
+    # block_brake needs no assets, so these reach the backend checks whatever PRISM_ASSETS holds
+    result = CliRunner().invoke(app, args, env={"PRISM_SCENARIOS": "block_brake", **env})
     return result.exit_code, " ".join(result.output.split())
 
 
