@@ -1,6 +1,18 @@
-# PRISM distributed labeling: `PRISM_API_KEYS=mykey:write docker compose up --scale worker=4`
-# Start order: postgres + redis healthy -> migrate runs once -> api, trainer, workers.
+# PRISM distributed labeling: `PRISM_API_KEYS=mykey:write docker compose up --build --scale worker=4`
+# Start order: postgres + redis healthy -> migrate and assets run once -> api, trainer, workers.
+#
+# G1 assets: the `assets` service downloads them (sha256-checked) into the g1-assets volume, which
+# api, trainer and worker mount read-only at /assets (their PRISM_ASSETS); a rerun finds the files
+# good and downloads nothing. Offline: `PRISM_ASSETS_HOST=/srv/prism-mirror` (an absolute or ./
+# path to a directory holding unitree_g1/) bind-mounts that mirror instead; `assets` then only
+# verifies it. Serve fewer scenarios with PRISM_SCENARIOS (comma-separated; empty = all).
+# Provenance: `PRISM_GIT_COMMIT=$(git rev-parse HEAD) docker compose build` stamps the image.
 name: prism
+
+x-prism-build: &prism-build
+  context: .
+  args:
+    PRISM_GIT_COMMIT: ${PRISM_GIT_COMMIT:-}
 
 x-prism-env: &prism-env
   PRISM_DATABASE_URL: postgresql+psycopg://prism:prism@postgres:5432/prism
@@ -8,13 +20,19 @@ x-prism-env: &prism-env
   PRISM_API_KEYS: ${PRISM_API_KEYS:?set PRISM_API_KEYS, e.g. PRISM_API_KEYS=mykey:write}
   PRISM_DATA_DIR: /data
   PRISM_ASSETS: /assets
+  PRISM_SCENARIOS: ${PRISM_SCENARIOS:-}
 
 x-prism-service: &prism-service
-  build: .
+  build: *prism-build
   image: prism:latest
   environment: *prism-env
   restart: unless-stopped
+  volumes:
+    # read-only: only the assets service writes them
+    - ${PRISM_ASSETS_HOST:-g1-assets}:/assets:ro
   depends_on:
+    assets:
+      condition: service_completed_successfully
     migrate:
       condition: service_completed_successfully
     redis:
@@ -50,13 +68,22 @@ services:
     restart: unless-stopped
 
   migrate:
-    build: .
+    build: *prism-build
     image: prism:latest
     environment: *prism-env
     command: ["alembic", "upgrade", "head"]
     depends_on:
       postgres:
         condition: service_healthy
+    restart: "no"
+
+  assets:
+    # init service: fills the volume once; the prism services wait for it to succeed
+    build: *prism-build
+    image: prism:latest
+    command: ["prism", "assets", "fetch", "--into", "/assets"]
+    volumes:
+      - ${PRISM_ASSETS_HOST:-g1-assets}:/assets
     restart: "no"
 
   api:
@@ -78,9 +105,8 @@ services:
     # no container_name and no ports, so `--scale worker=N` can start N of them
     <<: *prism-service
     command: ["prism", "worker"]
-    volumes:
-      - ${PRISM_ASSETS_HOST:-./assets}:/assets:ro
 
 volumes:
   pgdata:
   redisdata:
+  g1-assets:
