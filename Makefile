@@ -1,16 +1,26 @@
 # Two entry points on a fresh machine: `make demo` (the embedded PRISM demo) and `make test`.
-# Both create the virtual environment from pyproject.toml on first use.
+# Both create the virtual environment from the committed lock files on first use.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= prism-report
+# where `make lock` looks for torch's CPU build (requirements-torch.lock then names it for installs)
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
+PIP_LOCKED := $(BIN)/pip install --no-input --require-hashes --no-deps
 
-.PHONY: demo test lint bench install
+.PHONY: demo test test-fast lock bench install
 
-$(BIN)/.installed: pyproject.toml
+LOCKS := requirements-torch.lock requirements.lock requirements-dev.lock
+
+$(BIN)/.installed: $(LOCKS) pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else 1)' || { \
+	  echo "the lock files are for CPython 3.11; run with PYTHON=python3.11 (or pip install -e '.[dev]')" >&2; \
+	  exit 1; }
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --upgrade pip
-	$(BIN)/pip install -e '.[dev]'
+	$(PIP_LOCKED) -r requirements-torch.lock
+	$(PIP_LOCKED) -r requirements.lock
+	$(PIP_LOCKED) -r requirements-dev.lock
+	$(BIN)/pip install --no-input --no-deps --no-build-isolation -e .
 	touch $@
 
 install: $(BIN)/.installed
@@ -18,10 +28,21 @@ install: $(BIN)/.installed
 demo: $(BIN)/.installed
 	$(BIN)/prism demo --out $(OUT)
 
+# the whole suite: lint, then every test (services started if needed)
 test: $(BIN)/.installed
 	scripts/ensure-services
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
+
+# the unit lane: everything but the tests marked slow (whole campaigns, real-process fault tests)
+test-fast: $(BIN)/.installed
+	scripts/ensure-services
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -m "not slow"
+
+# re-resolve every dependency to its newest allowed version with hashes; review and commit the diff
+lock:
+	PYTHON=$(PYTHON) TORCH_INDEX=$(TORCH_INDEX) scripts/lock
 
 bench: $(BIN)/.installed
 	$(BIN)/prism bench rollouts
