@@ -14,6 +14,8 @@ import numpy as np
 from prism_core.errors import InputError
 
 FACTORS = ("damping", "kp", "kd", "friction")
+#: beyond ten times its value a parameter no longer describes the robot (the paper's widest: 2.0)
+MAX_DR_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
@@ -28,8 +30,10 @@ class DRRanges:
     def __post_init__(self) -> None:
         for name in FACTORS:
             lo, hi = getattr(self, name)
-            if not (0 < lo <= hi) or not np.isfinite(hi):
-                raise InputError(f"DR range '{name}' must satisfy 0 < low <= high, got ({lo}, {hi})")
+            if not (0 < lo <= hi <= MAX_DR_FACTOR):
+                raise InputError(
+                    f"DR range '{name}' must satisfy 0 < low <= high <= {MAX_DR_FACTOR:g}, got ({lo}, {hi})"
+                )
 
     @classmethod
     def none(cls) -> DRRanges:

@@ -37,6 +37,7 @@ from prism_core.errors import InputError
 
 FORMAT = "prism-trajectory"
 FORMAT_VERSION = 1
+MAX_PHASE_NAME = 64  # characters; the stores keep phase names in a column of this width
 
 
 @dataclass
@@ -90,6 +91,12 @@ class Trajectory:
         if n > 1 and not np.all(np.diff(self.time) > 0):
             row = int(np.argmax(np.diff(self.time) <= 0)) + 1
             raise InputError(f"trajectory 'time' is not strictly increasing at row {row}")
+        long = [p for p in self.phase_names if not 0 < len(str(p)) <= MAX_PHASE_NAME]
+        if long:
+            raise InputError(
+                f"trajectory phase names must have 1 to {MAX_PHASE_NAME} characters, "
+                f"got {str(long[0])[:80]!r}"
+            )
         if self.phase.size and (self.phase.min() < 0 or self.phase.max() >= len(self.phase_names)):
             n_names = len(self.phase_names)
             raise InputError(f"trajectory 'phase' codes must index phase_names ({n_names} names)")

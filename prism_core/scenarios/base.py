@@ -101,6 +101,9 @@ class Scenario(ABC):
     control_decimation: ClassVar[int]  # physics steps per controller period
     t_max: ClassVar[float] = 4.0
     state_spec: ClassVar[int] = STATE_SPEC
+    #: width of the physics rows, ``mj_stateSize(model, state_spec)``; stated (and tested) so that
+    #: schemas and checks need no model build
+    state_dim: ClassVar[int]
     #: width of the controller rows (trajectory ``controller``); None: not checked
     controller_dim: ClassVar[int | None] = None
     #: the most states one nominal run can record (bounds a campaign's work before it runs)
@@ -155,7 +158,7 @@ class Scenario(ABC):
             raise InputError(f"trajectory is of scenario '{traj.scenario}', not '{self.name}'")
         if traj.state_spec != self.state_spec:
             raise InputError(f"trajectory state_spec {traj.state_spec} != scenario's {self.state_spec}")
-        nstate = mujoco.mj_stateSize(self.model(), self.state_spec)
+        nstate = self.state_dim
         if traj.physics.shape[1] != nstate:
             raise InputError(
                 f"trajectory physics rows have {traj.physics.shape[1]} values; "

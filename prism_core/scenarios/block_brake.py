@@ -145,6 +145,7 @@ class BlockBrakeScenario(Scenario):
     control_decimation: ClassVar[int] = DECIMATION
     t_max: ClassVar[float] = 4.0
     state_spec: ClassVar[int] = STATE_SPEC
+    state_dim: ClassVar[int] = 19
     controller_dim: ClassVar[int | None] = 1  # the last nominal drive force
     # the longest plan: 2.53 m at >= 0.8 m/s cruise, accelerations >= 1 m/s², rest <= 0.8 s is
     # under 9.2 s, i.e. 460 states at 50 Hz

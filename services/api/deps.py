@@ -11,6 +11,8 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from redis import Redis
 from sqlalchemy.orm import Session
 
+from prism_core.scenarios import get_scenario
+from prism_core.scenarios.base import Scenario
 from services.settings import Settings
 
 bearer = HTTPBearer(auto_error=False, description="an API key from PRISM_API_KEYS (or data_dir/api_key)")
@@ -43,8 +45,10 @@ def require(scope: str) -> Callable[..., str]:
                 headers={"WWW-Authenticate": "Bearer"},
             )
         keys: dict[str, frozenset[str]] = request.app.state.api_keys
-        # constant-time compare against every key, so timing does not reveal a prefix
-        scopes = next((s for k, s in keys.items() if hmac.compare_digest(k, cred.credentials)), None)
+        # constant-time compare against every key, so timing does not reveal a prefix; as bytes,
+        # because a header may carry any octets and compare_digest takes only ASCII strings
+        given = cred.credentials.encode("utf-8", "surrogateescape")
+        scopes = next((s for k, s in keys.items() if hmac.compare_digest(k.encode(), given)), None)
         if scopes is None:
             raise HTTPException(
                 status.HTTP_401_UNAUTHORIZED, "unknown API key", headers={"WWW-Authenticate": "Bearer"}
@@ -54,6 +58,15 @@ def require(scope: str) -> Callable[..., str]:
         return scope
 
     return check
+
+
+def served_scenario(settings: Settings, name: str) -> Scenario:
+    """The scenario ``name`` if this coordinator serves it (PRISM_SCENARIOS), else 404."""
+    from services.api.errors import NotFound
+
+    if name not in settings.served_scenarios:
+        raise NotFound(f"scenario '{name}' is not served by this coordinator (PRISM_SCENARIOS)")
+    return get_scenario(name)
 
 
 ReadKey = Depends(require("read"))

@@ -5,8 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from prism_core.errors import PrismError
 from services.api.schemas import ErrorBody
@@ -23,8 +26,9 @@ _TEXT = {
 
 
 def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
-    """OpenAPI entries for the error codes a route can answer (401/403/413/422 always can)."""
-    every = {401, 403, 413, 422, *codes}
+    """OpenAPI entries for the error codes a route can answer (400/401/403/413/422 always can:
+    a body that is not UTF-8 is a 400 before any route sees it)."""
+    every = {400, 401, 403, 413, 422, *codes}
     return {
         c: {
             "model": ErrorBody,
@@ -43,6 +47,23 @@ class Conflict(PrismError):
     pass
 
 
+def _message(err: dict[str, Any]) -> str:
+    # FastAPI says only "JSON decode error" and keeps the reason in ctx: show the reason
+    msg = str(err.get("msg", ""))
+    reason = (err.get("ctx") or {}).get("error")
+    return f"{msg}: {reason}" if err.get("type") == "json_invalid" and reason else msg
+
+
+def allowed_methods(app: FastAPI, scope: dict[str, Any]) -> list[str]:
+    """Every method some route fully matches on this request's path (asked through Starlette's own
+    ``matches``, so included routers and path converters count as they do when routing)."""
+    return [
+        m
+        for m in ("GET", "POST", "PUT", "PATCH", "DELETE")
+        if any(r.matches({**scope, "method": m})[0] is Match.FULL for r in app.router.routes)
+    ]
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(NotFound)
     async def _nf(_: Request, exc: NotFound) -> JSONResponse:
@@ -57,10 +78,22 @@ def install(app: FastAPI) -> None:
         # InputError and friends: the user's data is wrong, never a server fault
         return JSONResponse({"detail": str(exc)}, status_code=422)
 
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        if exc.status_code != 405:
+            return await http_exception_handler(request, exc)
+        # Starlette names only the methods of the first route on the path; say every one
+        allowed = allowed_methods(request.app, request.scope)
+        return JSONResponse(
+            {"detail": f"{request.method} is not allowed on {request.url.path}; use {', '.join(allowed)}"},
+            status_code=405,
+            headers={"Allow": ", ".join(allowed)},
+        )
+
     @app.exception_handler(RequestValidationError)
     async def _rv(_: Request, exc: RequestValidationError) -> JSONResponse:
         errs = [
-            {"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")}
+            {"loc": list(e.get("loc", ())), "msg": _message(e), "type": e.get("type", "")}
             for e in exc.errors()
         ]
         return JSONResponse({"detail": errs}, status_code=422)

@@ -12,9 +12,6 @@ MAX_ID = 2**31 - 1  # primary keys are 32-bit integers on PostgreSQL
 Id = Annotated[int, Field(ge=1, le=MAX_ID)]
 Seed = Annotated[int, Field(ge=0, le=2**62)]
 
-FloatRow = list[float]
-
-
 class ErrorBody(BaseModel):
     """Every 4xx answer: what was wrong, in one sentence (plus field errors for 422)."""
 
@@ -27,41 +24,6 @@ class Page(BaseModel, Generic[T]):
     total: int = Field(ge=0)
     limit: int = Field(ge=1)
     offset: int = Field(ge=0)
-
-
-class TrajectoryIn(BaseModel):
-    """A nominal trajectory in the .npz format's fields, as JSON arrays."""
-
-    scenario: str = Field(min_length=1, max_length=64)
-    scenario_version: str | None = Field(
-        default=None, max_length=32, description="default: the scenario's own"
-    )
-    seed: Seed | None = None
-    rate_hz: float = Field(gt=0, allow_inf_nan=False)
-    state_spec: int | None = Field(default=None, description="default: the scenario's own")
-    phase_names: list[str] = Field(min_length=1)
-    time: list[float] = Field(min_length=1)
-    physics: list[FloatRow] = Field(min_length=1)
-    controller: list[FloatRow] = Field(min_length=1)
-    phase: list[int] = Field(min_length=1)
-    scene: dict[str, Any] = Field(default_factory=dict)
-    extra: dict[str, Any] = Field(default_factory=dict)
-
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [
-                {
-                    "scenario": "block_brake",
-                    "rate_hz": 50.0,
-                    "phase_names": ["push"],
-                    "time": [0.0, 0.02],
-                    "physics": [[0.0, 0.0, 0.0], [0.02, 0.01, 0.5]],
-                    "controller": [[0.0], [0.0]],
-                    "phase": [0, 0],
-                }
-            ]
-        }
-    )
 
 
 TRAJECTORY_EXAMPLE: dict[str, Any] = {
@@ -94,23 +56,6 @@ class TrajectoryOut(BaseModel):
 
 class TrajectoryCreated(TrajectoryOut):
     created: bool = Field(description="false when the same trajectory was already stored")
-
-
-class CampaignIn(BaseModel):
-    name: str = Field(default="", max_length=128)
-    scenario: str = Field(min_length=1, max_length=64)
-    seeds: list[Seed] = Field(
-        default_factory=list, description="nominal seeds to simulate", max_length=100_000
-    )
-    trajectory_ids: list[Id] = Field(default_factory=list, description="uploaded trajectories to draw from")
-    config: dict[str, Any] = Field(default_factory=dict, description="prism_core CampaignConfig fields")
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [
-                {"name": "demo", "scenario": "block_brake", "config": {"n0": 2, "n_i": 2, "iterations": 2}}
-            ]
-        }
-    )
 
 
 class ChunkCounts(BaseModel):
@@ -180,20 +125,6 @@ class LabelOut(BaseModel):
     contact: list[str] | None
     margins: dict[str, float | None]
     dr_factors: dict[str, float]
-
-
-class StateIn(BaseModel):
-    physics: FloatRow = Field(min_length=1)
-    controller: FloatRow = Field(default_factory=list)
-
-
-class ScoreIn(BaseModel):
-    states: list[StateIn] = Field(min_length=1, max_length=100_000)
-    iteration: int | None = Field(default=None, ge=0, description="default: the latest monitor")
-    alpha: float | None = Field(default=None, ge=0, le=1, description="default: the monitor's own α")
-    model_config = ConfigDict(
-        json_schema_extra={"examples": [{"states": [{"physics": [0.0, 0.0, 0.0], "controller": [0.0]}]}]}
-    )
 
 
 class ScoreOut(BaseModel):

@@ -28,39 +28,50 @@ from services.store.models import (
 
 
 def scenario_id(session: Session, name: str, version: str) -> int:
-    found = session.scalar(
-        select(ScenarioRow.id).where(ScenarioRow.name == name, ScenarioRow.version == version)
-    )
+    """The id of the (name, version) row, created if new; concurrent first callers share one row
+    (INSERT ... ON CONFLICT DO NOTHING, then read: the loser of the race reads the winner's)."""
+    where = (ScenarioRow.name == name, ScenarioRow.version == version)
+    found = session.scalar(select(ScenarioRow.id).where(*where))
     if found is not None:
         return found
-    row = ScenarioRow(name=name, version=version)
-    session.add(row)
-    session.flush()
-    return row.id
+    stmt = _insert(session, ScenarioRow.__table__).values(name=name, version=version)
+    session.execute(stmt.on_conflict_do_nothing(index_elements=["name", "version"]))
+    found = session.scalar(select(ScenarioRow.id).where(*where))
+    assert found is not None  # inserted now, or by the transaction that won the race
+    return found
 
 
 def add_trajectory(
     session: Session, traj: Trajectory, *, key: str | None = None, campaign_id: int | None = None
 ) -> tuple[TrajectoryRow, bool]:
-    """Store ``traj`` under ``key`` (content hash for uploads); returns (row, created)."""
+    """Store ``traj`` under ``key`` (content hash for uploads); returns (row, created).
+
+    Idempotent under concurrency: two requests storing the same trajectory at once both succeed,
+    the second one reading the first one's row (created False).
+    """
     key = key or content_key(traj)
     existing = session.scalar(select(TrajectoryRow).where(TrajectoryRow.key == key))
     if existing is not None:
         return existing, False
-    row = TrajectoryRow(
-        key=key,
-        scenario_id=scenario_id(session, traj.scenario, traj.scenario_version),
-        campaign_id=campaign_id,
-        source=traj.source,
-        seed=traj.seed,
-        n_states=len(traj),
-        rate_hz=traj.rate_hz,
-        meta=traj.meta(),
-        data=trajectory_to_bytes(traj),
-    )
-    session.add(row)
-    session.flush()
-    return row, True
+    values = {
+        "key": key,
+        "scenario_id": scenario_id(session, traj.scenario, traj.scenario_version),
+        "campaign_id": campaign_id,
+        "source": traj.source,
+        "seed": traj.seed,
+        "n_states": len(traj),
+        "rate_hz": traj.rate_hz,
+        "meta": traj.meta(),
+        "data": trajectory_to_bytes(traj),
+        "created_at": utcnow(),
+    }
+    stmt = _insert(session, TrajectoryRow.__table__).values(**values)
+    inserted = session.execute(
+        stmt.on_conflict_do_nothing(index_elements=["key"]).returning(TrajectoryRow.__table__.c.id)
+    ).scalar()
+    row = session.scalar(select(TrajectoryRow).where(TrajectoryRow.key == key))
+    assert row is not None  # inserted now, or by the transaction that won the race
+    return row, inserted is not None
 
 
 def ensure_states(

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from redis import Redis
 from sqlalchemy import text
 
+from prism_core.trajectory import Trajectory
 from services.queueing import queue
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
@@ -30,6 +32,27 @@ def make_settings(db_url: str, redis_url: str, data_dir: Path, **kw) -> Settings
         queue_name=f"prism-test-{data_dir.name}",
         **kw,
     )
+
+
+def trajectory_body(traj: Trajectory) -> dict[str, Any]:
+    """POST /v1/trajectories body of a trajectory: one object per state."""
+    return {
+        "scenario": traj.scenario,
+        "rate_hz": traj.rate_hz,
+        "start_time": float(traj.time[0]),
+        "states": [
+            {"physics": p.tolist(), "controller": c.tolist(), "phase": ph}
+            for p, c, ph in zip(traj.physics, traj.controller, traj.phase_labels, strict=True)
+        ],
+    }
+
+
+def score_body(traj: Trajectory, indices: list[int]) -> dict[str, Any]:
+    """POST /v1/campaigns/{id}/score body of some states of a trajectory."""
+    states = [
+        {"physics": traj.physics[i].tolist(), "controller": traj.controller[i].tolist()} for i in indices
+    ]
+    return {"scenario": traj.scenario, "states": states}
 
 
 def auth(key: str = WRITE) -> dict[str, str]:

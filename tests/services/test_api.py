@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 from fastapi.testclient import TestClient
-from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings
+from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings, score_body, trajectory_body
 
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
@@ -24,17 +24,7 @@ def client(settings):
 
 
 def _upload_body(seed: int = 5) -> dict:
-    traj = get_scenario("block_brake").nominal(seed)
-    return {
-        "scenario": traj.scenario,
-        "seed": None,
-        "rate_hz": traj.rate_hz,
-        "phase_names": traj.phase_names,
-        "time": traj.time.tolist(),
-        "physics": traj.physics.tolist(),
-        "controller": traj.controller.tolist(),
-        "phase": traj.phase.tolist(),
-    }
+    return trajectory_body(get_scenario("block_brake").nominal(seed))
 
 
 def test_every_v1_route_needs_a_key_with_the_right_scope(client):
@@ -49,18 +39,20 @@ def test_every_v1_route_needs_a_key_with_the_right_scope(client):
 
 def test_bad_input_gets_a_4xx_naming_the_problem(client):
     r = client.post("/v1/campaigns", headers=auth(), json={"scenario": "no_such"})
-    assert r.status_code == 422 and "unknown scenario 'no_such'" in r.json()["detail"]
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "scenario"]
+    assert "'block_brake'" in r.json()["detail"][0]["msg"]  # the known names
     r = client.post("/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "config": {"n0": 0}})
-    assert r.status_code == 422 and "n0" in r.json()["detail"]
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "config", "n0"]
     r = client.post("/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "trajectory_ids": [99]})
-    assert r.status_code == 422 and "trajectory 99 not found" in r.json()["detail"]
+    assert r.status_code == 404 and "trajectory 99 not found" in r.json()["detail"]
     r = client.post("/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "seeds": "x"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "seeds"]
     assert client.get("/v1/campaigns/12345", headers=auth()).json() == {"detail": "campaign 12345 not found"}
     body = _upload_body()
-    body["physics"][3] = body["physics"][3][:-1]
+    body["states"][3]["physics"] = body["states"][3]["physics"][:-1]
     r = client.post("/v1/trajectories", headers=auth(), json=body)
-    assert r.status_code == 422 and "different lengths" in r.json()["detail"]
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"][:5] == ["body", "block_brake", "states", 3, "physics"]
 
 
 def test_request_size_limit_is_413(client, settings):
@@ -78,7 +70,7 @@ def test_trajectory_upload_is_stored_once_and_paged(client):
     page = client.get("/v1/trajectories?limit=1&offset=1", headers=auth(READ)).json()
     assert page["total"] == 2 and len(page["items"]) == 1 and page["items"][0]["id"] != first.json()["id"]
     one = client.get(f"/v1/trajectories/{first.json()['id']}", headers=auth(READ)).json()
-    assert one["source"] == "uploaded" and one["n_states"] == len(_upload_body(5)["time"])
+    assert one["source"] == "uploaded" and one["n_states"] == len(_upload_body(5)["states"])
     assert client.get("/v1/trajectories?limit=0", headers=auth()).status_code == 422
 
 
@@ -117,15 +109,13 @@ def test_campaign_runs_to_done_and_exposes_labels_monitor_and_score(client, sett
     latest = client.get(f"/v1/campaigns/{cid}/monitor", headers=auth(READ))
     assert latest.headers["x-prism-iteration"] == "1"
 
-    traj = get_scenario("block_brake").nominal(7)
-    states = [
-        {"physics": traj.physics[i].tolist(), "controller": traj.controller[i].tolist()} for i in (0, 50)
-    ]
-    score = client.post(f"/v1/campaigns/{cid}/score", headers=auth(READ), json={"states": states}).json()
+    body = score_body(get_scenario("block_brake").nominal(7), [0, 50])
+    score = client.post(f"/v1/campaigns/{cid}/score", headers=auth(READ), json=body).json()
     assert len(score["values"]) == 2 and all(0.0 <= v <= 1.0 for v in score["values"])
     assert score["stoppable"] == [v >= score["alpha"] for v in score["values"]]
-    bad = client.post(f"/v1/campaigns/{cid}/score", headers=auth(READ), json={"states": [{"physics": [1.0]}]})
-    assert bad.status_code == 422
+    short = {"scenario": "block_brake", "states": [{"physics": [1.0], "controller": [0.0]}]}
+    bad = client.post(f"/v1/campaigns/{cid}/score", headers=auth(READ), json=short)
+    assert bad.status_code == 422 and "physics" in bad.json()["detail"][0]["loc"]
 
     assert client.post(f"/v1/campaigns/{cid}/cancel", headers=auth()).status_code == 409
     text = client.get("/metrics").text

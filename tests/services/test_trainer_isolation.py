@@ -11,8 +11,11 @@ from fastapi.testclient import TestClient
 from svc_helpers import SMALL, auth, drive_in_process, make_settings
 
 from prism_core import scenarios
+from prism_core.campaign import scenario_config
 from prism_core.scenarios.block_brake import BlockBrakeScenario
 from services.api.app import create_app
+from services.embedded.runner import open_campaign
+from services.store.db import make_engine, session_factory
 
 pytestmark = pytest.mark.services
 
@@ -51,13 +54,16 @@ def faulty_scenarios() -> Iterator[None]:
 
 def test_a_broken_or_hanging_campaign_fails_alone(db_url, redis_url, tmp_path, faulty_scenarios):
     settings = make_settings(db_url, redis_url, tmp_path, trainer_plan_budget=1.0)
+    engine = make_engine(db_url)
+    # the test scenarios are not part of the API's schema: their campaigns are stored directly
+    with session_factory(engine)() as session:
+        ids = {
+            name: open_campaign(session, name, scenario_config(name, **SMALL)).id
+            for name in ("bb_slow_features", "bb_broken_features", "block_brake")
+        }
+    engine.dispose()
+    drive_in_process(settings, max_passes=60)
     with TestClient(create_app(settings)) as client:
-        ids = {}
-        for name in ("bb_slow_features", "bb_broken_features", "block_brake"):
-            r = client.post("/v1/campaigns", headers=auth(), json={"scenario": name, "config": SMALL})
-            assert r.status_code == 201, r.text
-            ids[name] = r.json()["id"]
-        drive_in_process(settings, max_passes=60)
         got = {name: client.get(f"/v1/campaigns/{cid}", headers=auth()).json() for name, cid in ids.items()}
     assert got["block_brake"]["status"] == "done", got["block_brake"]
     assert len(got["block_brake"]["iterations"]) == SMALL["iterations"] + 1

@@ -50,6 +50,7 @@ class G1ConveyorScenario(Scenario):
     phase_names: ClassVar[tuple[str, ...]] = PHASES
     control_decimation: ClassVar[int] = C.DECIMATION
     t_max: ClassVar[float] = 4.0
+    state_dim: ClassVar[int] = 428  # robot, object free joint, mocap furniture, actuators, weld flag
     controller_dim: ClassVar[int | None] = C.NJ  # the policy's last raw action
     # the script stops after MAX_SECONDS; one state per 20 ms control period, plus the last
     max_nominal_states: ClassVar[int] = int(MAX_SECONDS / C.CONTROL_DT) + 2

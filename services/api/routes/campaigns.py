@@ -5,22 +5,22 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, status
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 
 from prism_core.errors import InputError
-from prism_core.scenarios import get_scenario
-from services.api.deps import ReadKey, SessionDep, WriteKey
+from services.api.bodies import CampaignIn
+from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
 from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import PageDep
 from services.api.schemas import (
     MAX_ID,
     CampaignDetail,
-    CampaignIn,
     CampaignOut,
     ChunkCounts,
     IterationOut,
     Page,
 )
+from services.api.strict_json import StrictJsonRoute
 from services.api.views import campaign_out, get_campaign, label_count
 from services.campaign_config import build_config
 from services.store.models import (
@@ -31,10 +31,11 @@ from services.store.models import (
     LabelRow,
     ScenarioRow,
     TrajectoryRow,
+    utcnow,
 )
 from services.store.repo import chunk_counts, scenario_id
 
-router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"])
+router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"], route_class=StrictJsonRoute)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
 
@@ -44,23 +45,31 @@ IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
     status_code=status.HTTP_201_CREATED,
     response_model=CampaignDetail,
     dependencies=[WriteKey],
-    responses=responses(),
+    responses=responses(404, 409),
     summary="Start a campaign on simulated seeds and/or uploaded trajectories",
 )
-def create_campaign(body: CampaignIn, session: SessionDep) -> CampaignDetail:
-    scenario = get_scenario(body.scenario)
-    if len(set(body.seeds)) != len(body.seeds):
-        raise InputError("'seeds' contains duplicates")
+def create_campaign(body: CampaignIn, session: SessionDep, settings: SettingsDep) -> CampaignDetail:
+    scenario = served_scenario(settings, body.scenario)
     uploads = []
     for tid in dict.fromkeys(body.trajectory_ids):
         traj = session.get(TrajectoryRow, tid)
         if traj is None:
-            raise InputError(f"trajectory {tid} not found")
+            raise NotFound(f"trajectory {tid} not found")
         sc = session.get(ScenarioRow, traj.scenario_id)
-        if sc is None or sc.name != scenario.name:
-            raise InputError(f"trajectory {tid} is not of scenario '{scenario.name}'")
+        if sc is None or (sc.name, sc.version) != (scenario.name, scenario.version):
+            want = f"scenario '{scenario.name}' version {scenario.version}"
+            raise Conflict(f"trajectory {tid} is not of {want}")
         uploads.append(traj)
-    config = build_config(scenario.name, body.config, body.seeds, [t.id for t in uploads])
+    config = build_config(scenario.name, body.settings(), body.seeds, [t.id for t in uploads])
+    lengths = [t.n_states for t in uploads][: config.n_trajectories]
+    lengths += [scenario.max_nominal_states] * (config.n_trajectories - len(lengths))
+    bound = config.label_bound(lengths)
+    if bound > settings.max_campaign_labels:
+        raise InputError(
+            f"the campaign could request up to {bound} labels; the limit is {settings.max_campaign_labels} "
+            "(PRISM_MAX_CAMPAIGN_LABELS): use fewer trajectories or iterations, larger strides or fewer "
+            "repeats"
+        )
     sid = scenario_id(session, scenario.name, scenario.version)
     row = CampaignRow(
         name=body.name or f"{scenario.name} campaign",
@@ -126,10 +135,16 @@ def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> Ite
 )
 def cancel_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignOut:
     row = get_campaign(session, campaign_id)
-    if row.status is not CampaignStatus.ACTIVE:
-        raise Conflict(f"campaign {campaign_id} is already {row.status}")
-    row.status = CampaignStatus.CANCELLED
+    # conditional: of concurrent cancels exactly one moves the campaign, the others get 409
+    moved = session.execute(
+        update(CampaignRow)
+        .where(CampaignRow.id == row.id, CampaignRow.status == CampaignStatus.ACTIVE)
+        .values(status=CampaignStatus.CANCELLED, updated_at=utcnow())
+    ).rowcount
     session.commit()
+    session.refresh(row)
+    if not moved:
+        raise Conflict(f"campaign {campaign_id} is already {row.status}")
     return campaign_out(session, row)
 
 

@@ -29,6 +29,7 @@ from prism_core.trajectory import Trajectory
 from services.api.deps import SessionDep, WriteKey
 from services.api.errors import responses
 from services.api.mcap_schemas import LogSummaryOut, McapCreated
+from services.api.strict_json import loads_strict
 from services.api.views import trajectory_out
 from services.store.models import LogFileRow, TrajectoryRow
 from services.store.repo import add_trajectory
@@ -167,7 +168,7 @@ def _scene(text: str | None) -> dict[str, Any]:
     if text is None or not text.strip():
         return {}
     try:
-        scene = json.loads(text)
+        scene = loads_strict(text.encode())  # NaN / Infinity refused, as in every JSON body
     except json.JSONDecodeError as exc:
         raise InputError(f"scene is not valid JSON: {exc}") from None
     if not isinstance(scene, dict):

@@ -4,21 +4,21 @@ from __future__ import annotations
 
 from typing import Annotated
 
-import mujoco
 import numpy as np
-from fastapi import APIRouter, Path, Query, Response
+from fastapi import APIRouter, Body, Path, Query, Response
 from sqlalchemy import func, select
 
-from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
+from services.api.bodies import ScoreIn, score_example
 from services.api.deps import ReadKey, SessionDep
-from services.api.errors import NotFound, responses
+from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import PageDep
-from services.api.schemas import MAX_ID, LabelOut, Page, ScoreIn, ScoreOut
+from services.api.schemas import MAX_ID, LabelOut, Page, ScoreOut
+from services.api.strict_json import StrictJsonRoute
 from services.api.views import get_campaign, scenario_of
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
 
-router = APIRouter(prefix="/v1/campaigns", tags=["results"])
+router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 IterQuery = Annotated[int | None, Query(ge=0, le=1_000_000, description="default: the latest")]
 
@@ -110,27 +110,30 @@ def get_monitor(campaign_id: IdPath, session: SessionDep, iteration: IterQuery =
 
 
 @router.post(
-    "/{campaign_id}/score", response_model=ScoreOut, dependencies=[ReadKey], responses=responses(404)
+    "/{campaign_id}/score",
+    response_model=ScoreOut,
+    dependencies=[ReadKey],
+    responses=responses(404, 409),
+    summary="V̂ and the stoppable decision of full simulator states, with a monitor of the campaign",
 )
-def score(campaign_id: IdPath, body: ScoreIn, session: SessionDep) -> ScoreOut:
+def score(
+    campaign_id: IdPath,
+    body: Annotated[ScoreIn, Body(openapi_examples={"block_brake": {"value": score_example()}})],
+    session: SessionDep,
+) -> ScoreOut:
     from prism_core.monitor import Monitor
 
     camp = get_campaign(session, campaign_id)
-    row = _monitor(session, campaign_id, body.iteration)
     scenario = get_scenario(scenario_of(session, camp.scenario_id).name)
-    physics = _matrix([s.physics for s in body.states], "physics")
-    controller = _matrix([s.controller for s in body.states], "controller")
-    nstate = mujoco.mj_stateSize(scenario.model(), scenario.state_spec)
-    if physics.shape[1] != nstate:
-        raise InputError(
-            f"states' 'physics' rows need {nstate} values for '{scenario.name}', got {physics.shape[1]}"
+    if body.scenario != scenario.name:
+        raise Conflict(
+            f"campaign {campaign_id} is of scenario '{scenario.name}', the states of '{body.scenario}'"
         )
+    row = _monitor(session, campaign_id, body.iteration)
+    physics = np.array([s.physics for s in body.states], dtype=np.float64)
+    controller = np.array([s.controller for s in body.states], dtype=np.float64).reshape(len(body.states), -1)
     monitor = Monitor.from_bytes(row.model)
-    try:
-        feats = scenario.features(physics, controller)
-    except (IndexError, ValueError) as exc:  # e.g. a controller row of the wrong width
-        raise InputError(f"states do not fit scenario '{scenario.name}': {exc}") from exc
-    values = monitor.predict(feats)
+    values = monitor.predict(scenario.features(physics, controller))
     alpha = monitor.alpha if body.alpha is None else body.alpha
     return ScoreOut(
         iteration=row.iteration,
@@ -138,13 +141,3 @@ def score(campaign_id: IdPath, body: ScoreIn, session: SessionDep) -> ScoreOut:
         values=[float(v) for v in values],
         stoppable=[bool(v >= alpha) for v in values],
     )
-
-
-def _matrix(rows: list[list[float]], name: str) -> np.ndarray:
-    widths = {len(r) for r in rows}
-    if len(widths) != 1:
-        raise InputError(f"states' '{name}' rows have different lengths {sorted(widths)}")
-    arr = np.asarray(rows, dtype=np.float64)
-    if not np.isfinite(arr).all():
-        raise InputError(f"states' '{name}' contain NaN or infinite values")
-    return arr

@@ -2,22 +2,25 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Response, status
+import numpy as np
+from fastapi import APIRouter, Body, Path, Response, status
 from sqlalchemy import func, select
 
-from prism_core.scenarios import get_scenario
+from prism_core.scenarios.base import Scenario
 from prism_core.trajectory import Trajectory
-from services.api.deps import ReadKey, SessionDep, WriteKey
+from services.api.bodies import TrajectoryIn, trajectory_example
+from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
 from services.api.errors import NotFound, responses
 from services.api.pagination import PageDep
-from services.api.schemas import MAX_ID, Page, TrajectoryCreated, TrajectoryIn, TrajectoryOut
+from services.api.schemas import MAX_ID, Page, TrajectoryCreated, TrajectoryOut
+from services.api.strict_json import StrictJsonRoute
 from services.api.views import trajectory_out
 from services.store.models import TrajectoryRow
 from services.store.repo import add_trajectory
 
-router = APIRouter(prefix="/v1/trajectories", tags=["trajectories"])
+router = APIRouter(prefix="/v1/trajectories", tags=["trajectories"], route_class=StrictJsonRoute)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
@@ -26,26 +29,17 @@ IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
     status_code=status.HTTP_201_CREATED,
     response_model=TrajectoryCreated,
     dependencies=[WriteKey],
-    responses={**responses(), 200: {"model": TrajectoryCreated, "description": "already stored"}},
-    summary="Upload a nominal trajectory (e.g. a robot log) as JSON",
+    responses={**responses(404), 200: {"model": TrajectoryCreated, "description": "already stored"}},
+    summary="Upload a nominal trajectory (e.g. a robot log) as JSON, one object per state",
 )
-def create_trajectory(body: TrajectoryIn, session: SessionDep, response: Response) -> TrajectoryCreated:
-    scenario = get_scenario(body.scenario)  # unknown name -> 422 naming the available ones
-    traj = Trajectory(
-        scenario=body.scenario,
-        scenario_version=body.scenario_version or scenario.version,
-        seed=body.seed,
-        rate_hz=body.rate_hz,
-        state_spec=scenario.state_spec if body.state_spec is None else body.state_spec,
-        phase_names=body.phase_names,
-        time=body.time,  # type: ignore[arg-type]
-        physics=_matrix(body.physics, "physics"),  # type: ignore[arg-type]
-        controller=_matrix(body.controller, "controller"),  # type: ignore[arg-type]
-        phase=body.phase,  # type: ignore[arg-type]
-        scene=body.scene,
-        source="uploaded",
-        extra=body.extra,
-    )
+def create_trajectory(
+    body: Annotated[TrajectoryIn, Body(openapi_examples={"block_brake": {"value": trajectory_example()}})],
+    session: SessionDep,
+    settings: SettingsDep,
+    response: Response,
+) -> TrajectoryCreated:
+    scenario = served_scenario(settings, body.scenario)
+    traj = trajectory_from_body(body, scenario)
     scenario.check_trajectory(traj)
     row, created = add_trajectory(session, traj)
     session.commit()
@@ -54,13 +48,26 @@ def create_trajectory(body: TrajectoryIn, session: SessionDep, response: Respons
     return TrajectoryCreated(**trajectory_out(session, row).model_dump(), created=created)
 
 
-def _matrix(rows: list[list[float]], name: str) -> list[list[float]]:
-    from prism_core.errors import InputError
-
-    widths = {len(r) for r in rows}
-    if len(widths) != 1:
-        raise InputError(f"trajectory '{name}' rows have different lengths {sorted(widths)}")
-    return rows
+def trajectory_from_body(body: Any, scenario: Scenario) -> Trajectory:
+    """The body's states as a Trajectory: times from the rate, phase names in order of appearance."""
+    n = len(body.states)
+    names = list(dict.fromkeys(s.phase for s in body.states))
+    code = {name: i for i, name in enumerate(names)}
+    return Trajectory(
+        scenario=scenario.name,
+        scenario_version=scenario.version,
+        seed=body.seed,
+        rate_hz=body.rate_hz,
+        state_spec=scenario.state_spec,
+        phase_names=names,
+        time=body.start_time + np.arange(n) / body.rate_hz,
+        physics=np.array([s.physics for s in body.states], dtype=np.float64),
+        controller=np.array([s.controller for s in body.states], dtype=np.float64).reshape(n, -1),
+        phase=np.array([code[s.phase] for s in body.states], dtype=np.int16),
+        scene=body.scene,
+        source="uploaded",
+        extra=body.extra,
+    )
 
 
 @router.get("", response_model=Page[TrajectoryOut], dependencies=[ReadKey], responses=responses())
@@ -75,7 +82,7 @@ def list_trajectories(session: SessionDep, page: PageDep) -> Page[TrajectoryOut]
 
 
 @router.get(
-    "/{trajectory_id}", response_model=TrajectoryOut, dependencies=[ReadKey], responses=responses(404)
+    "/{trajectory_id:int}", response_model=TrajectoryOut, dependencies=[ReadKey], responses=responses(404)
 )
 def get_trajectory(trajectory_id: IdPath, session: SessionDep) -> TrajectoryOut:
     row = session.get(TrajectoryRow, trajectory_id)
