@@ -16,12 +16,13 @@ COPY requirements.lock requirements-torch.lock ./
 RUN pip install --require-hashes --no-deps -r requirements.lock \
  && pip install --require-hashes --no-deps -r requirements-torch.lock
 
-# then the code; --no-deps: everything it needs is installed above, and pip check proves it
+# then the code; --no-deps: everything it needs is installed above (setuptools, the build backend,
+# too: no unpinned download at build time), and pip check proves it
 COPY pyproject.toml README.md alembic.ini ./
 COPY prism_core ./prism_core
 COPY services ./services
 COPY migrations ./migrations
-RUN pip install --no-deps . && pip check
+RUN pip install --no-deps --no-build-isolation . && pip check
 
 # last, so that a new commit only rebuilds this layer; read for provenance when there is no .git
 ARG PRISM_GIT_COMMIT=""

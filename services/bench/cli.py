@@ -7,7 +7,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from prism_core.cli import console, friendly_errors, out, print_json
+from prism_core.cli import console, examples, friendly_errors, out, print_json
 from prism_core.cli.bench_cmd import bench_app
 
 
@@ -72,5 +72,46 @@ def service_cmd(
             f"{f.service_labels_per_s:,.0f}",
             f"{f.ratio:.2f}",
             f"{min(f.ratios):.2f}–{max(f.ratios):.2f}",
+        )
+    out.print(t)
+
+
+@bench_app.command(
+    "worker-start",
+    epilog=examples(
+        "prism bench worker-start", "prism bench worker-start --scenario g1_conveyor --repeats 5 --json"
+    ),
+)
+@friendly_errors
+def worker_start_cmd(
+    scenario: Annotated[
+        list[str] | None,
+        typer.Option("--scenario", help="scenario set a worker serves (repeatable; default: each one alone)"),
+    ] = None,
+    repeats: Annotated[int, typer.Option(min=1, help="starts per scenario set")] = 3,
+    redis_url: Annotated[str | None, typer.Option(help="default: PRISM_REDIS_URL")] = None,
+    json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
+) -> None:
+    """Seconds from `prism worker` process start to ready (listening on its queue)."""
+    from prism_core.scenarios import available
+    from services.bench.worker_start import as_dict, run
+    from services.settings import Settings
+
+    sets = [[s] for s in (scenario or available())]
+    with console.status("starting workers ..."):
+        figures = run(sets, repeats, redis_url or Settings().redis_url)
+    if json:
+        print_json([as_dict(f) for f in figures])
+        return
+    t = Table(title=f"prism bench worker-start: process start -> ready, {repeats} starts each (medians)")
+    for col in ("scenarios", "ready after (s)", "min–max (s)", "bare python (s)", "÷ bare python"):
+        t.add_column(col, justify="right")
+    for f in figures:
+        t.add_row(
+            ", ".join(f.scenarios),
+            f"{f.median:.2f}",
+            f"{min(f.seconds):.2f}–{max(f.seconds):.2f}",
+            f"{f.floor:.3f}",
+            f"{f.median / f.floor:.0f}×",
         )
     out.print(t)

@@ -48,5 +48,4 @@ def worker_cmd(
 
     check_redis(settings)
     check_database(settings)
-    typer.echo(f"PRISM worker {os.getpid()} ready (scenarios: {', '.join(names) or 'none'})", err=True)
     run_worker(settings, scenarios=names, burst=burst)

@@ -10,7 +10,10 @@ re-queues when the chunk's lease expires.
 from __future__ import annotations
 
 import logging
+import os
+import sys
 import time
+from typing import Any
 
 from redis import Redis
 from redis.exceptions import RedisError
@@ -22,6 +25,10 @@ from services.settings import Settings
 from services.worker.context import WorkerContext, configure, preload
 
 log = logging.getLogger("prism.worker")
+
+
+#: printed (stderr) once a worker listens on its queue: what `prism bench worker-start` waits for
+READY = "PRISM worker {pid} ready (scenarios: {scenarios})"
 
 
 class PrismWorker(SimpleWorker):
@@ -37,6 +44,18 @@ class PrismWorker(SimpleWorker):
         self.pubsub_thread = self.pubsub.run_in_thread(
             sleep_time=1, daemon=True, exception_handler=self._pubsub_exception_handler
         )
+
+
+class AnnouncingWorker(PrismWorker):
+    """Says it is ready once RQ has registered it and it listens: the moment it can take a job."""
+
+    scenarios: tuple[str, ...] = ()
+
+    def bootstrap(self, *args: Any, **kwargs: Any) -> None:
+        super().bootstrap(*args, **kwargs)
+        line = READY.format(pid=os.getpid(), scenarios=", ".join(self.scenarios) or "none")
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
 
 
 def warm_up(ctx: WorkerContext, scenarios: list[str]) -> None:
@@ -55,7 +74,8 @@ def run_worker(
     while True:
         redis = Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
         try:
-            worker = PrismWorker([queue(redis, settings)], connection=redis)
+            worker = AnnouncingWorker([queue(redis, settings)], connection=redis)
+            worker.scenarios = tuple(scenarios)
             worker.work(burst=burst, max_jobs=max_jobs, logging_level="WARNING")
             return
         except RedisError as exc:  # Redis restarted under us: start a fresh worker once it is back

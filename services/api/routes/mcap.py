@@ -87,7 +87,7 @@ async def upload_mcap(
     spooled = await run_in_threadpool(_spool, file.file, tmp_dir)
     try:
         created, out = await run_in_threadpool(
-            _ingest, session, spooled, file.filename or "upload.mcap", scenario, scene, rate_hz
+            _ingest, session, spooled, _display_name(file.filename), scenario, scene, rate_hz
         )
     finally:
         spooled.path.unlink(missing_ok=True)
@@ -162,6 +162,13 @@ def _store(
         )
     session.commit()
     return row, created
+
+
+def _display_name(filename: str | None) -> str:
+    """The client's file name as stored and shown: printable, at most 255 characters (a text
+    column cannot hold NUL, and a name is only a label: the content hash identifies the file)."""
+    name = "".join(ch for ch in (filename or "") if ch.isprintable())[:255]
+    return name or "upload.mcap"
 
 
 def _scene(text: str | None) -> dict[str, Any]:
