@@ -17,18 +17,37 @@ class Reason(StrEnum):
     JOINT_LIMIT = "joint_limit"
     TIMEOUT = "timeout"  # still safe but not at rest in the MRC by T_max
     SIM_ERROR = "sim_error"  # MuJoCo reported an instability; never counted as safe
+    #: the trigger state itself already touches the scene: the task's own contact (a hand on the
+    #: cart top, a carried box brushing the table), decided before the fallback could act. Not a
+    #: failure of the fallback; campaigns leave these out of training and metrics by default.
+    NOMINAL_CONTACT = "nominal_contact"
 
     @property
     def safe(self) -> bool:
         return self is Reason.MRC_REACHED
 
 
+#: reason codes are indexes into this tuple: new reasons are appended, never inserted
 REASONS: tuple[Reason, ...] = tuple(Reason)
+
+#: margins a judge may record besides its own running ones (see ``Label``)
+FELL_AFTER = "fell_after"  # 1.0 / 0.0: the rollout went on to fall after its verdict (run-on reasons)
+CONTACT_FORCE = "contact_force"  # N, largest normal force of the offending geom pair at the verdict
+CONTACT_DEPTH = "contact_depth"  # m, deepest penetration of that pair at the verdict
+LIMIT_EXCESS = "limit_excess"  # rad, how far the offending joint was past its range at the verdict
 
 
 @dataclass(frozen=True)
 class Label:
-    """One labeled trigger state. (trigger state, scenario version, dr_seed) reproduce it exactly."""
+    """One labeled trigger state. (trigger state, scenario version, dr_seed) reproduce it exactly.
+
+    ``contact`` names what offended first: the (robot or held geom, scene geom) pair of a
+    ``collision``, ``floor_contact`` or ``nominal_contact``, or (joint, "range") of a
+    ``joint_limit``. ``margins`` are scalar figures of the rollout: the judge's running ones (for
+    the G1 the minimum pelvis height and peak tilt over the whole rollout), the severity of the
+    offending contact (``CONTACT_FORCE``, ``CONTACT_DEPTH``) or limit (``LIMIT_EXCESS``), and
+    ``FELL_AFTER`` for verdicts after which the rollout runs on to see whether the robot falls.
+    """
 
     scenario: str
     scenario_version: str
@@ -43,6 +62,29 @@ class Label:
     margins: dict[str, float] = field(default_factory=dict)
     trajectory: str | None = None
     phase: str | None = None
+
+    @property
+    def fell_after(self) -> bool | None:
+        """Whether the rollout fell after its verdict; None if it was not run on."""
+        v = self.margins.get(FELL_AFTER)
+        return None if v is None else bool(v)
+
+    @property
+    def failure(self) -> str | None:
+        """What kind of failure an unsafe label is (None if safe or excluded):
+
+        ``balance`` (fell, a non-foot floor contact, or a joint limit after which the robot fell),
+        ``contact`` (robot or held object touches the scene), ``other`` (a joint limit the robot
+        recovered from, a timeout, an unstable simulation).
+        """
+        r = self.reason
+        if r.safe or r is Reason.NOMINAL_CONTACT:
+            return None
+        if r in (Reason.FELL, Reason.FLOOR_CONTACT) or (r is Reason.JOINT_LIMIT and self.fell_after):
+            return "balance"
+        if r is Reason.COLLISION:
+            return "contact"
+        return "other"
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

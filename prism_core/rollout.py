@@ -4,7 +4,9 @@ A fixed number of slots run rollouts side by side. Each control period the engin
 1. asks the fallback controller for the controls of every active slot (one vectorized call),
 2. advances those slots by ``control_decimation`` substeps with ``Batch.rollout``, recording the
    judge's fields after every substep (all cores, GIL released),
-3. lets the judge decide, and retires decided rollouts at the exact substep of the decision,
+3. lets the judge decide, and retires decided rollouts at the exact substep of the decision
+   (a judge may instead run a rollout on past its verdict, ``Verdict.pending``, to see whether
+   it ends in a fall; the label keeps the verdict's time, steps and offending pair),
 4. refills freed slots with the next pending trigger state (its state row and its DR factors).
 
 Every rollout depends only on its own trigger row, DR draw and the model, never on its slot, its
@@ -18,6 +20,7 @@ background thread while the main thread judges, refills and computes the other h
 from __future__ import annotations
 
 import copy
+import math
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -31,10 +34,7 @@ from mujoco.batch import Batch, SimulationError
 from prism_core.dr_apply import BatchDR, DRPlan
 from prism_core.labels import REASONS, Reason
 from prism_core.randomization import DRDraw
-from prism_core.scenarios.base import FallbackController, OutcomeJudge, Scenario
-
-#: reasons whose first offending geom pair is looked up by replaying the deciding period
-_CONTACT_REASONS = (Reason.COLLISION, Reason.FLOOR_CONTACT)
+from prism_core.scenarios.base import FallbackController, Offence, OutcomeJudge, Scenario
 
 
 @dataclass
@@ -83,6 +83,11 @@ class _Group:
         self.steps = np.zeros(nslot, dtype=np.int64)
         self.cmem = np.zeros((nslot, cdim))
         self.jmem = np.zeros((nslot, jdim))
+        # the verdict of each slot's rollout, once reached (reason code, -1 = none yet)
+        self.verdict = np.full(nslot, -1, dtype=np.int64)
+        self.verdict_time = np.zeros(nslot)
+        self.verdict_steps = np.zeros(nslot, dtype=np.int64)
+        self.offence: list[Offence | None] = [None] * nslot
         template = mujoco.MjData(model)
         self.bufs = {
             f: np.empty((nslot, decimation, *np.shape(getattr(template, f))),
@@ -257,6 +262,16 @@ class RolloutEngine:
         else:
             sub = np.rint(dtime / h).astype(np.int64) - before - 1
         sub = np.clip(sub, 0, dec - 1)
+        # a verdict is kept from the period it is first reached in, also when the judge runs the
+        # rollout on past it (``pending``): steps and the offence replay need that period
+        pending = np.zeros(n, dtype=bool) if v.pending is None else np.asarray(v.pending, dtype=bool)
+        for r in np.flatnonzero((decided | pending) & ~bad & (g.verdict[ids] < 0)):
+            slot = int(ids[r])
+            why = REASONS[int(reason[r])]
+            g.verdict[slot] = int(reason[r])
+            g.verdict_time[slot] = float(dtime[r])
+            g.verdict_steps[slot] = int(before[r] + sub[r] + 1)
+            g.offence[slot] = self._replay(g, r, slot, int(sub[r]), ctx.judge, why)
         # timeout the judge left open: the period that crossed t_max ends the rollout
         late = ~decided & ~bad & (t[:, -1] >= ctx.t_max - 1e-9)
         reason[late] = REASONS.index(Reason.TIMEOUT)
@@ -271,15 +286,20 @@ class RolloutEngine:
             return
         for r in done:
             slot = int(ids[r])
-            why = REASONS[int(reason[r])]
-            contact = None
-            if why in _CONTACT_REASONS:
-                contact = self._replay_contact(g, r, slot, int(sub[r]), ctx.judge)
-            margins = {k: float(np.asarray(m)[r]) for k, m in v.margins.items()}
-            steps = int(before[r] + sub[r] + 1)
+            offence = None
+            if g.verdict[slot] >= 0 and not bad[r]:
+                why = REASONS[int(g.verdict[slot])]
+                when, steps = float(g.verdict_time[slot]), int(g.verdict_steps[slot])
+                offence = g.offence[slot]
+            else:  # a timeout without a verdict, or an instability (also one after a verdict)
+                why, when, steps = REASONS[int(reason[r])], float(dtime[r]), int(before[r] + sub[r] + 1)
+            # a NaN margin does not apply to this rollout (e.g. fell_after without a run-on)
+            margins = {k: x for k, m in v.margins.items() if not math.isnan(x := float(np.asarray(m)[r]))}
+            if offence is not None:
+                margins |= offence.severity
             item = int(g.item[slot])
             ctls = np.array(self._controls.pop(item)) if self.record_controls else None
-            ctx.results[item] = Outcome(why, float(dtime[r]), steps, margins, contact, ctls,
+            ctx.results[item] = Outcome(why, when, steps, margins, offence.pair if offence else None, ctls,
                                         int(g.steps[slot]))
             st.steps_to_decision += steps
             g.item[slot] = -1
@@ -287,16 +307,19 @@ class RolloutEngine:
         if ctx.progress is not None:
             ctx.progress(len(done))
 
-    def _replay_contact(self, g: _Group, row: int, slot: int, sub: int,
-                        judge: OutcomeJudge) -> tuple[str, str] | None:
-        """Re-run the deciding period of one rollout on a scratch MjData (bit-identical)."""
+    def _replay(self, g: _Group, row: int, slot: int, sub: int, judge: OutcomeJudge,
+                reason: Reason) -> Offence | None:
+        """Re-run the deciding period of one rollout on a scratch MjData (bit-identical) and ask
+        the judge what offended; only for the reasons the judge explains."""
+        if reason not in judge.explained:
+            return None
         if g.scratch is None:
             g.scratch = (copy.copy(self.model), mujoco.MjData(self.model))
         m, d = g.scratch
         g.batch.get_model(slot, m)
         mujoco.mj_setState(m, d, g.start[row], self.scenario.state_spec)
         mujoco.mj_step(m, d, nstep=sub + 1)
-        return judge.first_contact(m, d)
+        return judge.offence(m, d, reason)
 
     def _refill(self, g: _Group, ctx: _RunContext) -> None:
         free = np.flatnonzero(g.item < 0)
@@ -320,6 +343,9 @@ class RolloutEngine:
         if g.jmem.shape[1]:
             g.jmem[slots] = ctx.judge.begin(len(items))
         g.steps[slots] = 0
+        g.verdict[slots] = -1
+        for s in slots.tolist():
+            g.offence[s] = None
         g.item[slots] = idx
 
 

@@ -33,6 +33,7 @@ def rollout(sc, row: np.ndarray, crow: np.ndarray):
     mujoco.mj_setState(m, d, row, sc.state_spec)
     mujoco.mj_forward(m, d)
     mem, jmem, t = fb.begin(row[None], crow[None]), jd.begin(1), 0.0
+    verdict = None  # kept from the period it is reached in (a joint limit runs on past it)
     while True:
         d.ctrl[:] = fb.control(d.qpos[None].copy(), d.qvel[None].copy(), np.array([t]), mem)[0]
         rec: dict[str, list] = {k: [] for k in jd.record}
@@ -45,8 +46,10 @@ def rollout(sc, row: np.ndarray, crow: np.ndarray):
             t += m.opt.timestep
             ts.append(t)
         v = jd.judge({k: np.array(x)[None] for k, x in rec.items()}, np.array([ts]), jmem, sc.t_max)
+        if verdict is None and (v.decided[0] or v.pending[0]):
+            verdict = REASONS[int(v.reason[0])], float(v.decision_time[0]), jd.first_contact(m, d)
         if v.decided[0]:
-            return REASONS[int(v.reason[0])], float(v.decision_time[0]), jd.first_contact(m, d)
+            return verdict
 
 
 def test_nominal_has_every_phase_in_order(sc, traj):
@@ -126,13 +129,14 @@ def _rec(judge: G1Judge, model: mujoco.MjModel, n: int = 4):
     qpos = np.repeat(d.qpos[None, None], n, 1)
     qvel = np.zeros((1, n, model.nv))
     sens = np.zeros((1, n, model.nsensor))
-    sens[..., judge.lfoot_adr] = sens[..., judge.rfoot_adr] = sens[..., judge.floor_adr] = 7
-    sens[..., judge.floor_adr] = 14
+    sens[..., judge.lfoot_adr[0]] = sens[..., judge.rfoot_adr[0]] = 7
+    sens[..., judge.ground_adr[0]] = 14
     eq = np.zeros((1, n, model.neq), np.uint8)
     return {"qpos": qpos, "qvel": qvel, "sensordata": sens, "eq_active": eq}
 
 
-def _judge_once(sc, rec, t0=0.0, memory=None):
+def _judge_once(sc, rec, t0=0.02, memory=None):
+    """One period judged; t0 = 0.02 s: the second period, so contacts are not the trigger's own."""
     jd = sc.judge()
     n = rec["qpos"].shape[1]
     t = t0 + 0.005 * np.arange(1, n + 1)[None]
@@ -167,7 +171,45 @@ def test_judge_each_unsafe_reason(sc):
     rec = _rec(jd, m)
     knee = m.jnt_qposadr[m.joint("left_knee_joint").id]
     rec["qpos"][0, :, knee] = m.jnt_range[m.joint("left_knee_joint").id][1] + 0.2
-    assert _judge_once(sc, rec)[0] is Reason.JOINT_LIMIT
+    reason, v, _ = _judge_once(sc, rec)  # a joint limit is a verdict the rollout runs on past
+    assert reason is None and v.pending[0] and REASONS[int(v.reason[0])] is Reason.JOINT_LIMIT
+
+
+def test_a_contact_in_the_trigger_state_is_the_task_s_own(sc):
+    jd, m = sc.judge(), sc.model()
+    adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
+    rec = _rec(jd, m)
+    rec["sensordata"][0, :, adr["robot_cart"]] = 1  # touching from the first substep on
+    assert _judge_once(sc, rec, t0=0.0)[0] is Reason.NOMINAL_CONTACT
+    assert _judge_once(sc, rec, t0=0.02)[0] is Reason.COLLISION
+    rec = _rec(jd, m)
+    rec["sensordata"][0, 1:, adr["robot_cart"]] = 1  # touching only after the fallback acted
+    assert _judge_once(sc, rec, t0=0.0)[0] is Reason.COLLISION
+
+
+def test_joint_limit_runs_on_until_it_falls_or_rests(sc):
+    jd, m = sc.judge(), sc.model()
+    knee = m.jnt_qposadr[m.joint("left_knee_joint").id]
+    past = _rec(jd, m)
+    past["qpos"][0, :2, knee] = m.jnt_range[m.joint("left_knee_joint").id][1] + 0.2
+
+    mem = jd.begin(1)
+    reason, v, mem = _judge_once(sc, past, t0=0.0, memory=mem)
+    assert reason is None and v.pending[0] and v.step[0] == 0
+    falling = _rec(jd, m)
+    falling["qpos"][0, 2:, 2] = 0.3
+    reason, v, mem = _judge_once(sc, falling, t0=0.02, memory=mem)
+    assert reason is Reason.JOINT_LIMIT and v.margins["fell_after"][0] == 1.0
+    assert v.margins["min_pelvis_z"][0] == pytest.approx(0.3)
+
+    mem = jd.begin(1)
+    _judge_once(sc, past, t0=0.0, memory=mem)
+    periods, reason = 1, None
+    while reason is None:  # standing at rest afterwards: recovered once the dwell is over
+        reason, v, mem = _judge_once(sc, _rec(jd, m), t0=0.02 * periods, memory=mem)
+        periods += 1
+    assert reason is Reason.JOINT_LIMIT and v.margins["fell_after"][0] == 0.0
+    assert np.isnan(_judge_once(sc, _rec(jd, m))[1].margins["fell_after"][0])  # no run-on, no margin
 
 
 def test_judge_mrc_needs_the_dwell_and_timeout_at_t_max(sc):
@@ -237,15 +279,17 @@ def test_constructed_joint_beyond_its_limit_is_unsafe(sc):
     assert reason is Reason.JOINT_LIMIT and t <= 0.02
 
 
-def test_constructed_robot_inside_the_cart_collides(sc):
+def test_constructed_robot_inside_the_cart_is_a_nominal_contact(sc):
+    """The trigger state itself touches the cart: the fallback never had a chance (not a collision)."""
+
     def into_cart(m, d):
         cart = m.body("cart").mocapid[0]
         d.qpos[0:2] = d.mocap_pos[cart][:2] + 0.1 * np.array(
             [np.cos(sc.scene(0).cart[2]), np.sin(sc.scene(0).cart[2])]
         )
 
-    reason, _, contact = rollout(sc, *_constructed(sc, into_cart))
-    assert reason is Reason.COLLISION and any(n.startswith("cart") for n in contact)
+    reason, t, contact = rollout(sc, *_constructed(sc, into_cart))
+    assert reason is Reason.NOMINAL_CONTACT and t <= 0.005 and any(n.startswith("cart") for n in contact)
 
 
 def test_constructed_standing_robot_reaches_the_mrc(sc):
@@ -259,3 +303,33 @@ def test_controller_rows_of_the_wrong_width_are_refused(sc, traj):
     bad = Trajectory(**{**traj.__dict__, "controller": traj.controller[:, :5]})
     with pytest.raises(InputError, match="controller rows have 5 values"):
         sc.check_trajectory(bad)
+
+
+def test_labels_name_the_offence_and_its_severity(sc):
+    from prism_core.labeling import label_states
+    from prism_core.randomization import DRDraw
+
+    def hand_on_cart(m, d):  # the cart's top plate pressing 2 mm onto the right hand, from above
+        for joint, q in (("right_shoulder_pitch_joint", -1.3), ("right_elbow_joint", 0.2)):  # arm forward
+            d.qpos[m.jnt_qposadr[m.joint(joint).id]] = q
+        mujoco.mj_kinematics(m, d)
+        g = m.geom("right_hand_collision")
+        hand, radius = d.geom(g.id).xpos.copy(), float(m.geom_size[g.id][0])
+        d.mocap_pos[m.body("cart").mocapid[0]] = hand + np.array([-0.05, 0.0, radius + 0.04 - 0.002])
+
+    def knee_past_stop(m, d):
+        j = m.joint("left_knee_joint").id
+        d.qpos[m.jnt_qposadr[j]] = m.jnt_range[j][1] + 0.15
+
+    rows = [_constructed(sc, edit) for edit in (hand_on_cart, knee_past_stop)]
+    touching, bent = label_states(
+        sc, np.array([r for r, _ in rows]), np.array([c for _, c in rows]), [DRDraw(seed=1), DRDraw(seed=2)]
+    )
+    assert touching.reason is Reason.NOMINAL_CONTACT and touching.steps == 1
+    assert touching.contact == ("right_hand_collision", "cart_top") and touching.margins["contact_force"] > 0
+    assert 0 < touching.margins["contact_depth"] < 0.05 and touching.fell_after is None
+    assert bent.reason is Reason.JOINT_LIMIT and bent.steps == 1
+    assert bent.contact == ("left_knee_joint", "range")
+    assert bent.margins["limit_excess"] == pytest.approx(0.15, abs=0.05)
+    assert bent.fell_after is not None  # it ran on to see what the limit led to
+    assert bent.failure == ("balance" if bent.fell_after else "other")

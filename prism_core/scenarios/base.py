@@ -60,10 +60,24 @@ class Verdict:
     decided: np.ndarray  # (B,) bool
     reason: np.ndarray  # (B,) int index into REASONS; meaningful where decided
     decision_time: np.ndarray  # (B,) float seconds since trigger
-    margins: dict[str, np.ndarray] = field(default_factory=dict)  # running margins, (B,) each
+    #: running margins, (B,) each; NaN where a margin does not apply to that rollout
+    margins: dict[str, np.ndarray] = field(default_factory=dict)
     #: optional (B,) index of the deciding substep within the period (0-based); when None the
     #: engine derives it from decision_time. Either way a label's ``steps`` is exact.
     step: np.ndarray | None = None
+    #: optional (B,) bool: the verdict (reason, decision_time, step) is reached but the rollout runs
+    #: on (not yet ``decided``) to see what it leads to, e.g. whether a joint-limit violation ends
+    #: in a fall. The engine keeps the verdict of the period in which ``pending`` (or ``decided``)
+    #: first holds; the judge reports what followed in the margins of the period that decides.
+    pending: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Offence:
+    """What decided a verdict, read off the replayed MjData of the deciding substep."""
+
+    pair: tuple[str, str]  # e.g. (robot geom, scene geom), or (joint, "range")
+    severity: dict[str, float] = field(default_factory=dict)  # added to the label's margins
 
 
 class OutcomeJudge(ABC):
@@ -87,9 +101,21 @@ class OutcomeJudge(ABC):
         The replay for ``first_contact`` reproduces exactly that MjData.
         """
 
+    #: verdicts whose deciding substep the engine replays to ask ``offence`` what offended
+    explained: ClassVar[frozenset[Reason]] = frozenset({Reason.COLLISION, Reason.FLOOR_CONTACT})
+
     def first_contact(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, str] | None:
         """The offending geom pair of a collision verdict, from a replayed MjData; None if none."""
         return None
+
+    def offence(self, model: mujoco.MjModel, data: mujoco.MjData, reason: Reason) -> Offence | None:
+        """What offended in a verdict of one of the ``explained`` reasons, and how badly.
+
+        ``data`` is the replayed MjData right after the deciding substep (contacts and constraint
+        forces of the state before it, as the judge saw them). By default: ``first_contact``.
+        """
+        pair = self.first_contact(model, data)
+        return None if pair is None else Offence(pair)
 
 
 class Scenario(ABC):

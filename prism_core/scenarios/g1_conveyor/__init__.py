@@ -46,7 +46,9 @@ from prism_core.trajectory import Trajectory
 class G1ConveyorScenario(Scenario):
     name: ClassVar[str] = "g1_conveyor"
     # 2: the nominal Leave walks away from both furniture pieces (labels of version 1 mixed both)
-    version: ClassVar[str] = "2"
+    # 3: nominal_contact (contacts at the trigger), joint limits run on to see whether the robot
+    #    falls, severity margins
+    version: ClassVar[str] = "3"
     phase_names: ClassVar[tuple[str, ...]] = PHASES
     control_decimation: ClassVar[int] = C.DECIMATION
     t_max: ClassVar[float] = 4.0

@@ -41,7 +41,7 @@ CONTACT_SENSORS: tuple[tuple[str, str, str, str, str], ...] = (
     ("lfoot_floor", "body", "left_ankle_roll_link", "geom", "floor"),
     ("rfoot_floor", "body", "right_ankle_roll_link", "geom", "floor"),
 )
-_OBJ = {
+SENSOR_OBJECTS = {
     "subtree": mujoco.mjtObj.mjOBJ_XBODY,
     "body": mujoco.mjtObj.mjOBJ_BODY,
     "geom": mujoco.mjtObj.mjOBJ_GEOM,
@@ -110,7 +110,7 @@ def build_scene_spec(asset_dir: Path | None = None, visual: bool = False) -> muj
     for name, k1, n1, k2, n2 in CONTACT_SENSORS:
         s = spec.add_sensor()
         s.name, s.type = name, mujoco.mjtSensor.mjSENS_CONTACT
-        s.objtype, s.objname, s.reftype, s.refname = _OBJ[k1], n1, _OBJ[k2], n2
+        s.objtype, s.objname, s.reftype, s.refname = SENSOR_OBJECTS[k1], n1, SENSOR_OBJECTS[k2], n2
         s.intprm = [1, 0, 1]  # data = found (number of contacts), no reduction, one slot
     return spec
 
