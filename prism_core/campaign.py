@@ -35,7 +35,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from prism_core.errors import InputError
-from prism_core.labels import Label
+from prism_core.labels import Label, Reason
 from prism_core.losses import bce
 from prism_core.monitor_config import MonitorConfig
 from prism_core.randomization import DRDraw, DRRanges
@@ -128,6 +128,11 @@ class CampaignConfig(BaseModel):
         default_factory=lambda: {k: (v[0], v[1]) for k, v in DRRanges().to_dict().items()}
     )
     repeats: int = Field(1, ge=1, le=MAX_REPEATS)
+    exclude_nominal_contact: bool = Field(
+        True,
+        description="leave labels of states that already touch the scene (the task's own contacts, "
+        "reason nominal_contact) out of training, validation and test metrics",
+    )
     seed: int = Field(0, ge=0, le=MAX_SEED)
     sim_seed_start: SimSeed = 0
     sim_seeds: list[SimSeed] | None = Field(None, max_length=MAX_TRAJECTORIES)
@@ -444,12 +449,24 @@ class CampaignPlanner:
             self.uniform(store, self.cfg.new_keys(0), self.cfg.init_stride),
         )
 
-    def xy(self, store: CampaignStore, keys: Sequence[LabelKey]) -> tuple[np.ndarray, np.ndarray]:
-        """Features and labels (True = safe) of stored labels, in the order of keys."""
+    def excluded(self, label: Label) -> bool:
+        """Whether a label is left out of training and metrics (the task's own contacts, by default)."""
+        return self.cfg.exclude_nominal_contact and label.reason is Reason.NOMINAL_CONTACT
+
+    def xy(
+        self, store: CampaignStore, keys: Sequence[LabelKey], *, keep_excluded: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Features and labels (True = safe) of stored labels, in the order of keys.
+
+        Labels the config excludes (``excluded``) are dropped, unless ``keep_excluded``; every
+        trainer, metric and experiment reads labels through here, so both runtimes drop the same.
+        """
         labels = store.get_labels(keys)
         missing = [k for k in keys if k not in labels]
         if missing:
             raise InputError(f"{len(missing)} labels are not stored yet, e.g. {missing[0]}")
+        if not keep_excluded:
+            keys = [k for k in keys if not self.excluded(labels[k])]
         if not keys:
             return np.zeros((0, len(self.scenario.feature_names()))), np.zeros(0, dtype=bool)
         x = np.stack([self.features(store, k.trajectory)[k.state_index] for k in keys])
@@ -482,8 +499,12 @@ class CampaignPlanner:
             q = conformal_quantile(bce(monitor.predict(x_val), y_val), cfg.delta)
             for key, coarse in per_traj:
                 reqs = self.requests(key, coarse)
-                x, y = self.xy(store, reqs)
-                loss = bce(monitor.predict(x), y).reshape(len(coarse), cfg.repeats).mean(axis=1)
+                x, y = self.xy(store, reqs, keep_excluded=True)
+                stored = store.get_labels(reqs)
+                # an excluded label says nothing about the monitor: it never triggers a window
+                counts = np.array([not self.excluded(stored[r]) for r in reqs], dtype=float)
+                loss = bce(monitor.predict(x), y) * counts
+                loss = loss.reshape(len(coarse), cfg.repeats).mean(axis=1)
                 trig, score = loss_triggers(coarse, loss, q)
                 fine = window_candidates(len(self.features(store, key)), trig, score, rule, coarse)
                 chosen += reqs + self.requests(key, fine)

@@ -180,3 +180,35 @@ def test_config_round_trips_through_dict():
     assert CampaignConfig.from_dict(cfg.to_dict()) == cfg
     assert isinstance(LabelKey("sim-1", 2, 3), tuple)
     assert np.isfinite(cfg.rule().fine_budget(10))
+
+
+def test_nominal_contacts_are_left_out_of_training_and_metrics_unless_kept(scenario):
+    """The task's own contacts (reason nominal_contact) are not fallback failures: by default xy,
+    which every trainer, metric and experiment reads labels through, drops them; the refinement
+    never opens a window on one."""
+    from dataclasses import replace
+
+    from prism_core.labels import Reason
+
+    cfg = CampaignConfig(**SMALL)
+    store, _ = _run(cfg, scenario)
+    planner = CampaignPlanner(cfg, scenario)
+    val = planner.base_requests(store)[0]
+    marked = val[::3]
+    for key in marked:  # relabel a third of them as contacts the nominal task made itself
+        store.labels[key] = replace(store.labels[key], safe=False, reason=Reason.NOMINAL_CONTACT)
+    x, y = planner.xy(store, val)
+    assert len(y) == len(val) - len(marked) and x.shape[0] == len(y)
+    _, yk = planner.xy(store, val, keep_excluded=True)
+    assert len(yk) == len(val)
+    kept = CampaignPlanner(CampaignConfig(**SMALL, exclude_nominal_contact=False), scenario)
+    _, y_all = kept.xy(store, val)
+    assert len(y_all) == len(val) and (~y_all).sum() >= len(marked)
+
+    # refinement: a trajectory whose coarse states all touched the scene gets no fine window
+    traj = cfg.new_keys(1)[0]
+    coarse = planner.requests(traj, range(0, len(store.trajectories[traj]), cfg.coarse_stride))
+    for key in coarse:
+        store.labels[key] = replace(store.labels[key], safe=False, reason=Reason.NOMINAL_CONTACT)
+    chosen, _ = planner.refinement(store, 1)
+    assert [k for k in chosen if k.trajectory == traj] == coarse

@@ -62,6 +62,7 @@ def test_label_table_output(trajdir):
                               str(trajdir / "block_brake_seed0000.npz"), "--no-dr"])
     assert res.exit_code == 0, res.output
     assert "unsafe ratio" in res.stdout and "outcomes by reason" in res.stdout
+    assert "force" in res.stdout and "tilt" in res.stdout and "unsafe by kind" in res.stdout
 
 
 def _write_npz(path: Path, **over) -> Path:
@@ -153,8 +154,31 @@ def test_nominal_and_label_g1_conveyor(g1_assets, tmp_path):
     assert 0 < s["unsafe"] < s["count"]  # both classes on one seed
     labels = [Label.from_dict(json.loads(x)) for x in (tmp_path / "l.jsonl").read_text().splitlines()]
     assert all(lab.contact for lab in labels if lab.reason.value in ("collision", "floor_contact"))
+    # severity per reason: how hard the first offending contact was, how low and tilted the robot got
+    hit = s["severity"]["collision"]
+    assert hit["contact_force"]["max"] > 0 and hit["contact_depth"]["max"] > 0
+    assert all(0.3 < row["min_pelvis_z"]["min"] < 0.9 for row in s["severity"].values())
+    assert s["failures"]["contact"] == s["by_reason"]["collision"]
     # a block_brake file is refused by the G1 scenario
     other = tmp_path / "bb.npz"
     get_scenario("block_brake").nominal(0).save(other)
     res = runner.invoke(app, ["label", "--scenario", "g1_conveyor", "--trajectory", str(other)])
     assert res.exit_code == 2 and "block_brake" in res.stderr
+
+
+def test_label_a_directory_of_trajectories_as_one_job(trajdir):
+    res = runner.invoke(app, ["label", "--scenario", "block_brake", "--trajectory", str(trajdir),
+                              "--stride", "5", "--no-dr", "--json"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.stdout)
+    files = sorted(trajdir.glob("*.npz"))
+    assert s["trajectories"] == len(files) == 3
+    assert s["count"] == sum(len(range(0, len(Trajectory.load(f)), 5)) for f in files)
+    assert s["failures"]["contact"] + s["failures"]["balance"] + s["failures"]["other"] == s["unsafe"]
+    for reason, row in s["severity"].items():
+        assert row["count"] == s["by_reason"][reason]
+
+
+def test_label_a_directory_without_trajectories_is_refused(tmp_path):
+    res = runner.invoke(app, ["label", "--scenario", "block_brake", "--trajectory", str(tmp_path)])
+    assert res.exit_code == 2 and "without .npz" in res.output

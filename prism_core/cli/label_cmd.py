@@ -26,13 +26,15 @@ from prism_core.trajectory import Trajectory
     epilog=examples(
         "prism label --scenario g1_conveyor --trajectory runs/g1_conveyor-seed0.npz --stride 10",
         "prism label --scenario block_brake --trajectory t.npz --repeats 4 --out labels.jsonl --json",
+        "prism label --scenario g1_warehouse --trajectory runs/ --stride 10 --json",
     ),
 )
 @friendly_errors
 def label_cmd(
     scenario: str = typer.Option(..., "--scenario", help="Scenario the trajectory belongs to."),
     trajectory: list[Path] = typer.Option(
-        ..., "--trajectory", help="A PRISM trajectory file (.npz); repeat to label several as one job."
+        ..., "--trajectory",
+        help="A PRISM trajectory file (.npz) or a directory of them; repeat to label several as one job.",
     ),
     stride: int = typer.Option(10, "--stride", help="Label every stride-th state."),
     out_path: Path | None = typer.Option(None, "--out", help="Write the labels here (JSON lines)."),
@@ -41,10 +43,16 @@ def label_cmd(
     seed: int = typer.Option(0, "--seed", help="Campaign seed the DR seeds derive from."),
     t_max: float | None = typer.Option(None, "--t-max", help="Rollout horizon, s (default: scenario's)."),
     slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 16..256)."),
+    exclude_nominal_contact: bool = typer.Option(
+        True, "--exclude-nominal-contact/--count-nominal-contact",
+        help="Leave states that already touch the scene (reason nominal_contact) out of the unsafe ratio.",
+    ),
     json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
-    """Run the fallback from every stride-th state; print count, unsafe ratio per phase, reasons."""
+    """Run the fallback from every stride-th state; print count, unsafe ratio per phase, reasons
+    and their severity (contact force and depth, lowest pelvis, largest tilt, falls after a verdict)."""
     sc = get_scenario(scenario)
+    trajectory = trajectory_files(trajectory)
     trajs = [Trajectory.load(p) for p in trajectory]
     for p, traj in zip(trajectory, trajs, strict=True):
         try:
@@ -80,7 +88,7 @@ def label_cmd(
             for lab in labels:
                 fh.write(jsonlib.dumps(lab.to_dict(), sort_keys=True) + "\n")
         tmp.replace(out_path)
-    summary = summarize(labels)
+    summary = summarize(labels, exclude_nominal_contact=exclude_nominal_contact)
     summary.update({
         "scenario": sc.name, "scenario_version": sc.version, "trajectory": name,
         "trajectories": len(trajectory), "stride": stride, "repeats": repeats, "dr": dr, "seed": seed,
@@ -95,6 +103,24 @@ def label_cmd(
     _print_summary(summary)
 
 
+def trajectory_files(paths: list[Path]) -> list[Path]:
+    """The files named, with each directory replaced by the .npz files in it (sorted)."""
+    out: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            found = sorted(p.glob("*.npz"))
+            if not found:
+                raise InputError(f"--trajectory {p} is a directory without .npz trajectory files")
+            out += found
+        else:
+            out.append(p)
+    return out
+
+
+def _fmt(d: dict | None, stat: str, scale: float = 1.0, digits: int = 2) -> str:
+    return "" if d is None else f"{d[stat] * scale:.{digits}f}"
+
+
 def _print_summary(s: dict) -> None:
     table = Table(title=f"{s['scenario']}: {s['count']} labels from {s['states']} states ({s['trajectory']})")
     for col in ("phase", "labels", "unsafe", "unsafe ratio"):
@@ -103,12 +129,26 @@ def _print_summary(s: dict) -> None:
         table.add_row(ph, str(d["count"]), str(d["unsafe"]), f"{d['unsafe_ratio']:.1%}")
     table.add_row("[bold]all[/]", str(s["count"]), str(s["unsafe"]), f"{s['unsafe_ratio']:.1%}")
     out.print(table)
-    reasons = Table(title="outcomes by reason")
-    reasons.add_column("reason")
-    reasons.add_column("labels", justify="right")
+    reasons = Table(title="outcomes by reason, with severity (median / max)")
+    for col in ("reason", "labels", "fell after", "contact force N", "contact depth mm",
+                "lowest pelvis z m", "peak tilt rad"):
+        reasons.add_column(col, justify="left" if col == "reason" else "right")
     for r, c in s["by_reason"].items():
-        reasons.add_row(r, str(c))
+        sev = s["severity"].get(r, {})
+        force, depth = sev.get("contact_force"), sev.get("contact_depth")
+        reasons.add_row(
+            r, str(c), str(sev.get("fell_after", "")),
+            f"{_fmt(force, 'median', digits=0)} / {_fmt(force, 'max', digits=0)}" if force else "",
+            f"{_fmt(depth, 'median', 1e3, 1)} / {_fmt(depth, 'max', 1e3, 1)}" if depth else "",
+            f"{_fmt(sev.get('min_pelvis_z'), 'min')}" if "min_pelvis_z" in sev else "",
+            f"{_fmt(sev.get('peak_tilt'), 'median')} / {_fmt(sev.get('peak_tilt'), 'max')}"
+            if "peak_tilt" in sev else "",
+        )
     out.print(reasons)
+    f = s["failures"]
+    out.print(f"unsafe by kind: balance {f['balance']} ({f['balance_share']:.0%}), contact {f['contact']} "
+              f"({f['contact_share']:.0%}), other {f['other']} ({f['other_share']:.0%})"
+              + (f"; {s['excluded']} nominal contacts not counted" if s["excluded"] else ""))
     if "v_stop" in s:
         v = s["v_stop"]
         out.print(f"V_stop over {s['repeats']} rollouts/state: always safe {v['always_safe']}, "
