@@ -17,3 +17,12 @@ def _g1_conveyor():
 
 register("block_brake", _block_brake)
 register("g1_conveyor", _g1_conveyor)
+
+
+def _g1_warehouse():
+    from prism_core.scenarios.g1_warehouse import G1WarehouseScenario
+
+    return G1WarehouseScenario()
+
+
+register("g1_warehouse", _g1_warehouse)

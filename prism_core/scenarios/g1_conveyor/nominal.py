@@ -33,6 +33,9 @@ class Step:
     command: tuple[float, float, float]
     arms: np.ndarray
     event: str | None = None  # "grasp" | "release"
+    #: a bump: world-frame change of the pelvis velocity (m/s), applied before the state is
+    #: recorded, so the row of this period already carries it
+    push: tuple[float, float, float] | None = None
 
 
 def _wrap(a: float) -> float:
@@ -52,12 +55,18 @@ def _smooth(s: float) -> float:
 class Script:
     """Yields one Step per 20 ms control period, reading the robot's pose from ``data``."""
 
+    leave_distance = 2.5  # m walked away from the furniture in Leave
+
     def __init__(self, p: SceneParams, data: mujoco.MjData) -> None:
         self.p = p
         self.data = data
         self.arms = C.DEFAULT_POSE[C.ARMS].copy()
 
     # --- locomotion
+    def speed(self) -> float:
+        """Walking speed command for the current period (a per-seed constant here)."""
+        return self.p.walk_speed
+
     def walk_to(self, phase: int, xy: np.ndarray, stop: float = 0.1) -> Iterator[Step]:
         p = self.p
         best, since = np.inf, 0
@@ -74,7 +83,7 @@ class Script:
             if abs(err) > 0.45:
                 yield Step(phase, (0.0, 0.0, float(np.sign(err)) * p.turn_rate), self.arms)
             else:
-                yield Step(phase, (p.walk_speed, 0.0, float(np.clip(1.5 * err, -0.7, 0.7))), self.arms)
+                yield Step(phase, (self.speed(), 0.0, float(np.clip(1.5 * err, -0.7, 0.7))), self.arms)
         yield from self.wait(phase, 0.5)
 
     def face(self, phase: int, yaw: float, tol: float = 0.08) -> Iterator[Step]:
@@ -149,7 +158,8 @@ class Script:
         )
         heading = float(np.arctan2(off[1], off[0]))
         yield from self.face(LEAVE, heading)
-        yield from self.walk_to(LEAVE, here + 2.5 * np.array([np.cos(heading), np.sin(heading)]), stop=0.15)
+        away = self.leave_distance * np.array([np.cos(heading), np.sin(heading)])
+        yield from self.walk_to(LEAVE, here + away, stop=0.15)
 
 
 def run_nominal(
@@ -158,10 +168,22 @@ def run_nominal(
     p: SceneParams,
     state_spec: int,
     on_period: Callable[[mujoco.MjData], None] | None = None,
+    *,
+    script: Callable[[SceneParams, mujoco.MjData], Script] = Script,
+    setup: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
+    arm_load: Callable[[mujoco.MjData], np.ndarray] | None = None,
+    max_seconds: float = MAX_SECONDS,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(time, physics rows, controller rows, phase) at 50 Hz, the state *before* each period."""
+    """(time, physics rows, controller rows, phase) at 50 Hz, the state *before* each period.
+
+    ``script`` makes the task's Script; ``setup`` edits the initial state after the scene is
+    applied; ``arm_load`` gives extra servo-target offsets (29, policy order) for the period, e.g.
+    to hold a payload the robot's own gravity compensation does not know of.
+    """
     data = mujoco.MjData(model)
     apply_scene(model, data, p)
+    if setup is not None:
+        setup(model, data)
     act = robot_actuator_index(model)
     eq = model.equality("grasp").id
     relpose = model.eq_data[eq, 3:10].copy()
@@ -170,8 +192,7 @@ def run_nominal(
     last = np.zeros((1, C.NJ))
     nstate = mujoco.mj_stateSize(model, state_spec)
     times, rows, ctrl_rows, phases = [], [], [], []
-    script = Script(p, data)
-    for step in script.steps():
+    for step in script(p, data).steps():
         if step.event == "grasp":
             pos, quat = held_object_pose(data, relpose)
             data.qpos[obj_adr : obj_adr + 3], data.qpos[obj_adr + 3 : obj_adr + 7] = pos, quat
@@ -180,6 +201,10 @@ def run_nominal(
             mujoco.mj_forward(model, data)
         elif step.event == "release":
             data.eq_active[eq] = 0
+        if step.push is not None:  # the whole robot, and what it holds, gets the velocity change
+            data.qvel[0:3] += step.push
+            if data.eq_active[eq]:
+                data.qvel[obj_dof : obj_dof + 3] += step.push
         row = np.empty(nstate)
         mujoco.mj_getState(model, data, row, state_spec)
         times.append(data.time)
@@ -189,10 +214,12 @@ def run_nominal(
         target, last = controller.step(
             data.qpos[None], data.qvel[None], np.array([step.command]), step.arms[None], last
         )
+        if arm_load is not None:
+            target = target + arm_load(data)[None]
         data.ctrl[act] = target[0]
         mujoco.mj_step(model, data, C.DECIMATION)
         if on_period is not None:
             on_period(data)
-        if data.time > MAX_SECONDS:
+        if data.time > max_seconds:
             break
     return np.array(times), np.array(rows), np.array(ctrl_rows), np.array(phases, dtype=np.int16)
