@@ -94,11 +94,18 @@ def run_cmd(
 
 @app.command(
     "demo",
-    epilog=examples("prism demo --out prism-report", "prism demo --iterations 3 --out /tmp/demo --json"),
+    epilog=examples(
+        "prism demo --out prism-report",
+        "prism demo --iterations 3 --out /tmp/demo --json",
+        "prism demo --scenario g1_warehouse --out warehouse-report",
+    ),
 )
 @friendly_errors
 def demo_cmd(
     out_dir: Path = typer.Option(Path("prism-report"), "--out", help="Report folder (created)."),
+    scenario: str = typer.Option(
+        "g1_conveyor", "--scenario", help="Task to demo (g1_conveyor: ~5 min on two cores; g1_warehouse)."
+    ),
     iterations: int | None = typer.Option(None, "--iterations", help="Refinement iterations (default 9)."),
     workers: int | None = typer.Option(None, "--workers", help="Local worker processes (default: cores)."),
     as_json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
@@ -109,7 +116,7 @@ def demo_cmd(
     from services.embedded.demo import demo_config, run_demo
 
     started = time.monotonic()
-    cfg = demo_config(iterations=iterations)
+    cfg = demo_config(scenario, iterations=iterations)
     with stage_progress() as progress:
         data = run_demo(out_dir, config=cfg, workers=workers, progress=progress)
     data["wall_seconds"] = round(time.monotonic() - started, 1)

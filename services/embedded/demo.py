@@ -1,4 +1,4 @@
-"""`prism demo`: a reduced Table I on g1_conveyor, run by the embedded runtime.
+"""`prism demo`: a reduced Table I on g1_conveyor (or another scenario), run by the embedded runtime.
 
 PRISM (N0 = N_I = 3, nine refinement iterations, so 30 training trajectories as the paper's
 "30 Traj." point) against full-buffer uniform training at matched data volume and at matched
@@ -23,9 +23,9 @@ DEMO_SCENARIO = "g1_conveyor"
 DEMO_SETTINGS: dict[str, Any] = {"iterations": 9, "n_test": 6}
 
 
-def demo_config(**overrides: Any) -> CampaignConfig:
+def demo_config(scenario: str = DEMO_SCENARIO, **overrides: Any) -> CampaignConfig:
     return scenario_config(
-        DEMO_SCENARIO, **(DEMO_SETTINGS | {k: v for k, v in overrides.items() if v is not None})
+        scenario, **(DEMO_SETTINGS | {k: v for k, v in overrides.items() if v is not None})
     )
 
 
