@@ -182,3 +182,14 @@ def test_label_a_directory_of_trajectories_as_one_job(trajdir):
 def test_label_a_directory_without_trajectories_is_refused(tmp_path):
     res = runner.invoke(app, ["label", "--scenario", "block_brake", "--trajectory", str(tmp_path)])
     assert res.exit_code == 2 and "without .npz" in res.output
+
+
+def test_label_with_a_moved_dr_range(trajdir):
+    f = str(trajdir / "block_brake_seed0001.npz")
+    res = runner.invoke(app, ["label", "--scenario", "block_brake", "--trajectory", f, "--stride", "5",
+                              "--dr-range", "friction=0.4,0.7", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["dr_ranges"]["friction"] == [0.4, 0.7]
+    for bad in ("friction=0.4", "grip=0.4,0.7", "friction=0.7,0.4"):
+        res = runner.invoke(app, ["label", "--scenario", "block_brake", "--trajectory", f, "--dr-range", bad])
+        assert res.exit_code == 2, bad

@@ -39,6 +39,10 @@ def label_cmd(
     stride: int = typer.Option(10, "--stride", help="Label every stride-th state."),
     out_path: Path | None = typer.Option(None, "--out", help="Write the labels here (JSON lines)."),
     dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization (paper ranges)."),
+    dr_range: list[str] = typer.Option(
+        [], "--dr-range",
+        help="Widen or move one DR factor, e.g. friction=0.4,0.7 (Table II); repeatable.",
+    ),
     repeats: int = typer.Option(1, "--repeats", help="Rollouts per state (V_stop as a fraction)."),
     seed: int = typer.Option(0, "--seed", help="Campaign seed the DR seeds derive from."),
     t_max: float | None = typer.Option(None, "--t-max", help="Rollout horizon, s (default: scenario's)."),
@@ -61,10 +65,11 @@ def label_cmd(
             raise InputError(f"{p}: {exc}") from None
     if out_path is not None and out_path.is_dir():
         raise InputError(f"--out {out_path} is a directory; give a file name such as labels.jsonl")
+    ranges = dr_ranges(dr, dr_range)
     physics, controller, refs, draws = [], [], [], []
     for traj in trajs:
         rows, r, d = trajectory_requests(
-            traj, stride=stride, dr=DRRanges() if dr else None, seed=seed, repeats=repeats
+            traj, stride=stride, dr=ranges, seed=seed, repeats=repeats
         )
         physics.append(traj.physics[rows])
         controller.append(traj.controller[rows])
@@ -92,6 +97,7 @@ def label_cmd(
     summary.update({
         "scenario": sc.name, "scenario_version": sc.version, "trajectory": name,
         "trajectories": len(trajectory), "stride": stride, "repeats": repeats, "dr": dr, "seed": seed,
+        "dr_ranges": ranges.to_dict() if ranges else None,
         "wall_s": wall,
         "rollouts_per_s": len(labels) / wall if wall > 0 else 0.0,
         "steps_per_rollout": stats.steps_simulated / max(1, stats.rollouts),
@@ -101,6 +107,23 @@ def label_cmd(
         print_json(summary)
         return
     _print_summary(summary)
+
+
+def dr_ranges(dr: bool, overrides: list[str]) -> DRRanges | None:
+    """The paper's default ranges with ``name=lo,hi`` overrides; None without DR."""
+    if not dr:
+        if overrides:
+            raise InputError("--dr-range needs DR on (drop --no-dr)")
+        return None
+    ranges = DRRanges().to_dict()
+    for item in overrides:
+        name, _, bounds = item.partition("=")
+        try:
+            lo, hi = (float(x) for x in bounds.split(","))
+        except ValueError:
+            raise InputError(f"--dr-range {item!r}: expected NAME=LOW,HIGH, e.g. friction=0.4,0.7") from None
+        ranges[name.strip()] = [lo, hi]
+    return DRRanges.from_dict(ranges)
 
 
 def trajectory_files(paths: list[Path]) -> list[Path]:
