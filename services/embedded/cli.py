@@ -42,7 +42,9 @@ def _load_config(scenario: str, config_file: Path | None, overrides: dict[str, i
 )
 @friendly_errors
 def run_cmd(
-    scenario: str = typer.Option(..., "--scenario", help="Scenario name (block_brake, g1_conveyor)."),
+    scenario: str = typer.Option(
+        ..., "--scenario", help="Scenario name (block_brake, g1_conveyor, g1_warehouse)."
+    ),
     db: str = typer.Option(
         "prism-campaign.db", "--db", help="SQLite file (or SQLAlchemy URL) to persist in."
     ),
@@ -110,7 +112,7 @@ def demo_cmd(
     workers: int | None = typer.Option(None, "--workers", help="Local worker processes (default: cores)."),
     as_json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
 ) -> None:
-    """The main job: a reduced Table I on g1_conveyor (PRISM vs uniform), report in --out."""
+    """The main job: a reduced Table I (PRISM vs uniform) on g1_conveyor or --scenario, report in --out."""
     import time
 
     from services.embedded.demo import demo_config, run_demo

@@ -18,12 +18,12 @@ from prism_core.state_layout import state_slices
 PARKED_BEYOND = 20.0  # a place area farther than this from the robot is the unused one
 
 
-def _yaw(quat: np.ndarray) -> np.ndarray:
+def yaw_of(quat: np.ndarray) -> np.ndarray:
     w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def _relative(base_xy, base_yaw, xy, yaw) -> np.ndarray:
+def relative_pose(base_xy, base_yaw, xy, yaw) -> np.ndarray:
     d = xy - base_xy
     c, s = np.cos(base_yaw), np.sin(base_yaw)
     rel_yaw = (yaw - base_yaw + np.pi) % (2 * np.pi) - np.pi
@@ -65,17 +65,17 @@ class FeatureMap:
         lin = quat_rotate_inverse(quat, qvel[:, 0:3])
         mpos = physics[:, self.mpos].reshape(n, -1, 3)
         mquat = physics[:, self.mquat].reshape(n, -1, 4)
-        base_xy, base_yaw = qpos[:, 0:2], _yaw(quat)
+        base_xy, base_yaw = qpos[:, 0:2], yaw_of(quat)
 
         def rel(i: int) -> np.ndarray:
-            return _relative(base_xy, base_yaw, mpos[:, i, :2], _yaw(mquat[:, i]))
+            return relative_pose(base_xy, base_yaw, mpos[:, i, :2], yaw_of(mquat[:, i]))
 
         cart = rel(self.mocap["cart"])
         table, shelf = rel(self.mocap["table"]), rel(self.mocap["shelf"])
         shelf_active = np.hypot(shelf[:, 0], shelf[:, 1]) < np.hypot(table[:, 0], table[:, 1])
         place = np.where(shelf_active[:, None], shelf, table)
-        obj = _relative(
-            base_xy, base_yaw, qpos[:, self.obj : self.obj + 2], _yaw(qpos[:, self.obj + 3 : self.obj + 7])
+        obj = relative_pose(
+            base_xy, base_yaw, qpos[:, self.obj : self.obj + 2], yaw_of(qpos[:, self.obj + 3 : self.obj + 7])
         )
         held = physics[:, self.eq][:, self.grasp]
         return np.concatenate(

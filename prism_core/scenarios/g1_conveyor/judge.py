@@ -96,10 +96,9 @@ class G1Judge(OutcomeJudge):
         self.robot_bodies = subtree(model, model.body("pelvis").id)
         self.scene_bodies = {model.body(n).id for n in furniture}
         self.object_body = model.body("object").id
+        laid = {model.body(n).id for n in ground if n != "floor"}  # "floor" is a geom, the rest bodies
         self.ground_geoms = {model.geom("floor").id} | {
-            g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in {
-                model.body(n).id for n in ground if n != "floor"
-            }
+            g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in laid
         }
         self.foot_geoms = {model.geom(n).id for n in C.FOOT_GEOMS}
         self.run_on = np.array([_R[r] for r in RUN_ON])

@@ -42,7 +42,7 @@ def _wrap(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
-def _yaw(qpos: np.ndarray) -> float:
+def yaw_of(qpos: np.ndarray) -> float:
     w, x, y, z = qpos[3:7]
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
@@ -79,7 +79,7 @@ class Script:
             best, since = (dist, 0) if dist < best - 0.01 else (best, since + 1)
             if since > STALL_PERIODS:  # blocked: give up on this waypoint rather than push
                 break
-            err = _wrap(np.arctan2(d[1], d[0]) - _yaw(q))
+            err = _wrap(np.arctan2(d[1], d[0]) - yaw_of(q))
             if abs(err) > 0.45:
                 yield Step(phase, (0.0, 0.0, float(np.sign(err)) * p.turn_rate), self.arms)
             else:
@@ -88,7 +88,7 @@ class Script:
 
     def face(self, phase: int, yaw: float, tol: float = 0.08) -> Iterator[Step]:
         for _ in range(int(10 / C.CONTROL_DT)):
-            err = _wrap(yaw - _yaw(self.data.qpos))
+            err = _wrap(yaw - yaw_of(self.data.qpos))
             if abs(err) < tol:
                 break
             yield Step(phase, (0.0, 0.0, float(np.sign(err)) * self.p.turn_rate), self.arms)

@@ -4,10 +4,11 @@ The same robot, locomotion policy, scripted arms, fallback and judge as ``g1_con
 same task (walk to the cart, pick, carry, place on a table or shelf, walk away; phases Approach,
 Pick, Transfer, Place, Leave), on a warehouse day (``day.py``): the station straddles a busy
 cross-aisle with spills on it (water μ 0.3, hydraulic oil μ 0.2, stretch film μ 0.4; one patch per
-walk, 85 % present), the robot crosses it briskly (1.0–1.35 m/s, elsewhere 0.55–0.8 m/s), and on
-each spill it meets traffic: a bump from behind (0.6–1.1 m/s, 50 %), someone stepping out in front
-(it backs off at 0.6 m/s: a speed reversal, 25 %), a call back (it turns on the spot: a heading
-reversal, 10 %), or nothing. It carries a 1.5 kg tote forward in both hands instead of a 0.25 kg
+walk, 85 % present), the robot crosses it briskly (1.0–1.25 m/s, elsewhere 0.55–0.8 m/s), and on
+each spill it meets one or two traffic events: a bump from behind (0.8–1.3 m/s, 55 %), someone
+stepping out in front (it backs off at 0.6 m/s: a speed reversal, 25 %), a call back (it turns on
+the spot: a heading reversal, 10 %), or nothing. A day whose nominal robot falls is rerun with the
+event before the fall weakened or dropped. It carries a 1.5 kg tote forward in both hands instead of a 0.25 kg
 box. The fallback does not know of any of it (zero velocity, arms ramped to default in 1 s, no
 payload compensation).
 
@@ -33,7 +34,14 @@ per condition, default DR; unsafe share of the triggers):
 - speed reversal (walking → backing off, triggers in the first 0.6 s): 1.0 → −0.6 m/s on the dry
   floor 0 %, on μ 0.2–0.3 21 %; 1.5 → −0.8 m/s on μ 0.2–0.3 38–50 % (the walk falls in 1–2 of 4);
 - payloads: 1.5–3.5 kg on the conveyor script without a payload feed-forward make the arms sag
-  onto the furniture (nominal contacts in Transfer and Place), so the tote is held with one.
+  onto the furniture (nominal contacts in Transfer and Place), so the tote is held with one; with
+  it, 1.5–4.5 kg alone hardly ever fall (stops in Transfer: <= 1 % falls, up to 12 % timeouts at
+  4.5 kg); a 3 kg tote instead of 1.5 kg gave no more falls on the spills, more furniture contacts;
+- aisle speed 1.2–1.55 m/s: most days' nominal robot fell and lost its traffic in the reruns.
+
+Labels of seeds 1000–1019 (stride 10, default DR): 22.7 % unsafe, 11 % of them balance failures
+(nearly all ankle limits followed by a fall), 81 % furniture contacts; the figures, the DR
+sensitivity and why a larger balance share was not reached are in docs/labeling.md.
 """
 
 from __future__ import annotations

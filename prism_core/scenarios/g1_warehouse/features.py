@@ -9,7 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from prism_core.scenarios.g1_conveyor.features import FeatureMap, _relative, _yaw
+from prism_core.scenarios.g1_conveyor.features import FeatureMap, relative_pose, yaw_of
 from prism_core.scenarios.g1_warehouse.scene import PATCHES
 
 FAR = 10.0
@@ -32,7 +32,7 @@ class WarehouseFeatureMap(FeatureMap):
         mquat = physics[:, self.mquat].reshape(n, -1, 4)
         cols = []
         for i in self.patches:
-            rel = _relative(qpos[:, 0:2], _yaw(qpos[:, 3:7]), mpos[:, i, :2], _yaw(mquat[:, i]))
+            rel = relative_pose(qpos[:, 0:2], yaw_of(qpos[:, 3:7]), mpos[:, i, :2], yaw_of(mquat[:, i]))
             far = np.hypot(rel[:, 0], rel[:, 1]) > FAR
             rel[far] = (FAR, 0.0, 0.0)
             cols.append(rel)

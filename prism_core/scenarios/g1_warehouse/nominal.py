@@ -17,7 +17,7 @@ import numpy as np
 
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.control import G1Controller
-from prism_core.scenarios.g1_conveyor.nominal import Script, Step, _yaw, run_nominal
+from prism_core.scenarios.g1_conveyor.nominal import Script, Step, run_nominal, yaw_of
 from prism_core.scenarios.g1_conveyor.scene import SceneParams
 from prism_core.scenarios.g1_warehouse.day import (
     BACK_SPEED,
@@ -68,7 +68,7 @@ class WarehouseScript(Script):
 
     def _event(self, phase: int, ev: Traffic, step: Step) -> Iterator[Step]:
         if ev.kind == "bump":
-            yaw = _yaw(self.data.qpos)
+            yaw = yaw_of(self.data.qpos)
             fwd = np.array([np.cos(yaw), np.sin(yaw)])
             left = np.array([-fwd[1], fwd[0]])
             dv = ev.push * fwd + ev.push_side * left
