@@ -40,6 +40,7 @@ TURN_RATE = 1.2
 CALM_LIMIT = 3
 CALM_FACTOR = 0.75
 PATCH_PRESENT = 0.85
+LEAVE_DISTANCE = 5.5  # m walked away from the furniture in Leave (the conveyor task: 2.5)
 
 
 @dataclass
@@ -107,9 +108,6 @@ class WarehouseDay:
 
 def _unit(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw), np.sin(yaw)])
-
-
-LEAVE_DISTANCE = 5.5  # m walked away from the furniture in Leave (the conveyor task: 2.5)
 
 
 def stretch(p: SceneParams, approach: float, transfer: float) -> SceneParams:
