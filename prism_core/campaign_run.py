@@ -89,7 +89,8 @@ def execute_train(
     row: dict[str, Any] = {
         "iteration": k,
         "n_trajectories": len(cfg.train_keys(k)),
-        "n_labels": len(action.selection),
+        # the labels trained on, as the uniform baselines count theirs (excluded ones left out)
+        "n_labels": int(y.size),
         "n_new_labels": int(action.stats.get("n_new_labels", len(action.selection))),
         "n_coarse": int(action.stats.get("n_coarse", 0)),
         "n_fine": int(action.stats.get("n_fine", 0)),
