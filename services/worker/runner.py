@@ -5,18 +5,28 @@ built once and reused by every job, and no fork happens under MuJoCo's or the le
 Job timeouts still hold (SimpleWorker enforces them with SIGALRM in the main thread); a worker
 that dies outright (SIGKILL, segfault) loses only its current chunk, which the reconciler
 re-queues when the chunk's lease expires.
+
+Redis may restart or be away for any length of time: each command reconnects for a few seconds
+(redis-py's Retry), and when an outage outlasts that and rq's work loop gives up, the process
+starts a fresh worker on the same warm models until it is asked to stop. SQL is the truth
+(labels are idempotent, a chunk is finished with its labels), so a job whose outcome rq could
+not record loses nothing.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import signal
 import sys
 import time
 from typing import Any
 
 from redis import Redis
+from redis.backoff import ConstantBackoff
+from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import RedisError
+from redis.retry import Retry
 from rq import SimpleWorker
 from sqlalchemy import text
 
@@ -30,13 +40,56 @@ log = logging.getLogger("prism.worker")
 #: printed (stderr) once a worker listens on its queue: what `prism bench worker-start` waits for
 READY = "PRISM worker {pid} ready (scenarios: {scenarios})"
 
+#: how long (s) one Redis command keeps reconnecting before rq sees the error
+REDIS_RETRY_SECONDS = 5.0
+_RETRY_STEP = 0.25
+
+
+def worker_redis(url: str) -> Redis:
+    """The worker's Redis client: a restart of a few seconds is invisible to rq.
+
+    A client built from a URL retries nothing by default, so a command that met Redis down,
+    even for a millisecond while rq recorded a job's outcome, ended rq's work loop. Only
+    connection errors are retried: rq raises the socket timeout above its blocking dequeue
+    (~7 min), and retrying a timeout would multiply that.
+    """
+    retry = Retry(
+        ConstantBackoff(_RETRY_STEP),
+        int(REDIS_RETRY_SECONDS / _RETRY_STEP),
+        supported_errors=(RedisConnectionError,),
+    )
+    return Redis.from_url(url, socket_connect_timeout=5, socket_timeout=30, retry=retry)
+
 
 class PrismWorker(SimpleWorker):
-    """SimpleWorker whose command-channel thread wakes every second.
+    """SimpleWorker that tells whether its work loop ended on purpose, and whose command-channel
+    thread wakes every second.
+
+    rq's work() returns the same way when asked to stop, when a burst finds the queue empty, and
+    when Redis fails outside its dequeue retry loop (recording a job's outcome, a heartbeat):
+    "found an unhandled exception, quitting...". ``stop_requested`` and ``drained`` tell
+    run_worker which it was.
 
     rq polls its pubsub with a 60 s timeout and, with redis-py 8, shutting down waits for that
     poll to return, so a stopping worker hung for up to a minute; one second keeps exit prompt.
     """
+
+    # rq's dequeue backs off up to 60 s while Redis is away: resume soon after it is back
+    max_connection_wait_time = 2.0
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.stop_requested = False  # SIGINT / SIGTERM, or rq's shutdown command (a SIGINT)
+        self.drained = False  # the last dequeue found nothing: a burst's queue is empty
+
+    def request_stop(self, signum: Any, frame: Any) -> None:
+        self.stop_requested = True
+        super().request_stop(signum, frame)
+
+    def dequeue_job_and_maintain_ttl(self, timeout: int | None, max_idle_time: int | None = None) -> Any:
+        found = super().dequeue_job_and_maintain_ttl(timeout, max_idle_time)
+        self.drained = found is None
+        return found
 
     def subscribe(self) -> None:
         self.pubsub = self.connection.pubsub()
@@ -44,6 +97,14 @@ class PrismWorker(SimpleWorker):
         self.pubsub_thread = self.pubsub.run_in_thread(
             sleep_time=1, daemon=True, exception_handler=self._pubsub_exception_handler
         )
+
+    def teardown(self) -> None:
+        try:
+            super().teardown()
+        finally:
+            # register_death raises while Redis is down, and rq then never stops this thread
+            if self.pubsub_thread is not None and self.pubsub_thread.is_alive():
+                self.pubsub_thread.stop(timeout=1)
 
 
 class AnnouncingWorker(PrismWorker):
@@ -67,19 +128,25 @@ def warm_up(ctx: WorkerContext, scenarios: list[str]) -> None:
         session.execute(text("SELECT 1"))
 
 
-def run_worker(
-    settings: Settings, *, scenarios: list[str], burst: bool = False, max_jobs: int | None = None
-) -> None:
+def run_worker(settings: Settings, *, scenarios: list[str], burst: bool = False) -> None:
+    """Work until asked to stop (or, with ``burst``, until the queue is empty), whatever Redis does."""
     warm_up(configure(settings), scenarios)
+    own_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     while True:
-        redis = Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
+        redis = worker_redis(settings.redis_url)
+        worker: AnnouncingWorker | None = None
         try:
-            worker = AnnouncingWorker([queue(redis, settings)], connection=redis)
+            worker = AnnouncingWorker([queue(redis, settings)], connection=redis)  # names itself in Redis
             worker.scenarios = tuple(scenarios)
-            worker.work(burst=burst, max_jobs=max_jobs, logging_level="WARNING")
-            return
-        except RedisError as exc:  # Redis restarted under us: start a fresh worker once it is back
-            log.warning("Redis connection lost (%s); reconnecting in 1 s", exc)
-            time.sleep(1.0)
+            worker.work(burst=burst, logging_level="WARNING")
+        except RedisError as exc:  # Redis still down when building, starting or tearing down a worker
+            log.warning("Redis unreachable: %s", exc)
         finally:
             redis.close()
+            # rq's handlers stop that worker; between workers no job runs, so a signal acts at once
+            for sig, handler in own_handlers.items():
+                signal.signal(sig, handler)
+        if worker is not None and (worker.stop_requested or worker.drained):
+            return
+        log.warning("no worker left (Redis lost?); starting a fresh one in 1 s")
+        time.sleep(1.0)

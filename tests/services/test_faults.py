@@ -1,10 +1,12 @@
-"""Faults: a worker SIGKILLed mid-chunk, the trainer restarted mid-campaign, Redis restarted
-mid-campaign. Each time the campaign still completes, and every requested label is stored once."""
+"""Faults: a worker SIGKILLed mid-chunk, the trainer restarted mid-campaign, Redis restarted or
+away for a while (mid-chunk or while the worker is idle). Each time the campaign still completes,
+and every requested label is stored once."""
 
 from __future__ import annotations
 
 import shutil
 import subprocess
+import time
 
 import pytest
 import redis as redis_lib
@@ -17,6 +19,7 @@ from services.api.app import create_app
 from services.queueing import lease_key
 from services.store.db import make_engine, session_factory
 from services.store.models import CampaignRow, ChunkKind, ChunkRow, ChunkStatus, IterationRow, LabelRow
+from services.worker.runner import REDIS_RETRY_SECONDS
 
 pytestmark = pytest.mark.services
 
@@ -62,6 +65,14 @@ def _assert_complete_and_exact(db: Db, cid: int) -> None:
     assert db.count(IterationRow, IterationRow.campaign_id == cid, IterationRow.finished_at.is_not(None)) == 2
 
 
+def _running_label_chunk(db: Db, r: redis_lib.Redis, cid: int) -> ChunkRow | None:
+    """A label chunk a worker is running right now (started, and its lease is held)."""
+    for c in db.chunks(cid):
+        if c.kind is ChunkKind.LABEL and c.status is ChunkStatus.STARTED and r.exists(lease_key(c.id)):
+            return c
+    return None
+
+
 @pytest.fixture
 def db(pg_empty):
     d = Db(pg_empty)
@@ -77,18 +88,7 @@ def test_worker_sigkilled_mid_chunk_is_retried(pg_empty, redis_url, tmp_path, db
     victim = Proc(["worker"], env, tmp_path / "victim.log")
     rescuer = None
     try:
-
-        def running_label_chunk():
-            for c in db.chunks(cid):
-                if (
-                    c.kind is ChunkKind.LABEL
-                    and c.status is ChunkStatus.STARTED
-                    and r.exists(lease_key(c.id))
-                ):
-                    return c
-            return None
-
-        doomed = wait_until(running_label_chunk, "a label chunk to start", every=0.02)
+        doomed = wait_until(lambda: _running_label_chunk(db, r, cid), "a label chunk to start", every=0.02)
         victim.kill()
         after = next(c for c in db.chunks(cid) if c.id == doomed.id)
         assert after.status is ChunkStatus.STARTED, "the chunk finished before the kill landed"
@@ -162,9 +162,10 @@ def private_redis(tmp_path):
 
     holder = {"proc": start()}
 
-    def restart() -> None:
+    def restart(down: float = 0.0) -> None:
         holder["proc"].kill()  # no persistence: everything queued is gone, as after a flush
         holder["proc"].wait()
+        time.sleep(down)  # an outage, not a timing assertion
         holder["proc"] = start()
 
     yield f"redis://127.0.0.1:{port}/0", restart
@@ -179,18 +180,38 @@ def _pings(port: int) -> bool:
         return False
 
 
-def test_redis_restarted_mid_campaign_still_completes(pg_empty, private_redis, tmp_path, db):
+# several times as long as one Redis command keeps reconnecting in the worker: rq's loop gives up
+LONG_OUTAGE = 4 * REDIS_RETRY_SECONDS
+
+
+@pytest.mark.parametrize(
+    ("when", "down"),
+    [("mid-chunk", 0.0), ("mid-chunk", LONG_OUTAGE), ("idle", LONG_OUTAGE)],
+    ids=["restart-mid-chunk", "long-outage-mid-chunk", "long-outage-while-idle"],
+)
+def test_redis_restarted_mid_campaign_still_completes(pg_empty, private_redis, tmp_path, db, when, down):
+    """Redis comes back empty; the same worker process takes jobs again, the reconciler re-queues
+    what Redis lost, and no label is lost or stored twice."""
     url, restart = private_redis
-    env = service_env(pg_empty, url, tmp_path)
+    env = service_env(pg_empty, url, tmp_path, PRISM_CHUNK_SIZE="400")  # chunks long enough to hit
     cid = _create(pg_empty, url, tmp_path, DENSE)
-    trainer = Proc(["trainer"], env, tmp_path / "trainer.log")
+    r = redis_lib.Redis.from_url(url)
     worker = Proc(["worker"], env, tmp_path / "worker.log")
+    trainer = None
     try:
-        wait_until(lambda: db.count(LabelRow, LabelRow.campaign_id == cid), "the first labels", every=0.05)
-        assert db.status(cid) == "active"
-        restart()
+        if when == "idle":  # nothing is queued before the trainer starts: the worker waits in dequeue
+            wait_until(lambda: "ready (scenarios" in worker.log.read_text(), "the worker to listen")
+            restart(down)
+            trainer = Proc(["trainer"], env, tmp_path / "trainer.log")
+        else:
+            trainer = Proc(["trainer"], env, tmp_path / "trainer.log")
+            wait_until(lambda: _running_label_chunk(db, r, cid), "a label chunk to start", every=0.02)
+            restart(down)
         wait_until(lambda: db.status(cid) != "active", "the campaign to finish", limit=240)
         _assert_complete_and_exact(db, cid)
+        assert worker.popen.poll() is None, "the worker process exited: " + worker.tail()
     finally:
-        trainer.stop()
-        worker.stop()
+        for p in (trainer, worker):
+            if p is not None:
+                p.stop()
+        r.close()

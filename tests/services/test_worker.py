@@ -1,11 +1,14 @@
 """Worker jobs on real SQL + Redis: a chunk run twice adds its labels once; labels are reproducible;
-the reconciler enqueues what has no live job and re-queues what Redis lost."""
+the reconciler enqueues what has no live job and re-queues what Redis lost; a worker whose Redis
+fails under rq goes on taking jobs."""
 
 from __future__ import annotations
 
 import pytest
 from fastapi.testclient import TestClient
 from redis import Redis
+from redis.exceptions import ConnectionError as RedisConnectionError
+from rq.job import Job, JobStatus
 from sqlalchemy import func, select, update
 from svc_helpers import SMALL, auth, make_settings
 
@@ -14,7 +17,7 @@ from prism_core.labeling import label_states
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
 from services.campaign_config import load_config
-from services.queueing import queue
+from services.queueing import enqueue_chunk, queue
 from services.store.blobs import rows_from_bytes
 from services.store.db import make_engine, session_factory
 from services.store.models import CampaignRow, ChunkKind, ChunkRow, ChunkStatus, LabelRow, TriggerStateRow
@@ -23,6 +26,7 @@ from services.trainer.loop import run_pass
 from services.trainer.reconciler import reconcile
 from services.worker.context import configure
 from services.worker.jobs import run_chunk
+from services.worker.runner import PrismWorker, run_worker
 
 pytestmark = pytest.mark.services
 
@@ -111,3 +115,26 @@ def test_reconciler_enqueues_and_recovers_a_flushed_queue(env):
     q.delete(delete_jobs=True)  # Redis loses everything
     lost = reconcile(sessions, redis, settings)
     assert lost.requeued_lost == n and queue(redis, settings).count == n
+
+
+def test_a_worker_whose_redis_fails_after_a_job_takes_the_next(env, monkeypatch):
+    """As in the field: Redis went away while rq recorded a job's outcome and was back by the time
+    rq tore the worker down, so rq's work loop just returned ("found an unhandled exception,
+    quitting...") and the process took no job again."""
+    settings, _sessions, redis, _cid = env
+    q = queue(redis, settings)
+    first, second = (enqueue_chunk(q, 10**9 + i, settings) for i in range(2))  # no such chunks: quick
+    real = PrismWorker.execute_job
+    failed: list[str] = []
+
+    def execute_job(self, job, queue):
+        real(self, job, queue)
+        if not failed:
+            failed.append(job.id)
+            raise RedisConnectionError("Error 111 connecting to redis. Connection refused.")
+
+    monkeypatch.setattr(PrismWorker, "execute_job", execute_job)
+    run_worker(settings, scenarios=[], burst=True)  # returns once the queue is empty
+    assert failed == [first]
+    assert Job.fetch(second, connection=redis).get_status() == JobStatus.FINISHED
+    assert q.count == 0
