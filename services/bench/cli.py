@@ -74,3 +74,85 @@ def service_cmd(
             f"{min(f.ratios):.2f}–{max(f.ratios):.2f}",
         )
     out.print(t)
+
+
+@bench_app.command("polling")
+@friendly_errors
+def polling_cmd(
+    requests: Annotated[int, typer.Option(min=1, help="requests to send (the mix of GET routes)")] = 3000,
+    rate: Annotated[
+        float, typer.Option(min=0.1, help="requests per second, sent on schedule (open loop)")
+    ] = 50.0,
+    workers: Annotated[int, typer.Option(min=0, help="`prism worker` processes labeling meanwhile")] = 2,
+    trajectories: Annotated[
+        int,
+        typer.Option(min=1, help="initial block_brake trajectories of the campaign (size of iteration 0)"),
+    ] = 48,
+    repeats: Annotated[int, typer.Option(min=1, help="DR draws per state (scales the campaign)")] = 4,
+    min_labels: Annotated[
+        int, typer.Option(min=0, help="labels the campaign stores before the measurement starts")
+    ] = 5000,
+    extra_campaigns: Annotated[int, typer.Option(min=0, help="other (cancelled) campaigns in the list")] = 20,
+    chunk_size: Annotated[int, typer.Option(min=1, help="rollouts per job")] = 256,
+    seed: Annotated[int, typer.Option(help="seed of the request mix")] = 0,
+    database_url: Annotated[
+        str | None,
+        typer.Option(help="database to use, e.g. sqlite:///x.db (default: a temporary PostgreSQL one)"),
+    ] = None,
+    pg_admin_url: Annotated[
+        str, typer.Option(help="where to create the temporary database")
+    ] = "postgresql://127.0.0.1/test",
+    redis_url: Annotated[str | None, typer.Option(help="default: PRISM_REDIS_URL")] = None,
+    json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
+) -> None:
+    """Latency of status and listing routes at a fixed request rate beside a running campaign."""
+    from contextlib import nullcontext
+
+    from services.bench.polling_bench import as_dict, run
+    from services.bench.service_bench import temporary_postgres
+    from services.settings import Settings
+
+    db = nullcontext(database_url) if database_url else temporary_postgres(pg_admin_url)
+    with db as url, console.status("benchmarking the polling routes ...") as status:
+        f = run(
+            database_url=url,
+            redis_url=redis_url or Settings().redis_url,
+            requests=requests,
+            rate=rate,
+            workers=workers,
+            trajectories=trajectories,
+            repeats=repeats,
+            min_labels=min_labels,
+            extra_campaigns=extra_campaigns,
+            chunk_size=chunk_size,
+            seed=seed,
+            progress=lambda m: status.update(m),
+        )
+    if json:
+        print_json(as_dict(f))
+        return
+    running = "still running at the end" if f.campaign_active_at_end else "NOT running at the end (too small)"
+    out.print(
+        f"prism bench polling: {f.requests} requests at {f.rate_target:g}/s "
+        f"(achieved {f.rate_achieved:.1f}/s), {f.errors} errors, {f.duration_s:.0f} s; {f.database}, "
+        f"{f.workers} worker(s); campaign labels {f.labels_at_start}→{f.labels_at_end}, {running}"
+    )
+    t = Table()
+    for col in ("route", "n", "errors", "p50 ms", "p90 ms", "p99 ms", "max ms", "p99 ÷ healthz"):
+        t.add_column(col, justify="left" if col == "route" else "right")
+    for r in [*f.routes, f.overall, f.healthz]:
+        t.add_row(
+            r.route,
+            str(r.n),
+            str(r.errors),
+            f"{r.p50_ms:.1f}",
+            f"{r.p90_ms:.1f}",
+            f"{r.p99_ms:.1f}",
+            f"{r.max_ms:.1f}",
+            f"{r.p99_over_healthz:.2f}",
+            end_section=r.route in ("overall", f.routes[-1].route if f.routes else ""),
+        )
+    out.print(t)
+    out.print(f"load generator lag behind schedule: p99 {f.lag_p99_ms:.1f} ms, max {f.lag_max_ms:.1f} ms")
+    for e in f.error_examples:
+        out.print(f"error: {e}")

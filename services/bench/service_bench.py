@@ -111,14 +111,14 @@ def _free_port() -> int:
 class Services:
     """`prism api` and N `prism worker` children sharing one environment."""
 
-    def __init__(self, settings: Settings, log_dir: Path) -> None:
+    def __init__(self, settings: Settings, log_dir: Path, scopes: str = "read") -> None:
         self.env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_")}
         self.env.update(
             PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
             PRISM_DATABASE_URL=settings.db_url,
             PRISM_REDIS_URL=settings.redis_url,
             PRISM_QUEUE_NAME=settings.queue_name,
-            PRISM_API_KEYS=f"{KEY}:read",
+            PRISM_API_KEYS=f"{KEY}:{scopes}",
             PRISM_DATA_DIR=str(log_dir),
             OMP_NUM_THREADS="1",
         )

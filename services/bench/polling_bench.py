@@ -1,0 +1,363 @@
+"""Latency of the status and listing routes while a campaign runs (`prism bench polling`).
+
+`prism api`, `prism trainer` and N `prism worker` processes run on a fresh database; a
+block_brake campaign big enough to outlast the measurement labels beside them. Once it has
+stored some labels, this process sends a fixed mix of GET requests (campaign detail, campaign
+list, iteration detail, label pages with and without filters, deep pages by keyset and by
+offset, and ``/healthz``) at a fixed rate, open-loop: each request goes out on its schedule
+whether or not earlier ones have answered, so a slow server cannot slow the load down and hide
+its own queueing. Latency runs from the moment a request is sent to its last byte.
+
+The machine is shared, so the figures come with a baseline measured in the same stream:
+``/healthz`` touches neither the database nor Redis, and p99(route) / p99(healthz) says how much
+a route costs beyond what the machine's load costs any request.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import random
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+from redis import Redis
+from rq import Worker
+from sqlalchemy import func, select
+
+from prism_core.errors import PrismError
+from services.bench.service_bench import KEY, Services, _answers, _cleanup_queue, _free_port, _wait
+from services.queueing import queue
+from services.settings import Settings
+from services.store.db import make_engine, session_factory
+from services.store.migrate import upgrade
+from services.store.models import CampaignRow, CampaignStatus, LabelRow, TrajectoryRow
+
+HEALTHZ = "healthz"
+# relative frequency of each route in the stream; status polls dominate, as with real clients
+MIX: dict[str, int] = {
+    "campaign": 4,
+    "campaigns": 1,
+    "iteration": 2,
+    "labels": 1,
+    "labels?safe": 1,
+    "labels?iteration": 1,
+    "labels?reason": 1,
+    "labels?trajectory": 1,
+    "deep after_id": 2,
+    "deep offset": 1,
+    HEALTHZ: 2,
+}
+
+
+def campaign_config(trajectories: int, repeats: int) -> dict[str, Any]:
+    """A block_brake campaign that labels every state of ``trajectories`` nominal runs ``repeats``
+    times under DR in iteration 0, then keeps refining: minutes of work on two cores."""
+    return {
+        "n0": trajectories,
+        "n_i": 8,
+        "iterations": 17,
+        "init_stride": 1,
+        "n_val": 8,
+        "n_test": 8,
+        "val_stride": 1,
+        "test_stride": 1,
+        "repeats": repeats,
+        "monitor": {"max_epochs": 30},
+    }
+
+
+@dataclass
+class Sample:
+    route: str
+    latency: float  # seconds from send to the whole answer (or to the transport error)
+    ok: bool
+    lag: float  # how late the request left against its schedule (the load generator's own delay)
+
+
+@dataclass
+class RouteFigure:
+    route: str
+    n: int
+    errors: int
+    p50_ms: float
+    p90_ms: float
+    p99_ms: float
+    max_ms: float
+    p99_over_healthz: float
+
+
+@dataclass
+class PollingFigures:
+    requests: int
+    rate_target: float
+    rate_achieved: float
+    errors: int
+    duration_s: float
+    routes: list[RouteFigure]
+    overall: RouteFigure
+    healthz: RouteFigure
+    lag_p99_ms: float
+    lag_max_ms: float
+    database: str
+    workers: int
+    labels_at_start: int
+    labels_at_end: int
+    campaign_active_at_end: bool
+    error_examples: list[str] = field(default_factory=list)
+
+
+def _pct(xs: np.ndarray, q: float) -> float:
+    # nearest rank: p99 of 300 samples is the 297th, an observed latency and not an interpolation
+    return float(np.quantile(xs, q, method="inverted_cdf")) * 1000.0 if len(xs) else float("nan")
+
+
+def _figure(route: str, samples: list[Sample], healthz_p99: float | None) -> RouteFigure:
+    lat = np.array([s.latency for s in samples])
+    p99 = _pct(lat, 0.99)
+    return RouteFigure(
+        route=route,
+        n=len(samples),
+        errors=sum(not s.ok for s in samples),
+        p50_ms=_pct(lat, 0.50),
+        p90_ms=_pct(lat, 0.90),
+        p99_ms=p99,
+        max_ms=float(lat.max()) * 1000.0 if len(lat) else float("nan"),
+        p99_over_healthz=p99 / healthz_p99 if healthz_p99 else float("nan"),
+    )
+
+
+def summarize(samples: list[Sample], *, rate: float, sent_span: float) -> dict[str, Any]:
+    """Per-route and overall figures; ``overall`` is every route but the healthz baseline."""
+    by_route: dict[str, list[Sample]] = {r: [] for r in MIX}
+    for s in samples:
+        by_route.setdefault(s.route, []).append(s)
+    health = _figure(HEALTHZ, by_route[HEALTHZ], None)
+    base = health.p99_ms if health.n else None
+    health.p99_over_healthz = 1.0 if base else float("nan")
+    routes = [_figure(r, xs, base) for r, xs in by_route.items() if r != HEALTHZ and xs]
+    overall = _figure("overall", [s for s in samples if s.route != HEALTHZ], base)
+    lags = np.array([s.lag for s in samples])
+    return {
+        "requests": len(samples),
+        "rate_target": rate,
+        "rate_achieved": (len(samples) - 1) / sent_span if sent_span > 0 else float("nan"),
+        "errors": sum(not s.ok for s in samples),
+        "routes": routes,
+        "overall": overall,
+        "healthz": health,
+        "lag_p99_ms": _pct(lags, 0.99),
+        "lag_max_ms": float(lags.max()) * 1000.0 if len(lags) else float("nan"),
+    }
+
+
+class Targets:
+    """URLs for each route of the mix, drawn from what the campaign has stored when measuring starts."""
+
+    def __init__(self, cid: int, label_ids: list[int], trajectory_ids: list[int], iterations: int, seed: int):
+        self.cid = cid
+        self.ids = label_ids
+        self.trajs = trajectory_ids or [1]
+        self.iterations = max(1, iterations)
+        self.rng = random.Random(seed)
+
+    def _deep(self) -> int:
+        # somewhere in the back half of what is stored: the pages a client reaches by paging on
+        n = len(self.ids)
+        return self.rng.randrange(n // 2, n) if n else 0
+
+    def url(self, route: str) -> str:
+        c = f"/v1/campaigns/{self.cid}"
+        r = self.rng
+        match route:
+            case "healthz":
+                return "/healthz"
+            case "campaign":
+                return c
+            case "campaigns":
+                return "/v1/campaigns?limit=100"
+            case "iteration":
+                return f"{c}/iterations/{r.randrange(self.iterations)}"
+            case "labels":
+                return f"{c}/labels?limit=100"
+            case "labels?safe":
+                return f"{c}/labels?limit=100&safe={r.choice(['true', 'false'])}"
+            case "labels?iteration":
+                return f"{c}/labels?limit=100&iteration={r.randrange(self.iterations)}"
+            case "labels?reason":
+                return f"{c}/labels?limit=100&reason={r.choice(['collision', 'mrc_reached', 'timeout'])}"
+            case "labels?trajectory":
+                return f"{c}/labels?limit=100&trajectory_id={r.choice(self.trajs)}"
+            case "deep after_id":
+                return f"{c}/labels?limit=100&after_id={self.ids[self._deep()] if self.ids else 0}"
+            case "deep offset":
+                return f"{c}/labels?limit=100&offset={self._deep()}"
+        raise ValueError(f"unknown route {route!r}")
+
+
+async def drive(
+    base_url: str, targets: Targets, *, requests: int, rate: float, seed: int, timeout: float = 10.0
+) -> tuple[list[Sample], float, list[str]]:
+    """Send ``requests`` requests of the mix at ``rate``/s on a fixed schedule; returns the samples,
+    the span between the first and the last send, and a few error descriptions."""
+    rng = random.Random(seed)
+    routes = rng.choices(list(MIX), weights=list(MIX.values()), k=requests)
+    urls = [targets.url(r) for r in routes]  # drawn up front: no randomness on the sending path
+    samples: list[Sample] = []
+    errors: list[str] = []
+    limits = httpx.Limits(max_connections=512, max_keepalive_connections=512)
+    headers = {"Authorization": f"Bearer {KEY}"}
+    async with httpx.AsyncClient(base_url=base_url, headers=headers, limits=limits, timeout=timeout) as http:
+
+        async def one(route: str, url: str, lag: float) -> None:
+            t0 = time.perf_counter()
+            try:
+                resp = await http.get(url)
+                await resp.aread()
+                ok = resp.status_code == 200
+                if not ok and len(errors) < 5:
+                    errors.append(f"{url}: HTTP {resp.status_code} {resp.text[:200]}")
+            except httpx.HTTPError as exc:
+                ok = False
+                if len(errors) < 5:
+                    errors.append(f"{url}: {type(exc).__name__} {exc}")
+            samples.append(Sample(route, time.perf_counter() - t0, ok, lag))
+
+        tasks = []
+        start = time.perf_counter()
+        last = start
+        for i, (route, url) in enumerate(zip(routes, urls, strict=True)):
+            due = start + i / rate
+            delay = due - time.perf_counter()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            last = time.perf_counter()
+            tasks.append(asyncio.create_task(one(route, url, max(0.0, last - due))))
+        await asyncio.gather(*tasks)
+    return samples, last - start, errors
+
+
+def _counts(sessions, cid: int) -> tuple[int, bool]:
+    """(labels stored, whether the campaign is still active) — read from the tables."""
+    with sessions() as s:
+        labels = s.scalar(select(func.count()).select_from(LabelRow).where(LabelRow.campaign_id == cid))
+        camp = s.get(CampaignRow, cid)
+    return int(labels or 0), camp is not None and camp.status is CampaignStatus.ACTIVE
+
+
+def _targets(sessions, cid: int, seed: int) -> Targets:
+    with sessions() as s:
+        ids = list(s.scalars(select(LabelRow.id).where(LabelRow.campaign_id == cid).order_by(LabelRow.id)))
+        trajs = list(s.scalars(select(TrajectoryRow.id).where(TrajectoryRow.campaign_id == cid)))
+        top = s.scalar(select(func.max(LabelRow.iteration)).where(LabelRow.campaign_id == cid))
+    return Targets(cid, ids, trajs, int(top or 0) + 1, seed)
+
+
+def run(
+    *,
+    database_url: str,
+    redis_url: str,
+    requests: int = 3000,
+    rate: float = 50.0,
+    workers: int = 2,
+    trajectories: int = 48,
+    repeats: int = 4,
+    min_labels: int = 5000,
+    extra_campaigns: int = 20,
+    chunk_size: int = 256,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> PollingFigures:
+    say = progress or (lambda _m: None)
+    settings = Settings(
+        database_url=database_url,
+        redis_url=redis_url,
+        queue_name=f"prism-bench-poll-{random.Random().getrandbits(32):08x}",
+        chunk_size=chunk_size,
+    )
+    upgrade(settings.db_url)
+    engine = make_engine(settings.db_url)
+    sessions = session_factory(engine)
+    redis = Redis.from_url(settings.redis_url)
+    with tempfile.TemporaryDirectory(prefix="prism-bench-poll-") as tmp:
+        svc = Services(settings, Path(tmp), scopes="write")
+        svc.env["PRISM_CHUNK_SIZE"] = str(chunk_size)
+        try:
+            port = _free_port()
+            svc.start("api", "--host", "127.0.0.1", "--port", str(port), "--no-migrate", log="api.log")
+            base = f"http://127.0.0.1:{port}"
+            http = httpx.Client(base_url=base, headers={"Authorization": f"Bearer {KEY}"}, timeout=30)
+            try:
+                _wait(lambda: _answers(http), "the API")
+            except PrismError as exc:
+                raise PrismError(f"{exc}; its log ends:\n{svc.tail('api.log')}") from exc
+            say("creating campaigns")
+            for i in range(extra_campaigns):  # finished-looking neighbours, so the list has rows to list
+                r = http.post("/v1/campaigns", json={"name": f"other {i}", "scenario": "block_brake"})
+                _ok(r, "create a campaign")
+                _ok(http.post(f"/v1/campaigns/{r.json()['id']}/cancel"), "cancel a campaign")
+            r = http.post(
+                "/v1/campaigns",
+                json={
+                    "name": "polled",
+                    "scenario": "block_brake",
+                    "config": campaign_config(trajectories, repeats),
+                },
+            )
+            _ok(r, "create the measured campaign")
+            cid = int(r.json()["id"])
+            svc.start("trainer", "--no-migrate", log="trainer.log")
+            for i in range(workers):
+                svc.start("worker", "--scenario=block_brake", log=f"worker{i}.log")
+            _wait(lambda: len(Worker.all(queue=queue(redis, settings))) >= workers, f"{workers} workers")
+
+            def enough() -> bool:
+                n, _ = _counts(sessions, cid)
+                say(f"campaign {cid} is labeling: {n}/{min_labels} labels before measuring")
+                return n >= min_labels
+
+            try:
+                _wait(enough, f"{min_labels} labels", limit=900)
+            except PrismError as exc:
+                raise PrismError(f"{exc}; the trainer's log ends:\n{svc.tail('trainer.log')}") from exc
+            targets = _targets(sessions, cid, seed)
+            for route in MIX:  # untimed: first-call costs (imports, query compilation) stay out
+                http.get(targets.url(route))
+            labels_start, _ = _counts(sessions, cid)
+            say(f"measuring: {requests} requests at {rate:g}/s beside campaign {cid}")
+            samples, span, errors = asyncio.run(drive(base, targets, requests=requests, rate=rate, seed=seed))
+            labels_end, active = _counts(sessions, cid)
+            http.post(f"/v1/campaigns/{cid}/cancel")
+            http.close()
+        finally:
+            svc.stop()
+            _cleanup_queue(redis, settings)
+            redis.close()
+            engine.dispose()
+    s = summarize(samples, rate=rate, sent_span=span)
+    return PollingFigures(
+        **s,
+        duration_s=span,
+        database=engine.url.get_backend_name(),
+        workers=workers,
+        labels_at_start=labels_start,
+        labels_at_end=labels_end,
+        campaign_active_at_end=active,
+        error_examples=errors,
+    )
+
+
+def _ok(resp: httpx.Response, what: str) -> None:
+    if resp.status_code >= 300:
+        raise PrismError(f"benchmark could not {what}: HTTP {resp.status_code} {resp.text[:300]}")
+
+
+def as_dict(f: PollingFigures) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return asdict(f)
