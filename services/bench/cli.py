@@ -152,7 +152,7 @@ def polling_cmd(
             f"{r.p99_over_healthz:.2f}",
             end_section=r.route in ("overall", f.routes[-1].route if f.routes else ""),
         )
-    out.print(t)
+    out.print(t, width=max(out.width, 96))  # route names unwrapped when piped
     out.print(f"load generator lag behind schedule: p99 {f.lag_p99_ms:.1f} ms, max {f.lag_max_ms:.1f} ms")
     for e in f.error_examples:
         out.print(f"error: {e}")

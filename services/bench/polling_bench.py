@@ -200,8 +200,65 @@ class Targets:
         raise ValueError(f"unknown route {route!r}")
 
 
+class RawHttp:
+    """HTTP/1.1 GETs over a LIFO list of idle keep-alive connections: O(1) per request however
+    many are in flight. (httpx's pool scans every connection for every request; with a few
+    hundred in flight against a slow server it became the bottleneck it was meant to measure.)"""
+
+    IDLE_LIMIT = 4.0  # seconds; uvicorn closes keep-alive connections idle for 5 s
+
+    def __init__(self, host: str, port: int, headers: dict[str, str]) -> None:
+        self.host, self.port = host, port
+        extra = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
+        self.head = f"Host: {host}:{port}\r\n{extra}\r\n"
+        self.idle: list[tuple[asyncio.StreamReader, asyncio.StreamWriter, float]] = []
+
+    async def get(self, path: str) -> tuple[int, bytes]:
+        now = time.monotonic()
+        while self.idle:
+            reader, writer, since = self.idle.pop()
+            if now - since < self.IDLE_LIMIT:
+                try:
+                    return await self._exchange(reader, writer, path)
+                except (ConnectionError, asyncio.IncompleteReadError):
+                    pass  # the server closed it meanwhile: the request goes out on a fresh one
+            else:
+                writer.close()
+        reader, writer = await asyncio.open_connection(self.host, self.port)
+        return await self._exchange(reader, writer, path)
+
+    async def _exchange(
+        self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, path: str
+    ) -> tuple[int, bytes]:
+        try:
+            writer.write(f"GET {path} HTTP/1.1\r\n{self.head}".encode())
+            head = (await reader.readuntil(b"\r\n\r\n")).decode("latin-1").split("\r\n")
+            status = int(head[0].split(" ", 2)[1])
+            fields = {k.strip().lower(): v.strip() for k, _, v in (h.partition(":") for h in head[1:] if h)}
+            if fields.get("transfer-encoding", "").lower() == "chunked":
+                body = b""
+                while size := int((await reader.readuntil(b"\r\n")).strip(), 16):
+                    body += (await reader.readexactly(size + 2))[:-2]
+                await reader.readuntil(b"\r\n")
+            else:
+                body = await reader.readexactly(int(fields.get("content-length", "0")))
+        except BaseException:
+            writer.close()
+            raise
+        if fields.get("connection", "").lower() == "close":
+            writer.close()
+        else:
+            self.idle.append((reader, writer, time.monotonic()))
+        return status, body
+
+    def close(self) -> None:
+        for _, writer, _ in self.idle:
+            writer.close()
+        self.idle.clear()
+
+
 async def drive(
-    base_url: str, targets: Targets, *, requests: int, rate: float, seed: int, timeout: float = 10.0
+    host: str, port: int, targets: Targets, *, requests: int, rate: float, seed: int, timeout: float = 10.0
 ) -> tuple[list[Sample], float, list[str]]:
     """Send ``requests`` requests of the mix at ``rate``/s on a fixed schedule; returns the samples,
     the span between the first and the last send, and a few error descriptions."""
@@ -210,35 +267,39 @@ async def drive(
     urls = [targets.url(r) for r in routes]  # drawn up front: no randomness on the sending path
     samples: list[Sample] = []
     errors: list[str] = []
-    limits = httpx.Limits(max_connections=512, max_keepalive_connections=512)
-    headers = {"Authorization": f"Bearer {KEY}"}
-    async with httpx.AsyncClient(base_url=base_url, headers=headers, limits=limits, timeout=timeout) as http:
+    http = RawHttp(host, port, {"Authorization": f"Bearer {KEY}"})
 
-        async def one(route: str, url: str, lag: float) -> None:
-            t0 = time.perf_counter()
-            try:
-                resp = await http.get(url)
-                await resp.aread()
-                ok = resp.status_code == 200
-                if not ok and len(errors) < 5:
-                    errors.append(f"{url}: HTTP {resp.status_code} {resp.text[:200]}")
-            except httpx.HTTPError as exc:
-                ok = False
-                if len(errors) < 5:
-                    errors.append(f"{url}: {type(exc).__name__} {exc}")
-            samples.append(Sample(route, time.perf_counter() - t0, ok, lag))
+    async def one(route: str, url: str, lag: float) -> None:
+        t0 = time.perf_counter()
+        try:
+            status, body = await asyncio.wait_for(http.get(url), timeout)
+            ok = status == 200
+            if not ok and len(errors) < 5:
+                errors.append(f"{url}: HTTP {status} {body[:200].decode(errors='replace')}")
+        except (
+            OSError,
+            asyncio.IncompleteReadError,
+            asyncio.LimitOverrunError,
+            TimeoutError,
+            ValueError,
+        ) as exc:
+            ok = False
+            if len(errors) < 5:
+                errors.append(f"{url}: {type(exc).__name__} {exc}")
+        samples.append(Sample(route, time.perf_counter() - t0, ok, lag))
 
-        tasks = []
-        start = time.perf_counter()
-        last = start
-        for i, (route, url) in enumerate(zip(routes, urls, strict=True)):
-            due = start + i / rate
-            delay = due - time.perf_counter()
-            if delay > 0:
-                await asyncio.sleep(delay)
-            last = time.perf_counter()
-            tasks.append(asyncio.create_task(one(route, url, max(0.0, last - due))))
-        await asyncio.gather(*tasks)
+    tasks = []
+    start = time.perf_counter()
+    last = start
+    for i, (route, url) in enumerate(zip(routes, urls, strict=True)):
+        due = start + i / rate
+        delay = due - time.perf_counter()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        last = time.perf_counter()
+        tasks.append(asyncio.create_task(one(route, url, max(0.0, last - due))))
+    await asyncio.gather(*tasks)
+    http.close()
     return samples, last - start, errors
 
 
@@ -330,7 +391,9 @@ def run(
                 http.get(targets.url(route))
             labels_start, _ = _counts(sessions, cid)
             say(f"measuring: {requests} requests at {rate:g}/s beside campaign {cid}")
-            samples, span, errors = asyncio.run(drive(base, targets, requests=requests, rate=rate, seed=seed))
+            samples, span, errors = asyncio.run(
+                drive("127.0.0.1", port, targets, requests=requests, rate=rate, seed=seed)
+            )
             labels_end, active = _counts(sessions, cid)
             http.post(f"/v1/campaigns/{cid}/cancel")
             http.close()
