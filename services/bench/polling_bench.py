@@ -16,6 +16,7 @@ a route costs beyond what the machine's load costs any request.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import random
 import tempfile
 import time
@@ -395,7 +396,8 @@ def run(
                 drive("127.0.0.1", port, targets, requests=requests, rate=rate, seed=seed)
             )
             labels_end, active = _counts(sessions, cid)
-            http.post(f"/v1/campaigns/{cid}/cancel")
+            with contextlib.suppress(httpx.HTTPError):  # a saturated server may still be busy
+                http.post(f"/v1/campaigns/{cid}/cancel", timeout=120)
             http.close()
         finally:
             svc.stop()
