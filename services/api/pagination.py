@@ -1,4 +1,9 @@
-"""limit/offset paging shared by the list routes."""
+"""Paging shared by the list routes: limit/offset, and keyset (``after_id``) for labels.
+
+Keyset paging is the fast path: a page is the next ``limit`` rows of an index after the last id
+seen, so page 1000 costs what page 1 costs. ``offset`` still works, but the database walks past
+every skipped row.
+"""
 
 from __future__ import annotations
 
@@ -21,3 +26,13 @@ def page_params(
 
 
 PageDep = Annotated[PageParams, Depends(page_params)]
+
+
+AfterId = Annotated[
+    int | None,
+    Query(
+        ge=0,
+        le=2**31 - 1,
+        description="keyset paging: only items with a larger id (pass the previous page's next_after_id)",
+    ),
+]

@@ -182,6 +182,23 @@ class LabelOut(BaseModel):
     dr_factors: dict[str, float]
 
 
+class LabelPage(BaseModel):
+    """Labels in id order. Page on with ``after_id=next_after_id`` (keyset: every page is as cheap
+    as the first, and labels stored meanwhile are neither skipped nor repeated)."""
+
+    items: list[LabelOut]
+    total: int | None = Field(
+        ge=0,
+        description="labels of the campaign matching the filters (all of them, not only those after "
+        "after_id/offset), read from counters the writes keep; null when filtering by reason or "
+        "trajectory_id, which have no counter",
+    )
+    limit: int = Field(ge=1)
+    offset: int = Field(ge=0)
+    after_id: int | None
+    next_after_id: int | None = Field(description="after_id of the next page; null on the last page")
+
+
 class StateIn(BaseModel):
     physics: FloatRow = Field(min_length=1)
     controller: FloatRow = Field(default_factory=list)

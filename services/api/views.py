@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from services.api.errors import NotFound
 from services.api.schemas import CampaignOut, TrajectoryOut
-from services.store.models import CampaignRow, LabelRow, ScenarioRow, TrajectoryRow
+from services.store.counters import totals
+from services.store.models import CampaignRow, ScenarioRow, TrajectoryRow
 
 
 def scenario_of(session: Session, scenario_id: int) -> ScenarioRow:
@@ -32,8 +33,9 @@ def trajectory_out(session: Session, row: TrajectoryRow) -> TrajectoryOut:
     )
 
 
-def campaign_out(session: Session, row: CampaignRow) -> CampaignOut:
-    sc = scenario_of(session, row.scenario_id)
+def campaign_out(session: Session, row: CampaignRow, scenario: ScenarioRow | None = None) -> CampaignOut:
+    """``scenario``: the campaign's, when the caller joined it already (lists: no lookup per row)."""
+    sc = scenario or scenario_of(session, row.scenario_id)
     return CampaignOut(
         id=row.id,
         name=row.name,
@@ -54,8 +56,26 @@ def get_campaign(session: Session, campaign_id: int) -> CampaignRow:
     return row
 
 
+def get_campaign_and_scenario(session: Session, campaign_id: int) -> tuple[CampaignRow, ScenarioRow]:
+    """Both rows in one query (the status route is polled; every round trip counts)."""
+    found = session.execute(
+        select(CampaignRow, ScenarioRow)
+        .join(ScenarioRow, ScenarioRow.id == CampaignRow.scenario_id)
+        .where(CampaignRow.id == campaign_id)
+    ).first()
+    if found is None:
+        raise NotFound(f"campaign {campaign_id} not found")
+    campaign, scenario = found
+    return campaign, scenario
+
+
+def require_campaign(session: Session, campaign_id: int) -> int:
+    """404 unless the campaign exists; reads its id only (not its config)."""
+    if session.scalar(select(CampaignRow.id).where(CampaignRow.id == campaign_id)) is None:
+        raise NotFound(f"campaign {campaign_id} not found")
+    return campaign_id
+
+
 def label_count(session: Session, campaign_id: int, iteration: int | None = None) -> int:
-    q = select(func.count()).select_from(LabelRow).where(LabelRow.campaign_id == campaign_id)
-    if iteration is not None:
-        q = q.where(LabelRow.iteration == iteration)
-    return int(session.scalar(q) or 0)
+    """Labels stored for the campaign (or one iteration), from the counters the writes keep."""
+    return totals(session, campaign_id, iteration).labels

@@ -116,16 +116,25 @@ class TriggerStateRow(Base):
 
 class LabelRow(Base):
     __tablename__ = "labels"
-    # the idempotency key: a retried or duplicated job can never add a second label
     __table_args__ = (
+        # the idempotency key: a retried or duplicated job can never add a second label
         UniqueConstraint("state_id", "dr_seed"),
-        Index("ix_labels_campaign_iteration", "campaign_id", "iteration"),
+        # keyset pages (WHERE campaign_id = ? [AND filter = ?] AND id > ? ORDER BY id LIMIT n):
+        # one index per filter of GET .../labels, each ending in id, so a page is one index range
+        Index("ix_labels_campaign_page", "campaign_id", "id"),
+        Index("ix_labels_campaign_iteration", "campaign_id", "iteration", "id"),
+        Index("ix_labels_campaign_safe", "campaign_id", "safe", "id"),
+        Index("ix_labels_campaign_reason", "campaign_id", "reason", "id"),
+        Index("ix_labels_campaign_trajectory", "campaign_id", "trajectory_id", "id"),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
     state_id: Mapped[int] = mapped_column(ForeignKey("trigger_states.id"))
     dr_seed: Mapped[int] = mapped_column(BigInteger)
     campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
+    # the state's trajectory, copied at insert (states never move): filtering a campaign's labels by
+    # trajectory is then an index range instead of a join over every label of the campaign
+    trajectory_id: Mapped[int] = mapped_column(ForeignKey("trajectories.id"))
     iteration: Mapped[int] = mapped_column(Integer)
     chunk_id: Mapped[int | None] = mapped_column(ForeignKey("chunks.id"), index=True)
     safe: Mapped[bool]
@@ -191,6 +200,26 @@ class ChunkRow(Base):
     queued_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+
+
+class CampaignCounterRow(Base):
+    """Counts kept by the writes, so status routes read a few rows instead of counting labels and chunks.
+
+    One row per (campaign, iteration); a campaign's totals are the sum of its rows (one per
+    iteration). Each writer changes them in the transaction that inserts the labels or moves the
+    chunk (``services.store.counters``), so at every commit they equal COUNT(*) over the tables.
+    """
+
+    __tablename__ = "campaign_counters"
+
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"), primary_key=True)
+    iteration: Mapped[int] = mapped_column(Integer, primary_key=True)
+    labels: Mapped[int] = mapped_column(BigInteger, default=0, server_default="0")
+    safe_labels: Mapped[int] = mapped_column(BigInteger, default=0, server_default="0")
+    chunks_queued: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    chunks_started: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    chunks_finished: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    chunks_failed: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
 
 class MonitorRow(Base):

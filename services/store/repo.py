@@ -8,13 +8,14 @@ from collections.abc import Iterable, Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import func, select, text, update
+from sqlalchemy import select, text
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
 from prism_core.labels import Label
 from prism_core.trajectory import Trajectory
 from services.store.blobs import content_key, row_to_bytes, trajectory_to_bytes
+from services.store.counters import bump, chunk_moved, lock_chunk, totals
 from services.store.models import (
     ChunkKind,
     ChunkRow,
@@ -108,9 +109,17 @@ def insert_labels(
     chunk_id: int | None,
     pairs: Sequence[tuple[int, Label]],
 ) -> int:
-    """Insert-or-ignore on (state_id, dr_seed); returns how many were new."""
+    """Insert-or-ignore on (state_id, dr_seed); returns how many were new.
+
+    The labels really inserted (and how many of them are safe) are added to the campaign's
+    counters in the same transaction; a label the unique key ignored counts nowhere.
+    """
     if not pairs:
         return 0
+    if chunk_id is not None:
+        # the chunk row before the counter row, as every writer locks them (no deadlock with the
+        # reconciler); it also serializes two deliveries of the same chunk
+        lock_chunk(session, chunk_id)
     rows = [
         {
             "state_id": state_id,
@@ -130,19 +139,41 @@ def insert_labels(
         for state_id, lab in pairs
     ]
     if session.get_bind().dialect.name == "postgresql":
-        return _insert_labels_pg(session, rows)
+        added, safe = _insert_labels_pg(session, rows)
+    else:
+        added, safe = _insert_labels_sqlite(session, rows)
+    bump(session, campaign_id, iteration, labels=added, safe_labels=safe)
+    return added
+
+
+def _insert_labels_sqlite(session: Session, rows: list[dict[str, Any]]) -> tuple[int, int]:
+    """Core executemany; (inserted, inserted and safe) from the connection's own total_changes(),
+    which counts only rows this connection really wrote (not the ones ON CONFLICT skipped)."""
+    ids = sorted({r["state_id"] for r in rows})
+    traj: dict[int, int] = {}
+    for i in range(0, len(ids), 10_000):  # below SQLite's bound-parameter limit
+        part = ids[i : i + 10_000]
+        found = session.execute(
+            select(TriggerStateRow.id, TriggerStateRow.trajectory_id).where(TriggerStateRow.id.in_(part))
+        )
+        traj.update({sid: tid for sid, tid in found})
+    for r in rows:
+        r["trajectory_id"] = traj.get(r["state_id"])  # a missing state fails NOT NULL, as its FK would
     stmt = _insert(session, LabelRow.__table__).on_conflict_do_nothing(index_elements=["state_id", "dr_seed"])
-    # SQLite: Core executemany; it reports no reliable rowcount for this, so "how many were new"
-    # is a count before and after (chunk_id is indexed; a conflicting row keeps its first chunk)
-    mine = (
-        LabelRow.chunk_id == chunk_id
-        if chunk_id is not None
-        else LabelRow.state_id.in_({sid for sid, _ in pairs})
-    )
-    count = select(func.count()).select_from(LabelRow).where(mine)
-    before = int(session.scalar(count) or 0)
-    session.connection().execute(stmt, rows)
-    return int(session.scalar(count) or 0) - before
+    conn = session.connection()
+
+    def changes() -> int:
+        return int(conn.exec_driver_sql("SELECT total_changes()").scalar_one())
+
+    before = changes()
+    safe_rows = [r for r in rows if r["safe"]]
+    if safe_rows:
+        conn.execute(stmt, safe_rows)
+    middle = changes()
+    unsafe_rows = [r for r in rows if not r["safe"]]
+    if unsafe_rows:
+        conn.execute(stmt, unsafe_rows)
+    return changes() - before, middle - before
 
 
 _PG_COLUMNS = (
@@ -161,9 +192,15 @@ _PG_COLUMNS = (
     ("created_at", "timestamptz"),
 )
 _PG_NAMES = ", ".join(c for c, _ in _PG_COLUMNS)
+# the trajectory comes from the state (LEFT JOIN: a missing state fails NOT NULL, as its FK would);
+# RETURNING lists only rows really inserted, so the counts ignore what ON CONFLICT skipped
 _PG_INSERT = text(
-    f"INSERT INTO labels ({_PG_NAMES}) SELECT {_PG_NAMES} FROM json_to_recordset(CAST(:rows AS json)) "
-    f"AS r({', '.join(f'{c} {t}' for c, t in _PG_COLUMNS)}) ON CONFLICT (state_id, dr_seed) DO NOTHING"
+    f"WITH ins AS (INSERT INTO labels ({_PG_NAMES}, trajectory_id) "
+    f"SELECT {', '.join(f'r.{c}' for c, _ in _PG_COLUMNS)}, ts.trajectory_id "
+    f"FROM json_to_recordset(CAST(:rows AS json)) AS r({', '.join(f'{c} {t}' for c, t in _PG_COLUMNS)}) "
+    "LEFT JOIN trigger_states ts ON ts.id = r.state_id "
+    "ON CONFLICT (state_id, dr_seed) DO NOTHING RETURNING safe) "
+    "SELECT count(*), count(*) FILTER (WHERE safe) FROM ins"
 )
 
 
@@ -172,15 +209,16 @@ def _json_float(x: float) -> float | str:
     return x if math.isfinite(x) else str(x).replace("inf", "Infinity").replace("nan", "NaN")
 
 
-def _insert_labels_pg(session: Session, rows: list[dict[str, Any]]) -> int:
+def _insert_labels_pg(session: Session, rows: list[dict[str, Any]]) -> tuple[int, int]:
     """The whole chunk as one JSON document the server unpacks (json_to_recordset): one round trip,
-    rowcount = labels that were new. Typed arrays cost psycopg ~0.1 s per 512 labels to build in
-    Python, as much as labeling a block_brake chunk; one json.dumps runs at C speed."""
+    returning (inserted, inserted and safe). Typed arrays cost psycopg ~0.1 s per 512 labels to
+    build in Python, as much as labeling a block_brake chunk; one json.dumps runs at C speed."""
     doc = [
         r | {"decision_time": _json_float(r["decision_time"]), "created_at": r["created_at"].isoformat()}
         for r in rows
     ]
-    return int(session.connection().execute(_PG_INSERT, {"rows": json.dumps(doc)}).rowcount)
+    added, safe = session.connection().execute(_PG_INSERT, {"rows": json.dumps(doc)}).one()
+    return int(added), int(safe)
 
 
 def new_chunks(
@@ -199,27 +237,32 @@ def new_chunks(
     ]
     session.add_all(chunks)
     session.flush()
+    chunk_moved(session, campaign_id, iteration, None, ChunkStatus.QUEUED, n=len(chunks))
     return chunks
 
 
 def chunk_counts(session: Session, campaign_id: int, iteration: int | None = None) -> dict[str, int]:
-    q = select(ChunkRow.status, func.count()).where(ChunkRow.campaign_id == campaign_id)
-    if iteration is not None:
-        q = q.where(ChunkRow.iteration == iteration)
-    got = {str(s): int(n) for s, n in session.execute(q.group_by(ChunkRow.status)).all()}
-    return {s.value: got.get(s.value, 0) for s in ChunkStatus}
+    """Chunks by status (every status present), from the counters the writes keep."""
+    return totals(session, campaign_id, iteration).chunks
 
 
 def mark_chunk(session: Session, chunk_id: int, status: ChunkStatus, error: str | None = None) -> None:
+    """Move a chunk to ``status`` and its campaign's counters with it, from the status it had under
+    the row lock (a status read before could be stale: the reconciler may have moved it)."""
+    chunk = lock_chunk(session, chunk_id)
+    if chunk is None:
+        return
     now: datetime = utcnow()
-    values: dict[str, Any] = {"status": status}
+    old = chunk.status
+    chunk.status = status
     if status is ChunkStatus.STARTED:
-        values["started_at"] = now
+        chunk.started_at = now
     elif status in (ChunkStatus.FINISHED, ChunkStatus.FAILED):
-        values["finished_at"] = now
+        chunk.finished_at = now
     if error is not None:
-        values["error"] = error[-2000:]
-    session.execute(update(ChunkRow).where(ChunkRow.id == chunk_id).values(**values))
+        chunk.error = error[-2000:]
+    session.flush()
+    chunk_moved(session, chunk.campaign_id, chunk.iteration, old, status)
 
 
 def json_safe(obj: Any) -> Any:

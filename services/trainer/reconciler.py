@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from services.queueing import enqueue_chunk, lease_key, live_jobs, queue
 from services.settings import Settings
+from services.store.counters import chunk_moved
 from services.store.models import CampaignRow, CampaignStatus, ChunkRow, ChunkStatus, utcnow
 
 log = logging.getLogger("prism.reconciler")
@@ -49,7 +50,15 @@ def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings)
     stats = ReconcileStats()
     with sessions() as session:
         chunks = session.execute(
-            select(ChunkRow.id, ChunkRow.status, ChunkRow.rq_job_id, ChunkRow.attempts, ChunkRow.started_at)
+            select(
+                ChunkRow.id,
+                ChunkRow.campaign_id,
+                ChunkRow.iteration,
+                ChunkRow.status,
+                ChunkRow.rq_job_id,
+                ChunkRow.attempts,
+                ChunkRow.started_at,
+            )
             .join(CampaignRow, CampaignRow.id == ChunkRow.campaign_id)
             .where(
                 CampaignRow.status == CampaignStatus.ACTIVE,
@@ -83,7 +92,7 @@ def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings)
             lost = True
         if c.attempts >= settings.chunk_max_attempts:
             with sessions() as session, session.begin():
-                session.execute(
+                gave_up = session.execute(
                     update(ChunkRow)
                     .where(ChunkRow.id == c.id, ChunkRow.status == c.status)
                     .values(
@@ -91,7 +100,9 @@ def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings)
                         finished_at=now,
                         error=f"gave up after {c.attempts} attempts",
                     )
-                )
+                ).rowcount
+                if gave_up:  # the WHERE matched c.status, so that is the status the counters leave
+                    chunk_moved(session, c.campaign_id, c.iteration, c.status, ChunkStatus.FAILED)
             stats.failed += 1
             continue
         job_id = f"chunk-{c.id}-{uuid.uuid4().hex[:8]}"
@@ -101,6 +112,8 @@ def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings)
                 .where(ChunkRow.id == c.id, ChunkRow.status == c.status, _same_job(c.rq_job_id))
                 .values(status=ChunkStatus.QUEUED, rq_job_id=job_id, queued_at=now)
             ).rowcount
+            if claimed:
+                chunk_moved(session, c.campaign_id, c.iteration, c.status, ChunkStatus.QUEUED)
         if not claimed:  # a worker moved it meanwhile; look again next pass
             continue
         enqueue_chunk(q, c.id, settings, job_id=job_id)

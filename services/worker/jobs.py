@@ -16,6 +16,7 @@ from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
 from services.store.blobs import rows_from_bytes
 from services.store.campaign_store import sim_row_key
+from services.store.counters import chunk_moved, lock_chunk
 from services.store.models import (
     CampaignRow,
     CampaignStatus,
@@ -38,7 +39,8 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
     """Label (or simulate) one chunk; safe to run any number of times for the same id."""
     ctx = context()
     with ctx.sessions() as session, session.begin():
-        chunk = session.get(ChunkRow, chunk_id)
+        # locked: the status we move from is the one the counters move from (see store.counters)
+        chunk = lock_chunk(session, chunk_id)
         if chunk is None:
             return {"chunk": chunk_id, "skipped": "no such chunk"}
         campaign = session.get(CampaignRow, chunk.campaign_id)
@@ -46,6 +48,7 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
             return {"chunk": chunk_id, "skipped": str(chunk.status)}
         if campaign is None or campaign.status is not CampaignStatus.ACTIVE:
             return {"chunk": chunk_id, "skipped": "campaign not active"}
+        chunk_moved(session, chunk.campaign_id, chunk.iteration, chunk.status, ChunkStatus.STARTED)
         chunk.status = ChunkStatus.STARTED
         chunk.attempts += 1
         chunk.started_at = utcnow()
@@ -139,6 +142,7 @@ def _nominal(chunk: ChunkRow, campaign: CampaignRow) -> int:
         scenario = get_scenario(_scenario_name(session, campaign))
     trajs = [(int(seed), scenario.nominal(int(seed))) for seed in chunk.items]
     with ctx.sessions() as session, session.begin():
+        lock_chunk(session, chunk.id)  # chunk row before counter row, as in every writer
         added = 0
         for seed, traj in trajs:
             _, created = add_trajectory(

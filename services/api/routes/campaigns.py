@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, status
 from sqlalchemy import func, select
+from sqlalchemy.orm import defer
 
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
@@ -21,18 +22,18 @@ from services.api.schemas import (
     IterationOut,
     Page,
 )
-from services.api.views import campaign_out, get_campaign, label_count
+from services.api.views import campaign_out, get_campaign, get_campaign_and_scenario, require_campaign
 from services.campaign_config import build_config
+from services.store.counters import totals
 from services.store.models import (
     CampaignRow,
     CampaignStatus,
     CampaignTrajectoryRow,
     IterationRow,
-    LabelRow,
     ScenarioRow,
     TrajectoryRow,
 )
-from services.store.repo import chunk_counts, scenario_id
+from services.store.repo import scenario_id
 
 router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"])
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -78,16 +79,27 @@ def create_campaign(body: CampaignIn, session: SessionDep) -> CampaignDetail:
 
 @router.get("", response_model=Page[CampaignOut], dependencies=[ReadKey], responses=responses())
 def list_campaigns(session: SessionDep, page: PageDep) -> Page[CampaignOut]:
+    # campaigns are few (one row per campaign, not per label): counting them stays cheap
     total = int(session.scalar(select(func.count()).select_from(CampaignRow)) or 0)
-    rows = session.scalars(select(CampaignRow).order_by(CampaignRow.id).limit(page.limit).offset(page.offset))
+    rows = session.execute(
+        select(CampaignRow, ScenarioRow)
+        .join(ScenarioRow, ScenarioRow.id == CampaignRow.scenario_id)
+        .options(defer(CampaignRow.config))  # not listed; it may hold 100k seeds
+        .order_by(CampaignRow.id)
+        .limit(page.limit)
+        .offset(page.offset)
+    )
     return Page(
-        items=[campaign_out(session, r) for r in rows], total=total, limit=page.limit, offset=page.offset
+        items=[campaign_out(session, r, sc) for r, sc in rows],
+        total=total,
+        limit=page.limit,
+        offset=page.offset,
     )
 
 
 @router.get("/{campaign_id}", response_model=CampaignDetail, dependencies=[ReadKey], responses=responses(404))
 def read_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignDetail:
-    return _detail(session, get_campaign(session, campaign_id))
+    return _detail(session, *get_campaign_and_scenario(session, campaign_id))
 
 
 @router.get(
@@ -97,21 +109,21 @@ def read_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignDetail:
     responses=responses(404),
 )
 def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> IterationOut:
-    camp = get_campaign(session, campaign_id)
-    it = session.scalar(select(IterationRow).where(IterationRow.campaign_id == camp.id, IterationRow.k == k))
+    cid = require_campaign(session, campaign_id)
+    it = session.execute(
+        select(IterationRow.row, IterationRow.finished_at).where(
+            IterationRow.campaign_id == cid, IterationRow.k == k
+        )
+    ).first()
     if it is None:
         raise NotFound(f"campaign {campaign_id} has no iteration {k}")
-    safe = session.scalar(
-        select(func.count())
-        .select_from(LabelRow)
-        .where(LabelRow.campaign_id == camp.id, LabelRow.iteration == k, LabelRow.safe.is_(True))
-    )
+    t = totals(session, cid, k)  # counters kept by the writes, not a count of the labels
     return IterationOut(
-        campaign_id=camp.id,
+        campaign_id=cid,
         k=k,
-        chunks=ChunkCounts(**chunk_counts(session, camp.id, k)),
-        labels=label_count(session, camp.id, k),
-        safe=int(safe or 0),
+        chunks=ChunkCounts(**t.chunks),
+        labels=t.labels,
+        safe=t.safe_labels,
         row=it.row or {},
         finished_at=it.finished_at,
     )
@@ -133,14 +145,17 @@ def cancel_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignOut:
     return campaign_out(session, row)
 
 
-def _detail(session, row: CampaignRow) -> CampaignDetail:
-    its = session.scalars(
-        select(IterationRow).where(IterationRow.campaign_id == row.id).order_by(IterationRow.k)
+def _detail(session, row: CampaignRow, scenario: ScenarioRow | None = None) -> CampaignDetail:
+    t = totals(session, row.id)  # counters kept by the writes, not a count of labels and chunks
+    its = session.execute(
+        select(IterationRow.k, IterationRow.row)
+        .where(IterationRow.campaign_id == row.id)
+        .order_by(IterationRow.k)
     ).all()
     return CampaignDetail(
-        **campaign_out(session, row).model_dump(),
+        **campaign_out(session, row, scenario).model_dump(),
         config=row.config,
-        labels=label_count(session, row.id),
-        chunks=ChunkCounts(**chunk_counts(session, row.id)),
+        labels=t.labels,
+        chunks=ChunkCounts(**t.chunks),
         iterations=[{"k": it.k, **(it.row or {})} for it in its],
     )

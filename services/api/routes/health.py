@@ -10,7 +10,8 @@ from sqlalchemy import func, select, text
 
 from services.api.deps import RedisDep, SessionDep, SettingsDep
 from services.api.schemas import Health
-from services.store.models import CampaignRow, ChunkRow, LabelRow, utcnow
+from services.store.counters import CHUNK_COLUMN
+from services.store.models import CampaignCounterRow, CampaignRow, LabelRow, utcnow
 
 router = APIRouter(tags=["health"])
 RATE_WINDOW = 60.0  # seconds over which labels/s is averaged
@@ -61,7 +62,13 @@ def metrics(session: SessionDep, redis: RedisDep, settings: SettingsDep) -> Plai
     except Exception:  # Redis down: report NaN rather than fail the scrape
         depth = float("nan")
     gauge("prism_queue_depth", "jobs waiting in the RQ queue", [("", depth)])
-    by_status = dict(session.execute(select(ChunkRow.status, func.count()).group_by(ChunkRow.status)).all())
+    # totals from the counters the writes keep: a scrape must not count every label and chunk
+    sums = session.execute(
+        select(
+            *(func.coalesce(func.sum(CampaignCounterRow.__table__.c[c]), 0) for c in CHUNK_COLUMN.values())
+        )
+    ).one()
+    by_status = {s.value: int(n) for s, n in zip(CHUNK_COLUMN, sums, strict=True) if n}
     gauge(
         "prism_chunks",
         "labeling and nominal chunks by status",
@@ -72,7 +79,7 @@ def metrics(session: SessionDep, redis: RedisDep, settings: SettingsDep) -> Plai
     recent = (
         session.scalar(select(func.count()).select_from(LabelRow).where(LabelRow.created_at >= since)) or 0
     )
-    total = session.scalar(select(func.count()).select_from(LabelRow)) or 0
+    total = session.scalar(select(func.coalesce(func.sum(CampaignCounterRow.labels), 0))) or 0
     gauge(
         "prism_labels_per_second",
         f"labels stored per second over the last {RATE_WINDOW:g} s",

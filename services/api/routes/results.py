@@ -7,15 +7,17 @@ from typing import Annotated
 import mujoco
 import numpy as np
 from fastapi import APIRouter, Path, Query, Response
-from sqlalchemy import func, select
+from sqlalchemy import select
+from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 from services.api.deps import ReadKey, SessionDep
 from services.api.errors import NotFound, responses
-from services.api.pagination import PageDep
-from services.api.schemas import MAX_ID, LabelOut, Page, ScoreIn, ScoreOut
-from services.api.views import get_campaign, scenario_of
+from services.api.pagination import AfterId, PageDep
+from services.api.schemas import MAX_ID, LabelOut, LabelPage, ScoreIn, ScoreOut
+from services.api.views import get_campaign, require_campaign, scenario_of
+from services.store.counters import totals
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"])
@@ -24,19 +26,21 @@ IterQuery = Annotated[int | None, Query(ge=0, le=1_000_000, description="default
 
 
 @router.get(
-    "/{campaign_id}/labels", response_model=Page[LabelOut], dependencies=[ReadKey], responses=responses(404)
+    "/{campaign_id}/labels", response_model=LabelPage, dependencies=[ReadKey], responses=responses(404)
 )
 def list_labels(
     campaign_id: IdPath,
     session: SessionDep,
     page: PageDep,
+    after_id: AfterId = None,
     iteration: Annotated[int | None, Query(ge=0, le=1_000_000)] = None,
     safe: bool | None = None,
     reason: Annotated[str | None, Query(max_length=32)] = None,
     trajectory_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
-) -> Page[LabelOut]:
-    camp = get_campaign(session, campaign_id)
-    where = [LabelRow.campaign_id == camp.id]
+) -> LabelPage:
+    cid = require_campaign(session, campaign_id)
+    where = [LabelRow.campaign_id == cid]
+    # each filter has an index (campaign_id, filter, id): the page is one ordered index range
     if iteration is not None:
         where.append(LabelRow.iteration == iteration)
     if safe is not None:
@@ -44,33 +48,65 @@ def list_labels(
     if reason is not None:
         where.append(LabelRow.reason == reason)
     if trajectory_id is not None:
-        where.append(TriggerStateRow.trajectory_id == trajectory_id)
-    base = (
-        select(LabelRow, TriggerStateRow)
-        .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
+        where.append(LabelRow.trajectory_id == trajectory_id)
+    if after_id is not None:
+        where.append(LabelRow.id > after_id)
+    # ids first (from the index alone), then the page's rows: an offset skips index entries only;
+    # one row past the page tells whether there is a next one
+    ids = (
+        select(LabelRow.id)
         .where(*where)
+        .order_by(LabelRow.id)
+        .offset(page.offset)
+        .limit(page.limit + 1)
+        .subquery()
     )
-    total = int(session.scalar(select(func.count()).select_from(base.subquery())) or 0)
-    rows = session.execute(base.order_by(LabelRow.id).limit(page.limit).offset(page.offset)).all()
-    items = [
-        LabelOut(
-            id=lab.id,
-            trajectory_id=st.trajectory_id,
-            state_index=st.state_index,
-            phase=st.phase,
-            dr_seed=lab.dr_seed,
-            iteration=lab.iteration,
-            safe=lab.safe,
-            reason=lab.reason,
-            decision_time=lab.decision_time,
-            steps=lab.steps,
-            contact=lab.contact,
-            margins=lab.margins,
-            dr_factors=lab.dr_factors,
+    rows = session.execute(
+        select(
+            LabelRow.id,
+            LabelRow.trajectory_id,
+            TriggerStateRow.state_index,
+            TriggerStateRow.phase,
+            LabelRow.dr_seed,
+            LabelRow.iteration,
+            LabelRow.safe,
+            LabelRow.reason,
+            LabelRow.decision_time,
+            LabelRow.steps,
+            LabelRow.contact,
+            LabelRow.margins,
+            LabelRow.dr_factors,
         )
-        for lab, st in rows
-    ]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+        .join(ids, ids.c.id == LabelRow.id)
+        .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
+        .order_by(LabelRow.id)
+    ).all()
+    more = len(rows) > page.limit
+    items = [LabelOut(**r._mapping) for r in rows[: page.limit]]
+    return LabelPage(
+        items=items,
+        total=_total(session, cid, iteration, safe, reason, trajectory_id),
+        limit=page.limit,
+        offset=page.offset,
+        after_id=after_id,
+        next_after_id=items[-1].id if more else None,
+    )
+
+
+def _total(
+    session: Session,
+    cid: int,
+    iteration: int | None,
+    safe: bool | None,
+    reason: str | None,
+    trajectory_id: int | None,
+) -> int | None:
+    """Matching labels from the counters, for the filters they cover; None (unknown) otherwise,
+    rather than a COUNT over the campaign's labels per request."""
+    if reason is not None or trajectory_id is not None:
+        return None
+    t = totals(session, cid, iteration)
+    return t.labels if safe is None else t.safe_labels if safe else t.labels - t.safe_labels
 
 
 def _monitor(session, campaign_id: int, iteration: int | None) -> MonitorRow:
