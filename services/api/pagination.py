@@ -18,7 +18,8 @@ class PageParams(BaseModel):
     offset: int
 
 
-def page_params(
+# async: a dependency this small runs on the event loop instead of costing a threadpool hop
+async def page_params(
     limit: Annotated[int, Query(ge=1, le=1000, description="items per page")] = 100,
     offset: Annotated[int, Query(ge=0, le=2**62, description="items to skip")] = 0,
 ) -> PageParams:

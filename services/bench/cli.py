@@ -138,7 +138,7 @@ def polling_cmd(
         f"{f.workers} worker(s); campaign labels {f.labels_at_start}→{f.labels_at_end}, {running}"
     )
     t = Table()
-    for col in ("route", "n", "errors", "p50 ms", "p90 ms", "p99 ms", "max ms", "p99 ÷ healthz"):
+    for col in ("route", "n", "err", "p50 ms", "p90 ms", "p99 ms", "max ms", "p99/hz"):
         t.add_column(col, justify="left" if col == "route" else "right")
     for r in [*f.routes, f.overall, f.healthz]:
         t.add_row(
@@ -152,7 +152,7 @@ def polling_cmd(
             f"{r.p99_over_healthz:.2f}",
             end_section=r.route in ("overall", f.routes[-1].route if f.routes else ""),
         )
-    out.print(t, width=max(out.width, 96))  # route names unwrapped when piped
+    out.print(t)
     out.print(f"load generator lag behind schedule: p99 {f.lag_p99_ms:.1f} ms, max {f.lag_max_ms:.1f} ms")
     for e in f.error_examples:
         out.print(f"error: {e}")

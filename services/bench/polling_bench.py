@@ -46,10 +46,10 @@ MIX: dict[str, int] = {
     "campaigns": 1,
     "iteration": 2,
     "labels": 1,
-    "labels?safe": 1,
-    "labels?iteration": 1,
-    "labels?reason": 1,
-    "labels?trajectory": 1,
+    "labels safe": 1,
+    "labels iter": 1,
+    "labels reason": 1,
+    "labels traj": 1,
     "deep after_id": 2,
     "deep offset": 1,
     HEALTHZ: 2,
@@ -186,13 +186,13 @@ class Targets:
                 return f"{c}/iterations/{r.randrange(self.iterations)}"
             case "labels":
                 return f"{c}/labels?limit=100"
-            case "labels?safe":
+            case "labels safe":
                 return f"{c}/labels?limit=100&safe={r.choice(['true', 'false'])}"
-            case "labels?iteration":
+            case "labels iter":
                 return f"{c}/labels?limit=100&iteration={r.randrange(self.iterations)}"
-            case "labels?reason":
+            case "labels reason":
                 return f"{c}/labels?limit=100&reason={r.choice(['collision', 'mrc_reached', 'timeout'])}"
-            case "labels?trajectory":
+            case "labels traj":
                 return f"{c}/labels?limit=100&trajectory_id={r.choice(self.trajs)}"
             case "deep after_id":
                 return f"{c}/labels?limit=100&after_id={self.ids[self._deep()] if self.ids else 0}"

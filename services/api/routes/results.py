@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from typing import Annotated
 
 import mujoco
 import numpy as np
 from fastapi import APIRouter, Path, Query, Response
-from sqlalchemy import select
+from sqlalchemy import Text, cast, select
 from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
@@ -15,7 +16,7 @@ from prism_core.scenarios import get_scenario
 from services.api.deps import ReadKey, SessionDep
 from services.api.errors import NotFound, responses
 from services.api.pagination import AfterId, PageDep
-from services.api.schemas import MAX_ID, LabelOut, LabelPage, ScoreIn, ScoreOut
+from services.api.schemas import MAX_ID, LabelPage, ScoreIn, ScoreOut
 from services.api.views import get_campaign, require_campaign, scenario_of
 from services.store.counters import totals
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
@@ -38,7 +39,7 @@ def list_labels(
     reason: Annotated[str | None, Query(max_length=32)] = None,
     trajectory_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
 ) -> LabelPage:
-    cid = require_campaign(session, campaign_id)
+    cid = campaign_id
     where = [LabelRow.campaign_id == cid]
     # each filter has an index (campaign_id, filter, id): the page is one ordered index range
     if iteration is not None:
@@ -73,23 +74,38 @@ def list_labels(
             LabelRow.reason,
             LabelRow.decision_time,
             LabelRow.steps,
-            LabelRow.contact,
-            LabelRow.margins,
-            LabelRow.dr_factors,
+            # as text, parsed below in one json.loads for the page: the drivers would decode each
+            # value on its own through Python's json module, the largest per-label cost of a page
+            cast(LabelRow.contact, Text).label("contact"),
+            cast(LabelRow.margins, Text).label("margins"),
+            cast(LabelRow.dr_factors, Text).label("dr_factors"),
         )
         .join(ids, ids.c.id == LabelRow.id)
         .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
         .order_by(LabelRow.id)
     ).all()
+    total = _total(session, cid, iteration, safe, reason, trajectory_id)
+    if not rows and not total:  # a label or a counter row proves the campaign exists; else look
+        require_campaign(session, cid)
     more = len(rows) > page.limit
-    items = [LabelOut(**r._mapping) for r in rows[: page.limit]]
-    return LabelPage(
-        items=items,
-        total=_total(session, cid, iteration, safe, reason, trajectory_id),
-        limit=page.limit,
-        offset=page.offset,
-        after_id=after_id,
-        next_after_id=items[-1].id if more else None,
+    rows = rows[: page.limit]
+    docs = json.loads(
+        "[" + ",".join(f"[{r.contact or 'null'},{r.margins},{r.dr_factors}]" for r in rows) + "]"
+    )
+    items = [
+        {**r._mapping, "contact": contact, "margins": margins, "dr_factors": factors}
+        for r, (contact, margins, factors) in zip(rows, docs, strict=True)
+    ]
+    # one validation of the whole page (pydantic-core), not a model built per label in Python
+    return LabelPage.model_validate(
+        {
+            "items": items,
+            "total": total,
+            "limit": page.limit,
+            "offset": page.offset,
+            "after_id": after_id,
+            "next_after_id": rows[-1].id if more else None,
+        }
     )
 
 
