@@ -7,7 +7,7 @@ from sqlalchemy.orm import Session
 
 from services.api.errors import NotFound
 from services.api.schemas import CampaignOut, TrajectoryOut
-from services.store.counters import totals
+from services.store.counters import TOTAL_COLUMNS, Totals, totals, totals_table
 from services.store.models import CampaignRow, ScenarioRow, TrajectoryRow
 
 
@@ -56,17 +56,19 @@ def get_campaign(session: Session, campaign_id: int) -> CampaignRow:
     return row
 
 
-def get_campaign_and_scenario(session: Session, campaign_id: int) -> tuple[CampaignRow, ScenarioRow]:
-    """Both rows in one query (the status route is polled; every round trip counts)."""
+def campaign_status(session: Session, campaign_id: int) -> tuple[CampaignRow, ScenarioRow, Totals]:
+    """The campaign, its scenario and its counters in one query: the status route is polled, and
+    beside busy workers every round trip to the database waits for the CPU twice."""
+    t = totals_table(campaign_id)
     found = session.execute(
-        select(CampaignRow, ScenarioRow)
+        select(CampaignRow, ScenarioRow, *(t.c[c] for c in TOTAL_COLUMNS))
         .join(ScenarioRow, ScenarioRow.id == CampaignRow.scenario_id)
+        .outerjoin(t, t.c.campaign_id == CampaignRow.id)
         .where(CampaignRow.id == campaign_id)
     ).first()
     if found is None:
         raise NotFound(f"campaign {campaign_id} not found")
-    campaign, scenario = found
-    return campaign, scenario
+    return found[0], found[1], Totals.of(found)
 
 
 def require_campaign(session: Session, campaign_id: int) -> int:

@@ -14,8 +14,9 @@ on each request. Exactness rests on two rules the writers follow:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import Subquery, func, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -78,15 +79,37 @@ class Totals:
     safe_labels: int
     chunks: dict[str, int]  # status value -> chunks
 
+    @classmethod
+    def of(cls, row: Any) -> Totals:
+        """From a row carrying the columns of ``totals_table`` (None, from an outer join: zeros)."""
+        m = row._mapping
+        return cls(
+            labels=int(m["labels"] or 0),
+            safe_labels=int(m["safe_labels"] or 0),
+            chunks={s.value: int(m[c] or 0) for s, c in CHUNK_COLUMN.items()},
+        )
+
+
+TOTAL_COLUMNS = ("labels", "safe_labels", *CHUNK_COLUMN.values())
+
+
+def totals_table(campaign_id: int, iteration: int | None = None) -> Subquery:
+    """The campaign's (or one iteration's) totals as a one-row derived table named ``totals``
+    (no row before the first count), for a route to join into its own query: the counters then
+    cost no round trip of their own."""
+    where = [_COUNTERS.c.campaign_id == campaign_id]
+    if iteration is not None:
+        where.append(_COUNTERS.c.iteration == iteration)
+    return (
+        select(_COUNTERS.c.campaign_id, *(func.sum(_COUNTERS.c[c]).label(c) for c in TOTAL_COLUMNS))
+        .where(*where)
+        .group_by(_COUNTERS.c.campaign_id)
+        .subquery("totals")
+    )
+
 
 def totals(session: Session, campaign_id: int, iteration: int | None = None) -> Totals:
     """The campaign's counts (summed over its iterations), or one iteration's."""
-    q = select(CampaignCounterRow).where(CampaignCounterRow.campaign_id == campaign_id)
-    if iteration is not None:
-        q = q.where(CampaignCounterRow.iteration == iteration)
-    rows = session.scalars(q).all()
-    return Totals(
-        labels=sum(r.labels for r in rows),
-        safe_labels=sum(r.safe_labels for r in rows),
-        chunks={s.value: sum(getattr(r, CHUNK_COLUMN[s]) for r in rows) for s in ChunkStatus},
-    )
+    t = totals_table(campaign_id, iteration)
+    row = session.execute(select(*(t.c[c] for c in TOTAL_COLUMNS))).first()
+    return Totals.of(row) if row is not None else Totals(0, 0, {s.value: 0 for s in ChunkStatus})

@@ -274,7 +274,14 @@ def test_keyset_pages_list_every_label_once_in_id_order(env):
         ).json()
         assert [x["id"] for x in both["items"]] == [r.id for r in rows[6:11]]
         last = c.get(f"/v1/campaigns/{cid}/labels?after_id={rows[-1].id}", headers=auth(READ)).json()
-        assert last["items"] == [] and last["next_after_id"] is None
+        assert last["items"] == [] and last["next_after_id"] is None and last["total"] == len(rows)
+        # an unknown campaign is a 404, not an empty page; an unknown iteration names itself
+        assert c.get("/v1/campaigns/9999/labels", headers=auth(READ)).json() == {
+            "detail": "campaign 9999 not found"
+        }
+        assert c.get("/v1/campaigns/9999/iterations/0", headers=auth(READ)).status_code == 404
+        missing = c.get(f"/v1/campaigns/{cid}/iterations/7", headers=auth(READ)).json()
+        assert missing == {"detail": f"campaign {cid} has no iteration 7"}
 
 
 def test_migration_backfills_the_counters_and_label_trajectories(env):

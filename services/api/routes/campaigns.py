@@ -22,9 +22,9 @@ from services.api.schemas import (
     IterationOut,
     Page,
 )
-from services.api.views import campaign_out, get_campaign, get_campaign_and_scenario, require_campaign
+from services.api.views import campaign_out, campaign_status, get_campaign, require_campaign
 from services.campaign_config import build_config
-from services.store.counters import totals
+from services.store.counters import TOTAL_COLUMNS, Totals, totals, totals_table
 from services.store.models import (
     CampaignRow,
     CampaignStatus,
@@ -99,7 +99,7 @@ def list_campaigns(session: SessionDep, page: PageDep) -> Page[CampaignOut]:
 
 @router.get("/{campaign_id}", response_model=CampaignDetail, dependencies=[ReadKey], responses=responses(404))
 def read_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignDetail:
-    return _detail(session, *get_campaign_and_scenario(session, campaign_id))
+    return _detail(session, *campaign_status(session, campaign_id))
 
 
 @router.get(
@@ -109,21 +109,22 @@ def read_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignDetail:
     responses=responses(404),
 )
 def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> IterationOut:
-    cid = require_campaign(session, campaign_id)
+    t = totals_table(campaign_id, k)  # counters kept by the writes, joined: one query, no count
     it = session.execute(
-        select(IterationRow.row, IterationRow.finished_at).where(
-            IterationRow.campaign_id == cid, IterationRow.k == k
-        )
+        select(IterationRow.row, IterationRow.finished_at, *(t.c[c] for c in TOTAL_COLUMNS))
+        .outerjoin(t, t.c.campaign_id == IterationRow.campaign_id)
+        .where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
     ).first()
     if it is None:
+        require_campaign(session, campaign_id)  # which 404: the campaign's or the iteration's
         raise NotFound(f"campaign {campaign_id} has no iteration {k}")
-    t = totals(session, cid, k)  # counters kept by the writes, not a count of the labels
+    counts = Totals.of(it)
     return IterationOut(
-        campaign_id=cid,
+        campaign_id=campaign_id,
         k=k,
-        chunks=ChunkCounts(**t.chunks),
-        labels=t.labels,
-        safe=t.safe_labels,
+        chunks=ChunkCounts(**counts.chunks),
+        labels=counts.labels,
+        safe=counts.safe_labels,
         row=it.row or {},
         finished_at=it.finished_at,
     )
@@ -145,8 +146,10 @@ def cancel_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignOut:
     return campaign_out(session, row)
 
 
-def _detail(session, row: CampaignRow, scenario: ScenarioRow | None = None) -> CampaignDetail:
-    t = totals(session, row.id)  # counters kept by the writes, not a count of labels and chunks
+def _detail(
+    session, row: CampaignRow, scenario: ScenarioRow | None = None, counts: Totals | None = None
+) -> CampaignDetail:
+    counts = counts or totals(session, row.id)  # counters kept by the writes, not a count
     its = session.execute(
         select(IterationRow.k, IterationRow.row)
         .where(IterationRow.campaign_id == row.id)
@@ -155,7 +158,7 @@ def _detail(session, row: CampaignRow, scenario: ScenarioRow | None = None) -> C
     return CampaignDetail(
         **campaign_out(session, row, scenario).model_dump(),
         config=row.config,
-        labels=t.labels,
-        chunks=ChunkCounts(**t.chunks),
+        labels=counts.labels,
+        chunks=ChunkCounts(**counts.chunks),
         iterations=[{"k": it.k, **(it.row or {})} for it in its],
     )

@@ -8,7 +8,7 @@ from typing import Annotated
 import mujoco
 import numpy as np
 from fastapi import APIRouter, Path, Query, Response
-from sqlalchemy import Text, cast, select
+from sqlalchemy import Text, cast, select, text
 from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
@@ -18,7 +18,7 @@ from services.api.errors import NotFound, responses
 from services.api.pagination import AfterId, PageDep
 from services.api.schemas import MAX_ID, LabelPage, ScoreIn, ScoreOut
 from services.api.views import get_campaign, require_campaign, scenario_of
-from services.store.counters import totals
+from services.store.counters import totals, totals_table
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"])
@@ -62,30 +62,46 @@ def list_labels(
         .limit(page.limit + 1)
         .subquery()
     )
+    columns = [
+        LabelRow.id,
+        LabelRow.trajectory_id,
+        TriggerStateRow.state_index,
+        TriggerStateRow.phase,
+        LabelRow.dr_seed,
+        LabelRow.iteration,
+        LabelRow.safe,
+        LabelRow.reason,
+        LabelRow.decision_time,
+        LabelRow.steps,
+        # as text, parsed below in one json.loads for the page: the drivers would decode each
+        # value on its own through Python's json module, the largest per-label cost of a page
+        cast(LabelRow.contact, Text).label("contact"),
+        cast(LabelRow.margins, Text).label("margins"),
+        cast(LabelRow.dr_factors, Text).label("dr_factors"),
+    ]
+    counted = reason is None and trajectory_id is None  # the filters the counters cover
+    if counted:  # the totals ride along as two constant subqueries: no round trip of their own
+        t = totals_table(cid, iteration)
+        columns += [
+            select(t.c.labels).scalar_subquery().label("total_labels"),
+            select(t.c.safe_labels).scalar_subquery().label("total_safe"),
+        ]
+    _ordered_index_scans(session)
     rows = session.execute(
-        select(
-            LabelRow.id,
-            LabelRow.trajectory_id,
-            TriggerStateRow.state_index,
-            TriggerStateRow.phase,
-            LabelRow.dr_seed,
-            LabelRow.iteration,
-            LabelRow.safe,
-            LabelRow.reason,
-            LabelRow.decision_time,
-            LabelRow.steps,
-            # as text, parsed below in one json.loads for the page: the drivers would decode each
-            # value on its own through Python's json module, the largest per-label cost of a page
-            cast(LabelRow.contact, Text).label("contact"),
-            cast(LabelRow.margins, Text).label("margins"),
-            cast(LabelRow.dr_factors, Text).label("dr_factors"),
-        )
+        select(*columns)
         .join(ids, ids.c.id == LabelRow.id)
         .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
         .order_by(LabelRow.id)
     ).all()
-    total = _total(session, cid, iteration, safe, reason, trajectory_id)
-    if not rows and not total:  # a label or a counter row proves the campaign exists; else look
+    total: int | None = None
+    if counted:
+        if rows:
+            n, n_safe = int(rows[0].total_labels or 0), int(rows[0].total_safe or 0)
+        else:
+            counts = totals(session, cid, iteration)
+            n, n_safe = counts.labels, counts.safe_labels
+        total = n if safe is None else n_safe if safe else n - n_safe
+    if not rows and not total:  # a label or a counter proves the campaign exists; else look
         require_campaign(session, cid)
     more = len(rows) > page.limit
     rows = rows[: page.limit]
@@ -109,20 +125,17 @@ def list_labels(
     )
 
 
-def _total(
-    session: Session,
-    cid: int,
-    iteration: int | None,
-    safe: bool | None,
-    reason: str | None,
-    trajectory_id: int | None,
-) -> int | None:
-    """Matching labels from the counters, for the filters they cover; None (unknown) otherwise,
-    rather than a COUNT over the campaign's labels per request."""
-    if reason is not None or trajectory_id is not None:
-        return None
-    t = totals(session, cid, iteration)
-    return t.labels if safe is None else t.safe_labels if safe else t.labels - t.safe_labels
+def _ordered_index_scans(session: Session) -> None:
+    """PostgreSQL, for this transaction: read the page in index order, never by collecting the
+    campaign's matching labels and sorting them. That second plan looks cheaper whenever the
+    statistics underestimate a campaign (a new campaign, a table not analyzed since it grew),
+    and then costs a scan of every matching label per page."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(
+            text(
+                "SELECT set_config('enable_sort', 'off', true), set_config('enable_bitmapscan', 'off', true)"
+            )
+        )
 
 
 def _monitor(session, campaign_id: int, iteration: int | None) -> MonitorRow:
