@@ -84,7 +84,9 @@ def upgrade() -> None:
         )
         # the iteration index gains id, so an iteration's page is one ordered range too
         batch_op.drop_index("ix_labels_campaign_iteration")
-        batch_op.create_index("ix_labels_campaign_iteration", ["campaign_id", "iteration", "id"], unique=False)
+        batch_op.create_index(
+            "ix_labels_campaign_iteration", ["campaign_id", "iteration", "id"], unique=False
+        )
         for name, columns in PAGE_INDEXES.items():
             batch_op.create_index(name, columns, unique=False)
 
