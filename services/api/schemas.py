@@ -99,6 +99,10 @@ class CampaignDetail(CampaignOut):
     labels: int = Field(description="labels stored so far")
     chunks: ChunkCounts
     iterations: list[dict[str, Any]] = Field(description="the per-iteration table (Table I rows)")
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="why a metric is missing or weak, e.g. a test set without unsafe labels (from the rows)",
+    )
 
 
 class IterationOut(BaseModel):

@@ -14,7 +14,7 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
-from svc_helpers import READ, SMALL, WRITE, auth, make_settings, trajectory_body
+from svc_helpers import READ, SMALL, WRITE, auth, drive_in_process, make_settings, trajectory_body
 from svc_procs import Proc, free_port, service_env, wait_until
 
 from prism_core.campaign import scenario_config
@@ -208,3 +208,21 @@ def test_concurrent_cancels_move_the_campaign_once(api_process):
     codes = sorted(r.status_code for r in got)
     assert codes == [200] + [409] * 11, [r.text for r in got]
     assert all("already cancelled" in r.json()["detail"] for r in got if r.status_code == 409)
+
+
+def test_a_test_set_without_unsafe_labels_is_said_not_silently_null(db_url, redis_url, tmp_path):
+    settings = make_settings(db_url, redis_url, tmp_path)
+    # one state per validation / test trajectory: the first, standing still far from the wall
+    config = {**SMALL, "iterations": 0, "test_stride": 10_000, "val_stride": 10_000}
+    with TestClient(create_app(settings)) as client:
+        cid = client.post("/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "config": config})
+        cid = cid.json()["id"]
+        drive_in_process(settings)
+        detail = client.get(f"/v1/campaigns/{cid}", headers=auth(READ)).json()
+    assert detail["status"] == "done"
+    (row,) = detail["iterations"]
+    assert row["unsafe_acc"] is None and row["n_test"] == 1
+    assert "the test set holds no unsafe label (1 labels)" in row["warnings"]
+    assert "the validation set holds no unsafe label (1 labels)" in row["warnings"]
+    assert set(row["warnings"]) <= set(detail["warnings"]) and detail["warnings"]
+    assert row["provenance"]["libraries"]["mujoco"] and row["provenance"]["scenario"] == "block_brake"

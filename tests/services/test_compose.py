@@ -143,12 +143,12 @@ def test_dockerfile_installs_the_locks_before_any_code():
     for k, sources in copies:
         if k < lock:
             assert set(sources) <= {"requirements.lock", "requirements-torch.lock"}, sources
-    code = step("pip install --no-deps .")
+    code = step("pip install --no-deps --no-build-isolation .")
     assert code > max(k for k, sources in copies if set(sources) & set(CODE))
     # and no other pip install that could resolve an unpinned version
     pips = [c.strip() for i in ins if i.startswith("RUN ") for c in i[4:].split("&&") if "pip install" in c]
     assert sorted(pips) == [
-        "pip install --no-deps .",
+        "pip install --no-deps --no-build-isolation .",
         "pip install --require-hashes --no-deps -r requirements-torch.lock",
         "pip install --require-hashes --no-deps -r requirements.lock",
     ]

@@ -170,10 +170,12 @@ def _detail(
         .where(IterationRow.campaign_id == row.id)
         .order_by(IterationRow.k)
     ).all()
+    rows = [{"k": it.k, **(it.row or {})} for it in its]
     return CampaignDetail(
         **campaign_out(session, row, scenario).model_dump(),
         config=row.config,
         labels=counts.labels,
         chunks=ChunkCounts(**counts.chunks),
-        iterations=[{"k": it.k, **(it.row or {})} for it in its],
+        iterations=rows,
+        warnings=list(dict.fromkeys(w for r in rows for w in r.get("warnings") or [])),
     )
