@@ -28,6 +28,7 @@ from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
 from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
+from services.store.counters import totals
 from services.store.models import CampaignRow, CampaignStatus, ChunkKind, ChunkRow, ChunkStatus, IterationRow
 from services.store.repo import new_chunks
 
@@ -83,14 +84,8 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
     Raises when the campaign cannot go on (bad data, a planning error or timeout); the caller
     rolls this step back and fails the campaign with the error.
     """
-    counts = dict(
-        session.execute(
-            select(ChunkRow.status, func.count())
-            .where(ChunkRow.campaign_id == campaign.id)
-            .group_by(ChunkRow.status)
-        ).all()
-    )
-    if counts.get(ChunkStatus.FAILED):
+    chunks = totals(session, campaign.id).chunks  # the writes' counters: no recount per pass
+    if chunks[ChunkStatus.FAILED.value]:
         err = session.scalar(
             select(ChunkRow.error).where(
                 ChunkRow.campaign_id == campaign.id, ChunkRow.status == ChunkStatus.FAILED
@@ -99,7 +94,7 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
         campaign.status = CampaignStatus.FAILED
         campaign.error = f"a chunk failed for good: {err}"
         return "failed"
-    if counts.get(ChunkStatus.QUEUED) or counts.get(ChunkStatus.STARTED):
+    if chunks[ChunkStatus.QUEUED.value] or chunks[ChunkStatus.STARTED.value]:
         return "waiting"
     store = SqlCampaignStore(session, campaign)
     with time_budget(settings.trainer_plan_budget, f"planning campaign {campaign.id}"):
