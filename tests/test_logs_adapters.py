@@ -59,6 +59,7 @@ class TinyHumanoid:
     control_decimation: ClassVar[int] = 2
     state_spec: ClassVar[int] = STATE_SPEC
     controller_dim: ClassVar[int | None] = None
+    state_dim: ClassVar[int] = 112  # mj_stateSize of _XML (checked in the test below)
 
     joint_names = Scenario.joint_names
     robot_states = Scenario.robot_states
@@ -198,3 +199,7 @@ def test_block_brake_roundtrip_through_scenario_hooks() -> None:
     accel = back.controller[labels == "accelerate", 0][2:-2]  # away from the phase switches
     np.testing.assert_allclose(np.median(accel), traj.scene["a_acc"], rtol=0.1)  # mass 1 kg
     sc.check_trajectory(back)
+
+
+def test_tiny_humanoid_states_its_row_width(tiny: TinyHumanoid) -> None:
+    assert tiny.state_dim == mujoco.mj_stateSize(tiny.model(), tiny.state_spec)
