@@ -52,10 +52,11 @@ def json_mcap(
     message_encoding: str = "json",
     compression: CompressionType = CompressionType.ZSTD,
     crcs: bool = True,
+    chunk_size: int = 1024 * 1024,
 ) -> bytes:
     """topic -> (schema name, [(log_time_ns, message object or raw bytes)]), written as given."""
     buf = io.BytesIO()
-    w = Writer(buf, compression=compression, enable_crcs=crcs)
+    w = Writer(buf, compression=compression, enable_crcs=crcs, chunk_size=chunk_size)
     w.start()
     for topic, (schema_name, msgs) in channels.items():
         data = json.dumps(S.JSON_SCHEMAS.get(schema_name, {"type": "object"})).encode()
@@ -131,3 +132,29 @@ def ros_joint_state(t: int, names: list[str], pos: list[float], vel: list[float]
         "velocity": vel,
         "effort": [],
     }
+
+
+def raw_mcap(records: list[Any], *, footer: bool = True) -> bytes:
+    """An MCAP file of exactly these records (mcap.records objects), for files no writer makes:
+    decompression bombs, lying chunk headers."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import DataEnd, Footer
+
+    b = RecordBuilder()
+    for r in records:
+        r.write(b)
+    if footer:
+        DataEnd(0).write(b)
+        Footer(0, 0, 0).write(b)
+    magic = b"\x89MCAP0\r\n"
+    return magic + b.end() + (magic if footer else b"")
+
+
+def message_records(channel_id: int, msgs: list[tuple[int, bytes]]) -> bytes:
+    """The bytes of Message records, as they sit inside a chunk."""
+    import struct
+
+    out = bytearray()
+    for t, data in msgs:
+        out += struct.pack("<BQHIQQ", 5, 22 + len(data), channel_id, 0, t, t) + data
+    return bytes(out)

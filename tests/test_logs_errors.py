@@ -49,11 +49,12 @@ def test_missing_file(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("encoding", ["json", "ros2"])
-@pytest.mark.parametrize("keep", [0.999, 0.7, 0.3, 0.05])
-def test_truncated(encoding: str, keep: float) -> None:
+@pytest.mark.parametrize("keep", [0.3, 0.05])
+def test_truncated_too_early(encoding: str, keep: float) -> None:
+    # a log cut short is read up to its last message (test_logs_recovery), but this much is too little
     data = mcap_bytes(make_log(), encoding)
     msg = reject(data[: int(len(data) * keep)])
-    assert "truncated" in msg
+    assert "truncated" in msg or "cut short" in msg
 
 
 def test_truncated_within_the_magic() -> None:
@@ -103,25 +104,6 @@ def test_missing_joints_are_named(encoding: str) -> None:
     assert ", ".join(NAMES) in msg
 
 
-@pytest.mark.parametrize("encoding", ["json", "ros2"])
-def test_non_monotonic_time(encoding: str) -> None:
-    if encoding == "json":
-        msgs = joint_msgs()
-        msgs[17][1]["stamp_ns"] = msgs[15][1]["stamp_ns"]
-        data = json_mcap({"/joint_states": (S.JOINT_STATE, msgs)})
-    else:
-        stamps = [T0_NS + i * 20_000_000 for i in range(40)]
-        stamps[17] = stamps[16]
-        data = ros_mcap(
-            [
-                ("/joint_states", S.ROS_JOINT_STATE, T0_NS + i, ros_joint_state(s, ["a"], [0.0], [0.0]))
-                for i, s in enumerate(stamps)
-            ]
-        )
-    msg = reject(data)
-    assert msg.startswith("non-monotonic time on /joint_states: message 17")
-
-
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_nan_or_inf_joint_values(bad: float) -> None:
     msgs = joint_msgs()
@@ -159,10 +141,19 @@ def test_single_message_is_too_short() -> None:
     assert "too short: /joint_states has 1 message" in reject(data)
 
 
-def test_streams_that_do_not_overlap_are_too_short() -> None:
+def test_streams_that_do_not_overlap_say_their_clocks_differ() -> None:
     late_odom = [(t + 5 * 10**9, {**m, "stamp_ns": t + 5 * 10**9}) for t, m in odom_msgs()]
     data = json_mcap({"/joint_states": (S.JOINT_STATE, joint_msgs()), "/odom": (S.ODOMETRY, late_odom)})
-    assert "overlap for 0.000 s" in reject(data)
+    msg = reject(data)
+    assert msg.startswith("log too short: joint states and base data do not overlap in time")
+    assert "/joint_states 1700000000.000–1700000001.180 s, /odom 1700000005.000–1700000006.180 s" in msg
+    assert "their clocks differ" in msg
+
+
+def test_streams_that_overlap_too_little() -> None:
+    late_odom = [(t + 10**9, {**m, "stamp_ns": t + 10**9}) for t, m in odom_msgs()]  # 0.18 s in common
+    data = json_mcap({"/joint_states": (S.JOINT_STATE, joint_msgs()), "/odom": (S.ODOMETRY, late_odom)})
+    assert reject(data).startswith("log too short: joint states and base data overlap for 0.180 s")
 
 
 def test_gap_in_a_stream() -> None:
@@ -239,6 +230,17 @@ def test_implausible_rate_is_refused_before_allocating() -> None:
     msgs.append((T0_NS + 2 * 10**9, {"name": ["a"], "position": [0.0], "stamp_ns": T0_NS + 2 * 10**9}))
     msg = reject(json_mcap({"/joint_states": (S.JOINT_STATE, msgs)}), max_gap=None)
     assert msg.startswith("log too long") and "1e+09 Hz" in msg
+
+
+@pytest.mark.parametrize(("rate", "expect"), [(0.0, "positive"), (-5.0, "positive"), (2000.0, "at most 1000 Hz")])
+def test_rate_out_of_bounds(rate: float, expect: str) -> None:
+    assert expect in reject(json_mcap({"/joint_states": (S.JOINT_STATE, joint_msgs())}), rate_hz=rate)
+
+
+def test_sample_limit() -> None:
+    data = json_mcap({"/joint_states": (S.JOINT_STATE, joint_msgs(n=100))})  # 1.98 s at 50 Hz
+    msg = reject(data, rate_hz=50.0, sample_limit=50)
+    assert msg.startswith("log too long: 2.0 s at 50 Hz would be 100 samples (at most 50)")
 
 
 def test_empty_joint_list_is_refused() -> None:

@@ -89,7 +89,9 @@ def test_random_bytes_after_the_magic(tail: bytes) -> None:
 def test_truncations(encoding: str, data: st.DataObject) -> None:
     valid = VALID[encoding]
     cut = data.draw(st.integers(0, len(valid) - 1))
-    assert parse(valid[:cut]) is None  # every proper prefix lacks the footer
+    log = parse(valid[:cut])  # a proper prefix lacks the footer: read up to its last message, or refused
+    if log is not None:
+        assert log.summary is not None and any("without" in n and "footer" in n for n in log.summary.notes)
 
 
 @FUZZ

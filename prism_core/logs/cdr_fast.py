@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -152,6 +153,103 @@ def odometry(buf: bytes) -> dict[str, Any] | None:
             "covariance": twist[6:],
         },
     }
+
+
+# ---------------------------------------------------------------- whole batches of one layout
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Byte offsets of one message layout: what must equal the reference message, and where the
+    values are. Messages of one publisher share it (same frame ids, joint names and array sizes),
+    so a batch of them is read with a few numpy gathers instead of a parse per message."""
+
+    length: int
+    fixed: tuple[tuple[int, int], ...]  # [a, b) byte ranges equal to the reference's
+    floats: dict[str, tuple[int, int]]  # name -> (offset, count) of little-endian float64 values
+    ref: bytes
+
+    def matches(self, buf: bytes, start: int, end: int) -> bool:
+        if end - start != self.length:
+            return False
+        ref = self.ref
+        return all(buf[start + a : start + b] == ref[a:b] for a, b in self.fixed)
+
+
+def joint_layout(buf: bytes) -> Layout | None:
+    """The layout of this JointState (little-endian CDR), None for anything the batch reader
+    does not handle (the per-message readers then do)."""
+    if len(buf) < 4 or buf[1] != _CDR_LE:
+        return None
+    c = _Cursor(buf)
+    fixed = [(0, 2)]  # the encapsulation kind; bytes 4..12 are the stamp
+    floats: dict[str, tuple[int, int]] = {}
+    segment = 12  # frame id, names, then each array's count and padding: all fixed
+    try:
+        _header(c)
+        n = _count_names(c)
+        for name in ("position", "velocity", "effort"):
+            k = c.u32()
+            if k not in (0, n) or (name == "position" and k != n):
+                return None
+            if k:
+                c.align(8)
+            if k > (len(buf) - c.off) // 8:
+                return None
+            fixed.append((segment, c.off))
+            floats[name] = (c.off, k)
+            c.off += 8 * k
+            segment = c.off
+    except (_Short, UnicodeDecodeError):
+        return None
+    if not c.done():
+        return None
+    return Layout(len(buf), tuple(fixed), floats, bytes(buf))
+
+
+def _count_names(c: _Cursor) -> int:
+    n = c.u32()
+    if n > len(c.buf):
+        raise _Short
+    for _ in range(n):
+        c.string()
+    return n
+
+
+def odometry_layout(buf: bytes) -> Layout | None:
+    if len(buf) < 4 or buf[1] != _CDR_LE:
+        return None
+    c = _Cursor(buf)
+    try:
+        _header(c)
+        c.string()
+        c.align(8)
+    except (_Short, UnicodeDecodeError):
+        return None
+    off = c.off
+    if len(buf) - (off + 8 * 85) not in range(0, 8):
+        return None
+    floats = {"pose": (off, 43), "twist": (off + 8 * 43, 42)}
+    return Layout(len(buf), ((0, 2), (12, off)), floats, bytes(buf))
+
+
+def gather(buf: bytes, starts: np.ndarray, offset: int, nbytes: int) -> np.ndarray:
+    """(m, nbytes) uint8: bytes [offset, offset + nbytes) of every message starting at ``starts``."""
+    arr = np.frombuffer(buf, dtype=np.uint8)
+    return arr[starts[:, None] + (offset + np.arange(nbytes))]
+
+
+def stamps(buf: bytes, starts: np.ndarray) -> np.ndarray:
+    """header.stamp of every message, int64 ns (sec is int32, nanosec uint32, from byte 4)."""
+    raw = gather(buf, starts, 4, 8)
+    sec = raw[:, 0:4].copy().view("<i4")[:, 0].astype(np.int64)
+    nsec = raw[:, 4:8].copy().view("<u4")[:, 0].astype(np.int64)
+    return sec * 1_000_000_000 + nsec
+
+
+def values(buf: bytes, starts: np.ndarray, field: tuple[int, int]) -> np.ndarray:
+    off, k = field
+    return gather(buf, starts, off, 8 * k).view("<f8").reshape(len(starts), k)
 
 
 FAST: dict[str, Callable[[bytes], dict[str, Any] | None]] = {

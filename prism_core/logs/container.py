@@ -1,40 +1,65 @@
-"""Reads the records of an MCAP file defensively: every failure becomes a LogFormatError.
+"""Reads the records of an MCAP file in one bounded pass: every failure becomes a LogFormatError.
 
-The ``mcap`` library parses the container; this module only bounds what it may do with untrusted
-bytes (no read or decompression larger than the file / the declared chunk size, checksums on) and
-translates its failures into a message that says *where* and *what*: not MCAP, truncated, corrupt.
+Records are parsed with the ``mcap`` library's record classes; the walk over them is here rather
+than the library's ``StreamReader``, which parses every message-index entry field by field (seconds
+on a long log, for records PRISM never uses) and cannot resume a record cut off by the end of the
+file. The data section's and each chunk's CRC are checked. Chunks are inflated here too, because
+the library's inflate trusts the size a zstd frame declares (a 23 KB chunk can ask for gigabytes):
+the declared size must fit the file's remaining budget (``limits.ReadLimits``) and the output is
+capped at it while decompressing. Records inside a chunk are walked by offset, and only the messages of the
+channels a ``Sink`` wants are handed over, as (start, end) offsets into the chunk's bytes: nothing
+per message is kept beyond what the sink decodes.
+
+A file that ends early (a crash, a power loss) is read up to its last readable message, including
+the complete records of a partly written last chunk; ``ScanResult.truncation`` says so.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import os
 import struct
+import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Protocol
 
-from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema
 
 from prism_core.logs.errors import LogFormatError
+from prism_core.logs.limits import DEFAULT_LIMITS, ReadLimits
 
 MAGIC = b"\x89MCAP0\r\n"
-MAX_CHUNK_BYTES = 512 * 2**20  # an uncompressed chunk larger than this is refused, not allocated
-_PIECE = 2**20
+_REC = struct.Struct("<BQ")  # opcode, record length
+_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MSG_HEAD = _MSG.size
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+_FLUSH_BYTES = 4 * 2**20  # unchunked messages are handed over in batches of about this size
+_PARSED: dict[int, Callable[[ReadDataStream], object]] = {
+    Opcode.HEADER: Header.read,
+    Opcode.FOOTER: Footer.read,
+    Opcode.SCHEMA: Schema.read,
+    Opcode.CHANNEL: Channel.read,
+    Opcode.MESSAGE: Message.read,  # type: ignore[dict-item]  (called with the length too)
+    Opcode.CHUNK: Chunk.read,
+    Opcode.DATA_END: DataEnd.read,
+}
+
+Source = str | os.PathLike[str] | bytes | bytearray | memoryview
 
 
 @dataclass
 class RawChannel:
-    """One channel and its messages, in file order."""
+    """One channel as declared, and how many messages of it the file holds."""
 
     id: int
     topic: str
     message_encoding: str
     schema: Schema | None
-    log_times: list[int] = field(default_factory=list)
-    data: list[bytes] = field(default_factory=list)
+    messages: int = 0
 
     @property
     def schema_name(self) -> str:
@@ -42,34 +67,55 @@ class RawChannel:
 
 
 @dataclass
-class McapContents:
+class MessageRefs:
+    """Messages of one channel in one buffer, in file order: payload i is buf[starts[i]:ends[i]]."""
+
+    starts: list[int] = field(default_factory=list)
+    ends: list[int] = field(default_factory=list)
+    log_times: list[int] = field(default_factory=list)
+
+
+class Sink(Protocol):
+    def wants(self, channel: RawChannel) -> bool:
+        """Called once per channel when it is declared: should its messages be handed over?"""
+        ...
+
+    def take(self, channel: RawChannel, buf: bytes, refs: MessageRefs) -> None:
+        """Messages of a wanted channel, one call per chunk (or batch of unchunked messages)."""
+        ...
+
+
+@dataclass(frozen=True)
+class Truncation:
+    """Where a file without its footer ends, and what could still be read."""
+
+    size: int
+    readable_bytes: int  # end of the last complete top-level record
+    messages: int  # messages read in all
+    salvaged: int  # of which from the partly written chunk at the cut
+    data_complete: bool  # the cut is after the data section: every message was read
+
+    def note(self, name: str) -> str:
+        if self.data_complete:
+            return f"{name} ends after {self.size} bytes without its MCAP footer, after all of its messages"
+        part = f", {self.salvaged} of them from the partly written last chunk" if self.salvaged else ""
+        return (
+            f"{name} is truncated: it ends after {self.size} bytes without the MCAP footer (a crash or "
+            f"power loss?); imported up to the last readable message ({self.messages} messages{part})"
+        )
+
+
+@dataclass
+class ScanResult:
     profile: str
     channels: list[RawChannel]
+    messages: int
+    decompressed_bytes: int
+    records: int
+    truncation: Truncation | None = None
 
 
-class _BoundedReader:
-    """A read-only view that never asks the OS for more than what is left, and notes short reads."""
-
-    def __init__(self, fh: IO[bytes], size: int) -> None:
-        self._fh = fh
-        self.size = size
-        self.pos = 0
-        self.short_read = False
-
-    def read(self, n: int = -1) -> bytes:
-        left = self.size - self.pos
-        want = left if n is None or n < 0 else min(n, left)
-        data = self._fh.read(want)
-        self.pos += len(data)
-        if n is not None and n >= 0 and len(data) < n:
-            self.short_read = True
-        return data
-
-    def readable(self) -> bool:
-        return True
-
-
-def _open(source: str | os.PathLike[str] | bytes | bytearray | memoryview) -> tuple[IO[bytes], int, str]:
+def _open(source: Source) -> tuple[IO[bytes], int, str]:
     if isinstance(source, bytes | bytearray | memoryview):
         data = bytes(source)
         return io.BytesIO(data), len(data), "<bytes>"
@@ -82,94 +128,169 @@ def _open(source: str | os.PathLike[str] | bytes | bytearray | memoryview) -> tu
         raise LogFormatError(f"cannot read log file {path}: {exc.strerror or exc}") from None
 
 
-def read_contents(source: str | os.PathLike[str] | bytes | bytearray | memoryview) -> McapContents:
-    """All channels and messages of an MCAP file; raises LogFormatError for anything unreadable."""
+def scan(source: Source, sink: Sink, limits: ReadLimits = DEFAULT_LIMITS) -> ScanResult:
+    """Read every record once, handing the wanted channels' messages to ``sink``."""
     fh, size, name = _open(source)
     try:
-        return _read(fh, size, name)
+        return _Scanner(fh, size, name, sink, limits).run()
     finally:
         fh.close()
 
 
-def _read(fh: IO[bytes], size: int, name: str) -> McapContents:
-    head = fh.read(len(MAGIC))
-    fh.seek(0)
-    if size == 0:
-        raise LogFormatError(f"{name} is empty, not an MCAP file")
-    if head != MAGIC[: len(head)] or (len(head) < len(MAGIC) and size >= len(MAGIC)):
-        raise LogFormatError(f"{name} is not an MCAP file (it starts with {head[:8]!r}, not the MCAP magic)")
-    if size < len(MAGIC):
-        raise LogFormatError(f"{name} is truncated: {size} bytes, shorter than the MCAP magic")
-
-    stream = _BoundedReader(fh, size)
-    state = _Collector()
-    try:
-        # no record size limit: _BoundedReader already never reads past the end, and an over-long
-        # record then shows as a short read, i.e. truncation
-        reader = StreamReader(stream, emit_chunks=True, validate_crcs=True, record_size_limit=None)  # type: ignore[arg-type]
-        for record in reader.records:
-            if stream.short_read:
-                break  # the record just read was cut off by the end of the file
-            state.add(record)
-    except LogFormatError:
-        raise
-    except Exception as exc:  # the mcap library on untrusted bytes: any failure is a bad file
-        if stream.short_read or stream.pos >= size:
-            raise LogFormatError(_truncated(name, size, state)) from None
-        raise LogFormatError(
-            f"{name} is corrupt MCAP near byte {stream.pos} of {size}: {type(exc).__name__}: {exc}"
-        ) from None
-    if stream.short_read or not state.footer_seen:
-        raise LogFormatError(_truncated(name, size, state))
-    return McapContents(profile=state.profile, channels=list(state.channels.values()))
-
-
-def _truncated(name: str, size: int, state: _Collector) -> str:
-    return (
-        f"{name} is truncated: it ends after {size} bytes without the MCAP footer "
-        f"({state.messages} messages were readable before the cut)"
-    )
-
-
-class _Collector:
-    def __init__(self) -> None:
+class _Scanner:
+    def __init__(self, fh: IO[bytes], size: int, name: str, sink: Sink, limits: ReadLimits) -> None:
+        self.fh, self.size, self.name, self.sink = fh, size, name, sink
+        self.inflate_left = limits.decompressed_budget(size)
+        self.inflate_budget = self.inflate_left
+        self.records_left = limits.record_budget(size)
+        self.records_budget = self.records_left
+        self.declared_left = limits.declarations_max
         self.profile = ""
+        self.header_seen = self.footer_seen = self.data_end_seen = False
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, RawChannel] = {}
+        self.wanted: dict[int, RawChannel] = {}
         self.messages = 0
-        self.footer_seen = False
-        self.header_seen = False
+        self.salvaged = 0
+        self.pending: list[tuple[int, bytes, int]] = []  # unchunked messages of wanted channels
+        self.pending_bytes = 0
 
-    def add(self, record: object) -> None:
+    # ------------------------------------------------------------------ top level
+
+    def run(self) -> ScanResult:
+        self._check_magic()
+        good_end = self._records()
+        self._flush()
+        trunc = None
+        if not self.footer_seen:
+            if not self.data_end_seen:
+                self._salvage(good_end)
+            trunc = Truncation(self.size, good_end, self.messages, self.salvaged, self.data_end_seen)
+            if self.messages == 0 and not trunc.data_complete:
+                raise LogFormatError(
+                    f"{self.name} is truncated: it ends after {self.size} bytes without the MCAP footer, "
+                    "before any message"
+                )
+        return ScanResult(
+            self.profile,
+            list(self.channels.values()),
+            self.messages,
+            self.inflate_budget - self.inflate_left,
+            self.records_budget - self.records_left,
+            trunc,
+        )
+
+    def _records(self) -> int:
+        """Walks the top-level records; returns the end of the last complete one. Records PRISM
+        does not use (message and chunk indexes, statistics, attachments) are skipped unparsed,
+        but their bytes still count for the data section's CRC."""
+        fh, size = self.fh, self.size
+        fh.seek(len(MAGIC))
+        pos = len(MAGIC)
+        crc = zlib.crc32(MAGIC)
+        while True:
+            head = fh.read(9)
+            if len(head) < 9:
+                return pos
+            op, length = _REC.unpack(head)
+            if length > size - pos - 9:
+                return pos  # the record runs past the end of the file: cut off there
+            self._count_records(1)
+            if op in _PARSED:
+                body = fh.read(length)
+                record = self._parse(op, body, pos)
+                if op == Opcode.DATA_END:
+                    assert isinstance(record, DataEnd)
+                    if record.data_section_crc not in (0, crc):
+                        raise LogFormatError(
+                            f"{self.name} is corrupt: the CRC of its data section does not match"
+                        )
+                crc = zlib.crc32(body, zlib.crc32(head, crc))
+                self._record(record)
+            else:
+                crc = zlib.crc32(head, crc)
+                left = length
+                while left:
+                    piece = fh.read(min(left, _FLUSH_BYTES))
+                    crc = zlib.crc32(piece, crc)
+                    left -= len(piece)
+            pos += 9 + length
+            if op == Opcode.FOOTER:
+                if fh.read(len(MAGIC)) != MAGIC:
+                    self.footer_seen = False  # no closing magic: as good as cut after the footer
+                    self.data_end_seen = True
+                return pos
+
+    def _parse(self, op: int, body: bytes, pos: int) -> object:
+        stream = ReadDataStream(io.BytesIO(body))
+        try:
+            if op == Opcode.MESSAGE:
+                return Message.read(stream, len(body))
+            return _PARSED[op](stream)
+        except Exception as exc:  # the mcap library on untrusted bytes: any failure is a bad file
+            raise LogFormatError(
+                f"{self.name} is corrupt MCAP near byte {pos} of {self.size}: a malformed "
+                f"{Opcode(op).name.lower()} record ({type(exc).__name__}: {exc})"
+            ) from None
+
+    def _check_magic(self) -> None:
+        head = self.fh.read(len(MAGIC))
+        self.fh.seek(0)
+        if self.size == 0:
+            raise LogFormatError(f"{self.name} is empty, not an MCAP file")
+        if head != MAGIC[: len(head)] or (len(head) < len(MAGIC) and self.size >= len(MAGIC)):
+            raise LogFormatError(
+                f"{self.name} is not an MCAP file (it starts with {head[:8]!r}, not the MCAP magic)"
+            )
+        if self.size < len(MAGIC):
+            raise LogFormatError(f"{self.name} is truncated: {self.size} bytes, shorter than the MCAP magic")
+
+    def _record(self, record: object) -> None:
         if isinstance(record, Header):
+            if self.header_seen:
+                raise LogFormatError("corrupt MCAP: a second Header record")
             self.header_seen = True
             self.profile = record.profile
-        elif not self.header_seen:
+            return
+        if not self.header_seen:
             raise LogFormatError(
                 f"MCAP file does not begin with a Header record (found {type(record).__name__})"
             )
-        elif isinstance(record, Chunk):
-            for inner in _chunk_records(record):
-                self.add(inner)
+        if isinstance(record, Message):
+            self._unchunked(record)
+            return
+        self._flush()  # unchunked messages are handed over before anything that follows them
+        if isinstance(record, Chunk):
+            self._chunk(record)
         elif isinstance(record, Schema):
-            self.schemas[record.id] = record
+            self._schema(record)
         elif isinstance(record, Channel):
-            self._add_channel(record)
-        elif isinstance(record, Message):
-            ch = self.channels.get(record.channel_id)
-            if ch is None:
-                raise LogFormatError(
-                    f"corrupt MCAP: a message refers to undeclared channel id {record.channel_id}"
-                )
-            ch.log_times.append(record.log_time)
-            ch.data.append(record.data)
-            self.messages += 1
+            self._channel(record)
+        elif isinstance(record, DataEnd):
+            self.data_end_seen = True
         elif isinstance(record, Footer):
             self.footer_seen = True
 
-    def _add_channel(self, ch: Channel) -> None:
+    # ------------------------------------------------------------------ declarations
+
+    def _declare(self, nbytes: int) -> None:
+        self.declared_left -= nbytes
+        if self.declared_left < 0:
+            raise LogFormatError(
+                f"{self.name} declares more schema and channel data than PRISM reads "
+                f"({DEFAULT_LIMITS.declarations_max} bytes; corrupt file?)"
+            )
+
+    def _schema(self, s: Schema) -> None:
+        if s.id in self.schemas:
+            return  # schemas are repeated in the summary section
+        self._declare(len(s.data) + len(s.name) + len(s.encoding))
+        self.schemas[s.id] = s
+
+    def _channel(self, ch: Channel) -> None:
         if ch.id in self.channels:
             return  # channels are repeated in the summary section
+        self._declare(len(ch.topic) + len(ch.message_encoding) + 16)
         schema = None
         if ch.schema_id != 0:
             schema = self.schemas.get(ch.schema_id)
@@ -177,47 +298,220 @@ class _Collector:
                 raise LogFormatError(
                     f"corrupt MCAP: channel '{ch.topic}' refers to undeclared schema id {ch.schema_id}"
                 )
-        self.channels[ch.id] = RawChannel(ch.id, ch.topic, ch.message_encoding, schema)
+        raw = RawChannel(ch.id, ch.topic, ch.message_encoding, schema)
+        self.channels[ch.id] = raw
+        if self.sink.wants(raw):
+            self.wanted[ch.id] = raw
+
+    def _undeclared(self, channel_id: int) -> LogFormatError:
+        return LogFormatError(f"corrupt MCAP: a message refers to undeclared channel id {channel_id}")
+
+    # ------------------------------------------------------------------ messages
+
+    def _count_records(self, n: int) -> None:
+        self.records_left -= n
+        if self.records_left < 0:
+            raise LogFormatError(
+                f"{self.name} holds more than {self.records_budget} records for its {self.size} bytes "
+                "(the limit for a file of this size; corrupt or not a robot log?)"
+            )
+
+    def _unchunked(self, m: Message) -> None:
+        ch = self.channels.get(m.channel_id)
+        if ch is None:
+            raise self._undeclared(m.channel_id)
+        ch.messages += 1
+        self.messages += 1
+        if m.channel_id in self.wanted:
+            self.pending.append((m.channel_id, m.data, m.log_time))
+            self.pending_bytes += len(m.data)
+            if self.pending_bytes >= _FLUSH_BYTES:
+                self._flush()
+
+    def _flush(self) -> None:
+        if not self.pending:
+            return
+        buf = b"".join(d for _, d, _ in self.pending)
+        refs: dict[int, MessageRefs] = {}
+        off = 0
+        for cid, data, log_time in self.pending:
+            r = refs.setdefault(cid, MessageRefs())
+            r.starts.append(off)
+            off += len(data)
+            r.ends.append(off)
+            r.log_times.append(log_time)
+        self.pending, self.pending_bytes = [], 0
+        for cid, r in refs.items():
+            self.sink.take(self.wanted[cid], buf, r)
+
+    def _chunk(self, chunk: Chunk) -> None:
+        buf = self._inflate(chunk)
+        if chunk.uncompressed_crc != 0 and zlib.crc32(buf) != chunk.uncompressed_crc:
+            raise LogFormatError(
+                f"corrupt MCAP chunk: CRC of its {len(buf)} bytes does not match (file damaged?)"
+            )
+        self._walk(buf, partial=False)
+
+    def _take_inflate(self, size: int) -> None:
+        if size > self.inflate_left:
+            raise LogFormatError(
+                f"{self.name} decompresses to more than {self.inflate_budget} bytes, the limit for a file "
+                f"of {self.size} bytes (a chunk declares {size} bytes; corrupt or a decompression bomb?)"
+            )
+        self.inflate_left -= size
+
+    def _inflate(self, chunk: Chunk) -> bytes:
+        size = chunk.uncompressed_size
+        self._take_inflate(size)
+        out = _decompress(chunk.compression, chunk.data, size, partial=False)
+        if len(out) != size:
+            raise LogFormatError(
+                f"corrupt MCAP chunk: {len(out)}{'+' if len(out) > size else ''} bytes after "
+                f"decompression, its header says {size}"
+            )
+        return out
+
+    def _walk(self, buf: bytes, *, partial: bool) -> None:
+        """Every record of a chunk's bytes; a partial chunk stops at its first incomplete record."""
+        n = len(buf)
+        off = 0
+        records = messages = 0
+        found: dict[int, MessageRefs] = {}
+        counts: dict[int, int] = {}
+        rec, msg = _REC.unpack_from, _MSG.unpack_from
+        channels, wanted = self.channels, self.wanted
+        allowed = self.records_left
+        try:
+            while off < n:
+                if off + 9 > n:
+                    raise _Cut
+                op, length = rec(buf, off)
+                body = off + 9
+                end = body + length
+                if end > n:
+                    raise _Cut
+                records += 1
+                if records > allowed:
+                    break  # counted below: the record limit stops the walk here
+                if op == Opcode.MESSAGE:
+                    if length < _MSG_HEAD:
+                        raise LogFormatError("corrupt MCAP chunk: a message record is too short")
+                    cid, _, log_time, _ = msg(buf, body)
+                    messages += 1
+                    if cid in wanted:
+                        r = found.get(cid)
+                        if r is None:
+                            r = found[cid] = MessageRefs()
+                        r.starts.append(body + _MSG_HEAD)
+                        r.ends.append(end)
+                        r.log_times.append(log_time)
+                    elif cid in channels:
+                        counts[cid] = counts.get(cid, 0) + 1
+                    else:
+                        raise self._undeclared(cid)
+                elif op in (Opcode.CHANNEL, Opcode.SCHEMA):
+                    self._hand_over(buf, found, counts)  # earlier messages first
+                    found, counts = {}, {}
+                    stream = ReadDataStream(io.BytesIO(buf[body:end]))
+                    try:
+                        if op == Opcode.CHANNEL:
+                            self._channel(Channel.read(stream))
+                        else:
+                            self._schema(Schema.read(stream))
+                    except LogFormatError:
+                        raise
+                    except Exception as exc:  # a malformed record inside a checksummed chunk
+                        raise LogFormatError(
+                            f"corrupt MCAP chunk: {type(exc).__name__} in a channel or schema record"
+                        ) from None
+                off = end
+        except _Cut:
+            if not partial:
+                raise LogFormatError("corrupt MCAP chunk: a record runs past the end of its chunk") from None
+        finally:
+            self._count_records(records)
+        self.messages += messages
+        if partial:
+            self.salvaged += messages
+        self._hand_over(buf, found, counts)
+
+    def _hand_over(self, buf: bytes, found: dict[int, MessageRefs], counts: dict[int, int]) -> None:
+        for cid, k in counts.items():
+            self.channels[cid].messages += k
+        for cid, refs in found.items():
+            ch = self.wanted[cid]
+            ch.messages += len(refs.starts)
+            self.sink.take(ch, buf, refs)
+
+    # ------------------------------------------------------------------ a cut file
+
+    def _salvage(self, at: int) -> None:
+        """The complete records of a chunk that the cut went through (the last seconds of a run)."""
+        self.fh.seek(at)
+        tail = self.fh.read(self.size - at)
+        if len(tail) < 9 or tail[0] != Opcode.CHUNK:
+            return
+        head = 9
+        if len(tail) < head + _CHUNK_HEAD.size:
+            return
+        _, _, size, _, clen = _CHUNK_HEAD.unpack_from(tail, head)
+        pos = head + _CHUNK_HEAD.size
+        if len(tail) < pos + clen + 8:
+            return
+        try:
+            compression = tail[pos : pos + clen].decode()
+        except UnicodeDecodeError:
+            return
+        pos += clen + 8  # the data length, which the cut made wrong
+        size = min(size, self.inflate_left)
+        try:
+            buf = _decompress(compression, tail[pos:], size, partial=True)
+        except LogFormatError:
+            return
+        self._take_inflate(len(buf))
+        self._walk(buf, partial=True)
 
 
-def _chunk_records(chunk: Chunk) -> list[object]:
-    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
-        raise LogFormatError(
-            f"MCAP chunk declares {chunk.uncompressed_size} uncompressed bytes, over the "
-            f"{MAX_CHUNK_BYTES}-byte limit (corrupt file?)"
-        )
-    raw = _decompress(chunk)
-    if len(raw) != chunk.uncompressed_size:
-        raise LogFormatError(
-            f"corrupt MCAP chunk: {len(raw)} bytes after decompression, header says {chunk.uncompressed_size}"
-        )
-    plain = dataclasses.replace(chunk, compression="", data=raw)
+class _Cut(Exception):
+    """A record of a chunk continues past the bytes at hand."""
+
+
+def _decompress(compression: str, data: bytes, size: int, *, partial: bool) -> bytes:
+    """At most ``size + 1`` bytes of output (one more shows a lie); ``partial``: keep what inflates."""
     try:
-        return list(breakup_chunk(plain, validate_crc=True))
-    except (struct.error, ValueError, IndexError) as exc:
-        raise LogFormatError(f"corrupt MCAP chunk: {type(exc).__name__}: {exc}") from None
-
-
-def _decompress(chunk: Chunk) -> bytes:
-    limit = chunk.uncompressed_size
-    if chunk.compression == "":
-        return bytes(chunk.data)
-    try:
-        if chunk.compression == "zstd":
+        if compression == "":
+            return bytes(data[: size + 1])
+        if compression == "zstd":
             import zstandard
 
-            out = io.BytesIO()
-            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as rd:
-                while out.tell() <= limit:
-                    piece = rd.read(_PIECE)
-                    if not piece:
-                        break
-                    out.write(piece)
-            return out.getvalue()
-        if chunk.compression == "lz4":
+            reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
+            return _read_upto(reader.read, size + 1, partial)
+        if compression == "lz4":
             import lz4.frame
 
-            return lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+            dec = lz4.frame.LZ4FrameDecompressor()
+            return dec.decompress(data, max_length=size + 1)
+    except LogFormatError:
+        raise
     except Exception as exc:  # decompressors on corrupt input raise their own error types
-        raise LogFormatError(f"corrupt MCAP chunk: {chunk.compression} decompression failed: {exc}") from None
-    raise LogFormatError(f"MCAP chunk uses unsupported compression '{chunk.compression}'")
+        if partial:
+            return b""
+        raise LogFormatError(f"corrupt MCAP chunk: {compression} decompression failed: {exc}") from None
+    raise LogFormatError(f"MCAP chunk uses unsupported compression '{compression}'")
+
+
+def _read_upto(read: Callable[[int], bytes], limit: int, partial: bool) -> bytes:
+    parts: list[bytes] = []
+    got = 0
+    while got < limit:
+        try:
+            piece = read(limit - got)
+        except Exception:
+            if partial:
+                break
+            raise
+        if not piece:
+            break
+        parts.append(piece)
+        got += len(piece)
+    return b"".join(parts) if len(parts) != 1 else parts[0]

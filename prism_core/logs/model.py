@@ -83,6 +83,8 @@ class LogSummary:
     has_base: bool = True
     phases: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    clock: str = "stamp"  # the times the streams were aligned on: "stamp" (the messages') or "log_time"
+    truncated: bool = False  # the file was cut short (crash, power loss): read up to its last message
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
