@@ -34,7 +34,12 @@ def test_export_carries_the_robot_and_the_scene_events(g1, run: Trajectory) -> N
     assert log.has_base and [p.name for p in log.phases] == list(g1.phase_names)
     scene = adapter_for(g1).log_scene(g1, run)
     assert 0 < scene["grasp_time"] < scene["release_time"] < run.time[-1]
-    assert {k: scene[k] for k in run.scene} == run.scene
+    # poses only, as a robot team knows them: nothing of the simulated task's script
+    assert set(scene) == {
+        "cart", "cart_height", "place_kind", "place", "place_height", "object", "object_yaw",
+        "grasp_time", "release_time",
+    }
+    assert scene["cart"] == pytest.approx(run.scene["cart"]) and scene["place_kind"] == run.scene["place_kind"]
 
 
 @pytest.mark.parametrize("encoding", ["json", "ros2"])

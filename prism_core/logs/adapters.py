@@ -22,6 +22,7 @@ from prism_core.errors import InputError
 from prism_core.logs.errors import LogFormatError
 from prism_core.logs.model import PhaseMarker, RobotStates
 from prism_core.logs.resample import rotate, rotate_inverse
+from prism_core.state_layout import state_slices
 from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -40,6 +41,8 @@ class LogAdapter(Protocol):
     def robot_states(self, scenario: Scenario, traj: Trajectory) -> RobotStates: ...
 
     def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]: ...
+
+    def check_scene(self, scenario: Scenario, scene: dict[str, Any]) -> list[str]: ...
 
     def trajectory_from_robot_states(
         self,
@@ -103,6 +106,11 @@ class MujocoRobotAdapter:
         """The ``scene`` to ship beside an exported log so that it can be imported again."""
         return dict(traj.scene)
 
+    def check_scene(self, scenario: Scenario, scene: dict[str, Any]) -> list[str]:
+        """Raise InputError naming what is wrong with ``scene``, before any log is read; the notes
+        to add to the import's summary. By default any scene is taken as it is."""
+        return []
+
     def _layout(self, model: mujoco.MjModel) -> tuple[int | None, int | None, np.ndarray, np.ndarray]:
         base_q = base_v = None
         if self.base_joint is not None:
@@ -161,19 +169,23 @@ class MujocoRobotAdapter:
         data = mujoco.MjData(model)
         if self.fill_scene is not None:
             self.fill_scene(scenario, model, data, scene)
-        lin_world = rotate(states.base_quat, states.base_linvel)
         size = mujoco.mj_stateSize(model, scenario.state_spec)
-        physics = np.empty((len(states), size))
-        for i in range(len(states)):
-            data.time = states.time[i]
-            if base_q is not None and base_v is not None:
-                data.qpos[base_q : base_q + 3] = states.base_pos[i]
-                data.qpos[base_q + 3 : base_q + 7] = states.base_quat[i]
-                data.qvel[base_v : base_v + 3] = lin_world[i]
-                data.qvel[base_v + 3 : base_v + 6] = states.base_angvel[i]
-            data.qpos[qadr] = states.joint_pos[i]
-            data.qvel[vadr] = states.joint_vel[i]
-            mujoco.mj_getState(model, data, physics[i], scenario.state_spec)
+        base = np.empty(size)
+        mujoco.mj_getState(model, data, base, scenario.state_spec)
+        # every row is the scene's row with the robot's time, joints and base put in: by columns
+        sl = state_slices(model, scenario.state_spec)
+        physics = np.tile(base, (len(states), 1))
+        if "time" in sl:
+            physics[:, sl["time"]] = states.time[:, None]
+        qpos, qvel = physics[:, sl["qpos"]], physics[:, sl["qvel"]]
+        if base_q is not None and base_v is not None:
+            qpos[:, base_q : base_q + 3] = states.base_pos
+            qpos[:, base_q + 3 : base_q + 7] = states.base_quat
+            qvel[:, base_v : base_v + 3] = rotate(states.base_quat, states.base_linvel)
+            qvel[:, base_v + 3 : base_v + 6] = states.base_angvel
+        qpos[:, qadr] = states.joint_pos
+        qvel[:, vadr] = states.joint_vel
+        physics[:, sl["qpos"]], physics[:, sl["qvel"]] = qpos, qvel
         if self.controller_state is not None:
             controller = np.asarray(self.controller_state(scenario, states), dtype=np.float64)
         else:

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import mujoco
+
 from prism_core.errors import InputError
 from prism_core.logs.adapters import adapter_for, phase_markers
+from prism_core.logs.limits import max_samples
 from prism_core.logs.model import LogSummary, RobotLog
-from prism_core.logs.reader import DEFAULT_MAX_GAP, DEFAULT_MIN_DURATION, Source, read_mcap
+from prism_core.logs.reader import DEFAULT_MAX_GAP, DEFAULT_MIN_DURATION, Source, check_rate, read_mcap
 from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -18,6 +21,14 @@ if TYPE_CHECKING:
 def scenario_rate_hz(scenario: Scenario) -> float:
     """The rate of the scenario's nominal trajectories: one state per controller period."""
     return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
+
+
+def scenario_row_bytes(scenario: Scenario) -> int:
+    """Bytes one resampled state takes in a trajectory: physics row, controller row, time, phase."""
+    model = scenario.model()
+    physics = mujoco.mj_stateSize(model, scenario.state_spec)
+    controller = scenario.controller_dim or 0
+    return 8 * (physics + controller + 1) + 2
 
 
 def scenario_has_base(scenario: Scenario) -> bool:
@@ -31,6 +42,12 @@ def scenario_has_base(scenario: Scenario) -> bool:
         return True  # the scenario implements the hooks itself: assume a mobile robot
 
 
+def check_options(scenario: Scenario, rate_hz: float | None) -> None:
+    """``rate_hz`` at most the scenario's control rate: a replay starts at a controller period, so
+    states between periods (and a controller memory rebuilt at another rate) would be invented."""
+    check_rate(rate_hz, scenario_rate_hz(scenario))
+
+
 def read_log_for_scenario(
     source: Source,
     scenario: Scenario,
@@ -38,8 +55,10 @@ def read_log_for_scenario(
     rate_hz: float | None = None,
     min_duration: float = DEFAULT_MIN_DURATION,
     max_gap: float | None = DEFAULT_MAX_GAP,
+    name: str | None = None,
 ) -> RobotLog:
     """Read a log with the scenario's joint order and rate; a floating base needs odometry."""
+    check_options(scenario, rate_hz)
     return read_mcap(
         source,
         joint_names=scenario.joint_names(),
@@ -47,21 +66,45 @@ def read_log_for_scenario(
         require_base=scenario_has_base(scenario),
         min_duration=min_duration,
         max_gap=max_gap,
+        max_rate_hz=scenario_rate_hz(scenario),
+        sample_limit=max_samples(scenario_row_bytes(scenario)),
+        name=name,
     )
 
 
 def log_to_trajectory(log: RobotLog, scenario: Scenario, scene: dict[str, Any] | None = None) -> Trajectory:
     """An uploaded trajectory (``source='uploaded'``, no seed); the scene supplies the non-robot state."""
-    traj = scenario.trajectory_from_robot_states(log.states, dict(scene or {}), log.rate_hz, log.phases)
+    scene = dict(scene or {})
+    notes = adapter_for(scenario).check_scene(scenario, scene) if _has_adapter(scenario) else []
+    traj = scenario.trajectory_from_robot_states(log.states, scene, log.rate_hz, log.phases)
     if log.summary is not None:
+        log.summary.notes.extend(n for n in notes if n not in log.summary.notes)
         traj.extra = {**traj.extra, "log": log.summary.to_dict()}
     return traj
+
+
+def _has_adapter(scenario: Scenario) -> bool:
+    try:
+        adapter_for(scenario)
+    except InputError:
+        return False  # the scenario implements the log hooks itself
+    return True
+
+
+def check_scene(scenario: Scenario, scene: dict[str, Any] | None) -> list[str]:
+    """The scene checked before the log is read (InputError naming the field); notes about it."""
+    if not _has_adapter(scenario):
+        return []
+    return adapter_for(scenario).check_scene(scenario, dict(scene or {}))
 
 
 def import_log(
     source: Source, scenario: Scenario, scene: dict[str, Any] | None = None, **read_kw: Any
 ) -> tuple[Trajectory, LogSummary]:
-    """File -> (trajectory, summary) in one call: what an upload does."""
+    """File -> (trajectory, summary) in one call: what an upload does. The scene and options are
+    checked before the file is read."""
+    check_scene(scenario, scene)
+    check_options(scenario, read_kw.get("rate_hz"))
     log = read_log_for_scenario(source, scenario, **read_kw)
     assert log.summary is not None  # read_mcap always fills it
     return log_to_trajectory(log, scenario, scene), log.summary

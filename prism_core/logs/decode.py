@@ -109,7 +109,10 @@ def classify(ch: RawChannel) -> tuple[str, str] | None:
     if ch.message_encoding == "json" and ch.schema_name in _JSON_KIND:
         return _JSON_KIND[ch.schema_name], "json"
     if ch.message_encoding == "cdr" and ch.schema.encoding == "ros2msg" and ch.schema_name in _ROS_KIND:
-        return _ROS_KIND[ch.schema_name], "ros2"
+        kind = _ROS_KIND[ch.schema_name]
+        if kind == "phase" and ch.topic.rsplit("/", 1)[-1] != "phase":
+            return None  # a std_msgs/String is a phase marker only on a .../phase topic
+        return kind, "ros2"
     return None
 
 

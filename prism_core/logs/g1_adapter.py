@@ -2,11 +2,11 @@
 
 Physics row layout (A's model): qpos = pelvis free joint (7) + 29 joints + object free joint (7);
 the cart, table and shelf are mocap bodies; the grasp is the weld ``grasp`` (``eq_active``).
-A robot log records none of the scene, so the ``scene`` dict supplies it: the scenario's
-``SceneParams`` fields (furniture and object placement, as in a simulated trajectory's ``scene``)
-plus, optionally, ``grasp_time`` / ``release_time`` (seconds on the log's clock). Between them the
-object is held: welded to the right hand at the weld's pose, its velocity that of the hand.
-Before the grasp it lies where the scene puts it; after the release it stays where it was let go.
+A robot log records none of the scene, so the ``scene`` dict supplies it: furniture and object
+poses and optional ``grasp_time`` / ``release_time`` (``g1_scene``). Between them the object is
+held: welded to the right hand at the weld's pose, its velocity that of the hand. Before the grasp
+it lies where the scene puts it (or where the hand takes it); after the release it stays where it
+was let go.
 
 The controller row (the policy's last raw action) is not in a log either. It is rebuilt by
 running the velocity policy along the logged states, with the command estimated from the logged
@@ -16,14 +16,13 @@ state consistent with the motion rather than from a zero action.
 
 from __future__ import annotations
 
-from dataclasses import fields
 from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
-from prism_core.errors import InputError
 from prism_core.logs.adapters import MujocoRobotAdapter
+from prism_core.logs.g1_scene import G1Scene, parse_scene
 from prism_core.logs.model import RobotStates
 from prism_core.state_layout import state_slices
 from prism_core.trajectory import Trajectory
@@ -32,30 +31,42 @@ if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario
 
 COMMAND_SMOOTHING = 0.5  # s, centred moving average of the base twist used as the velocity command
-EVENT_KEYS = ("grasp_time", "release_time")
-
-
-def _scene_params(scene: dict[str, Any]):
-    from prism_core.scenarios.g1_conveyor.scene import SceneParams
-
-    names = [f.name for f in fields(SceneParams)]
-    missing = [n for n in names if n not in scene]
-    if missing:
-        raise InputError(
-            f"g1_conveyor scene lacks {', '.join(missing)} (needed to place the furniture and object)"
-        )
-    try:
-        return SceneParams(**{n: scene[n] for n in names})
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"g1_conveyor scene is malformed: {exc}") from None
 
 
 def _fill_scene(
     scenario: Scenario, model: mujoco.MjModel, data: mujoco.MjData, scene: dict[str, Any]
 ) -> None:
-    from prism_core.scenarios.g1_conveyor.scene import apply_scene
+    place_scene(model, data, parse_scene(scene))
 
-    apply_scene(model, data, _scene_params(scene))
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def place_scene(model: mujoco.MjModel, data: mujoco.MjData, s: G1Scene) -> None:
+    """Furniture and object of ``s`` in a fresh ``data`` (the robot's joints are set per state)."""
+    from prism_core.scenarios.g1_conveyor.scene import FURNITURE, OBJECT_HALF, PARK
+
+    mujoco.mj_resetData(model, data)
+    mid = {n: model.body(n).mocapid[0] for n in FURNITURE}
+    for n in FURNITURE:  # the furniture a run does not use stands far away, as in the simulator
+        data.mocap_pos[mid[n]] = PARK + np.array([0.0, 3.0 * mid[n], 0.0])
+        data.mocap_quat[mid[n]] = (1, 0, 0, 0)
+    cx, cy, cyaw = s.cart
+    data.mocap_pos[mid["cart"]] = (cx, cy, s.cart_height)
+    data.mocap_quat[mid["cart"]] = _yaw_quat(cyaw)
+    px, py, pyaw = s.place
+    data.mocap_pos[mid[s.place_kind]] = (px, py, s.place_height)
+    data.mocap_quat[mid[s.place_kind]] = _yaw_quat(pyaw)
+    jadr = model.jnt_qposadr[model.joint("object_free").id]
+    if s.object_xy is None:  # placed at the grasp from the hand's pose, or absent: parked
+        data.qpos[jadr : jadr + 3] = PARK + np.array([0.0, -3.0, 1.0])
+        data.qpos[jadr + 3 : jadr + 7] = (1, 0, 0, 0)
+    else:
+        z = s.object_z if s.object_z is not None else s.cart_height + OBJECT_HALF[2] + 0.001
+        data.qpos[jadr : jadr + 3] = (*s.object_xy, z)
+        data.qpos[jadr + 3 : jadr + 7] = _yaw_quat(s.object_yaw if s.object_yaw is not None else cyaw)
+    mujoco.mj_forward(model, data)
 
 
 def _policy_memory(scenario: Scenario, states: RobotStates) -> np.ndarray:
@@ -72,19 +83,18 @@ def _policy_memory(scenario: Scenario, states: RobotStates) -> np.ndarray:
     jpos, jvel = states.joint_pos.copy(), states.joint_vel.copy()
     jpos[:, C.ARMS] = C.DEFAULT_POSE[C.ARMS]  # the policy never sees the scripted arms (control.py)
     jvel[:, C.ARMS] = 0.0
+    # everything but the last action, for all states at once; only that part is sequential
+    obs = observation(states.base_quat, states.base_angvel, command, jpos, jvel, np.zeros((n, C.NJ)))
+    obs = np.ascontiguousarray(obs, dtype=np.float32)  # what VelocityPolicy feeds the session
+    session, inp, outp = policy.session, policy.input_name, policy.output_name
     out = np.zeros((n, C.NJ))
-    last = np.zeros((1, C.NJ))
+    x = np.empty((1, obs.shape[1]), dtype=np.float32)
+    last = np.zeros(C.NJ)
     for i in range(n):
-        out[i] = last[0]  # the row holds the action *before* its period, as run_nominal records it
-        obs = observation(
-            states.base_quat[i : i + 1],
-            states.base_angvel[i : i + 1],
-            command[i : i + 1],
-            jpos[i : i + 1],
-            jvel[i : i + 1],
-            last,
-        )
-        last = np.asarray(policy(obs), dtype=np.float64).reshape(1, C.NJ)
+        out[i] = last  # the row holds the action *before* its period, as run_nominal records it
+        x[0] = obs[i]
+        x[0, -C.NJ :] = last
+        last = session.run([outp], {inp: x})[0][0].astype(np.float64)
     return out
 
 
@@ -100,23 +110,41 @@ class G1LogAdapter(MujocoRobotAdapter):
             controller_dim=C.NJ,
         )
 
+    def check_scene(self, scenario: Scenario, scene: dict[str, Any]) -> list[str]:
+        return parse_scene(scene).notes()
+
     def trajectory_from_robot_states(
         self, scenario: Scenario, states: RobotStates, scene: dict[str, Any], rate_hz: float, phases=()
     ) -> Trajectory:
+        s = parse_scene(scene)
         traj = super().trajectory_from_robot_states(scenario, states, scene, rate_hz, phases)
-        grasp, release = (scene.get(k) for k in EVENT_KEYS)
-        if grasp is not None:
-            _hold_object(scenario, traj, float(grasp), float(release) if release is not None else np.inf)
+        if s.grasp_time is not None:
+            release = s.release_time if s.release_time is not None else np.inf
+            _hold_object(scenario, traj, s.grasp_time, release, place_before=s.object_xy is None)
         traj.extra = {**traj.extra, "controller_columns": "policy last action, rebuilt from the log"}
         return traj
 
     def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]:
-        """The scene to ship with an exported log: the trajectory's, plus its grasp/release times."""
+        """The scene to ship with an exported log, as a robot team would give it: the furniture and
+        object poses of the run's first state, and its grasp and release times."""
         model = scenario.model()
         sl = state_slices(model, traj.state_spec)
         eq = model.equality("grasp").id
         active = traj.physics[:, sl["eq_active"]][:, eq] > 0.5
-        scene = dict(traj.scene)
+        data = mujoco.MjData(model)
+        mujoco.mj_setState(model, data, traj.physics[0], traj.state_spec)
+        jadr = model.jnt_qposadr[model.joint("object_free").id]
+        w, x, y, z = data.qpos[jadr + 3 : jadr + 7]
+        p = traj.scene
+        scene: dict[str, Any] = {
+            "cart": [float(v) for v in p["cart"]],
+            "cart_height": float(p["cart_height"]),
+            "place_kind": p["place_kind"],
+            "place": [float(v) for v in p["place"]],
+            "place_height": float(p["place_height"]),
+            "object": [float(v) for v in data.qpos[jadr : jadr + 3]],
+            "object_yaw": float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))),
+        }
         t = traj.time - traj.time[0]
         on = np.flatnonzero(active[1:] & ~active[:-1]) + 1
         off = np.flatnonzero(~active[1:] & active[:-1]) + 1
@@ -130,8 +158,11 @@ class G1LogAdapter(MujocoRobotAdapter):
         return scene
 
 
-def _hold_object(scenario: Scenario, traj: Trajectory, t_grasp: float, t_release: float) -> None:
-    """Rewrite the object part of the rows: held (welded) in [t_grasp, t_release), then left."""
+def _hold_object(
+    scenario: Scenario, traj: Trajectory, t_grasp: float, t_release: float, *, place_before: bool
+) -> None:
+    """Rewrite the object part of the rows: held (welded) in [t_grasp, t_release), then left;
+    ``place_before``: before the grasp it lies where the hand takes it."""
     from prism_core.scenarios.g1_conveyor.scene import held_object_pose
 
     model = scenario.model()
@@ -154,6 +185,11 @@ def _hold_object(scenario: Scenario, traj: Trajectory, t_grasp: float, t_release
     lin = np.gradient(pos, traj.time[idx], axis=0) if idx.size > 1 else np.zeros((1, 3))
     ang = _body_angvel(quat, traj.time[idx])
     after = np.flatnonzero(traj.time >= t_release - eps)
+    if place_before:
+        for i in np.flatnonzero(traj.time < t_grasp - eps):
+            _set_object(
+                model, data, traj, i, qa, va, eq, pos[0], quat[0], np.zeros(3), np.zeros(3), active=False
+            )
     for k, i in enumerate(idx):
         _set_object(model, data, traj, i, qa, va, eq, pos[k], quat[k], lin[k], ang[k], active=True)
     for i in after:  # let go where it was released, at rest
