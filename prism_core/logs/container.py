@@ -48,7 +48,7 @@ _PARSED: dict[int, Callable[[ReadDataStream], object]] = {
     Opcode.DATA_END: DataEnd.read,
 }
 
-Source = str | os.PathLike[str] | bytes | bytearray | memoryview
+Source = str | os.PathLike[str] | bytes | bytearray | memoryview | IO[bytes]  # a file object: seekable
 
 
 @dataclass
@@ -115,26 +115,45 @@ class ScanResult:
     truncation: Truncation | None = None
 
 
-def _open(source: Source) -> tuple[IO[bytes], int, str]:
+def source_name(source: Source) -> str:
+    """How messages name a source: its path, or ``<bytes>`` / the file object's name."""
+    if isinstance(source, bytes | bytearray | memoryview):
+        return "<bytes>"
+    if isinstance(source, str | os.PathLike):
+        return str(source)
+    return str(getattr(source, "name", "<file>"))
+
+
+def _open(source: Source) -> tuple[IO[bytes], int, bool]:
+    """(file object, size, whether scan closes it)."""
     if isinstance(source, bytes | bytearray | memoryview):
         data = bytes(source)
-        return io.BytesIO(data), len(data), "<bytes>"
+        return io.BytesIO(data), len(data), True
+    if not isinstance(source, str | os.PathLike):
+        source.seek(0, io.SEEK_END)
+        size = source.tell()
+        source.seek(0)
+        return source, size, False  # the caller's file: read, not closed
     path = Path(source)
     if not path.is_file():
         raise LogFormatError(f"log file not found: {path}")
     try:
-        return path.open("rb"), path.stat().st_size, str(path)
+        return path.open("rb"), path.stat().st_size, True
     except OSError as exc:
         raise LogFormatError(f"cannot read log file {path}: {exc.strerror or exc}") from None
 
 
-def scan(source: Source, sink: Sink, limits: ReadLimits = DEFAULT_LIMITS) -> ScanResult:
-    """Read every record once, handing the wanted channels' messages to ``sink``."""
-    fh, size, name = _open(source)
+def scan(
+    source: Source, sink: Sink, limits: ReadLimits = DEFAULT_LIMITS, name: str | None = None
+) -> ScanResult:
+    """Read every record once, handing the wanted channels' messages to ``sink``; ``name``: how
+    messages call the file (default ``source_name``)."""
+    fh, size, owned = _open(source)
     try:
-        return _Scanner(fh, size, name, sink, limits).run()
+        return _Scanner(fh, size, name or source_name(source), sink, limits).run()
     finally:
-        fh.close()
+        if owned:
+            fh.close()
 
 
 class _Scanner:

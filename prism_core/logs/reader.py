@@ -9,7 +9,7 @@ import numpy as np
 
 from prism_core.logs import clock
 from prism_core.logs.clock import ReadAgain
-from prism_core.logs.container import Source, scan
+from prism_core.logs.container import Source, scan, source_name
 from prism_core.logs.decode import JointGroup, Streams, usable_hint
 from prism_core.logs.errors import LogFormatError
 from prism_core.logs.grid import Grid
@@ -47,8 +47,10 @@ def read_mcap(
     max_rate_hz: float = MAX_RATE_HZ,
     sample_limit: int | None = None,
     limits: ReadLimits = DEFAULT_LIMITS,
+    name: str | None = None,
 ) -> RobotLog:
-    """Read a robot log (path or bytes). Raises LogFormatError, and only that, for a bad file.
+    """Read a robot log (path, bytes or seekable file). Raises LogFormatError, and only that, for
+    a bad file; messages call it ``name`` (default: its path).
 
     ``joint_names``: the scenario's joint order; every name must be in the log (extra joints are
     ignored and reported). Without it, all logged joints in first-seen order.
@@ -57,7 +59,7 @@ def read_mcap(
     ``require_base``: reject a log without odometry (a floating-base robot needs its base pose).
     """
     check_rate(rate_hz, max_rate_hz)
-    args = _Args(joint_names, rate_hz, require_base, min_duration, max_gap, sample_limit, limits)
+    args = _Args(joint_names, rate_hz, require_base, min_duration, max_gap, sample_limit, limits, name)
     try:
         # with the rate known, JSON messages the grid does not read are checked, not parsed
         return _read(source, args, Grid(rate_hz) if rate_hz is not None else None)
@@ -74,11 +76,12 @@ class _Args:
     max_gap: float | None
     sample_limit: int | None
     limits: ReadLimits
+    name: str | None = None
 
 
 def _read(source: Source, a: _Args, lazy: Grid | None) -> RobotLog:
     sink = StreamSink(lazy)
-    result = scan(source, sink, a.limits)
+    result = scan(source, sink, a.limits, a.name)
     st = sink.streams(result.channels)
     found = _listing(st)
     if not st.joints:
@@ -106,7 +109,7 @@ def _read(source: Source, a: _Args, lazy: Grid | None) -> RobotLog:
     groups = [g for g in st.joints if any(n in wanted for n in g.names)]
     notes = list(st.notes)
     if result.truncation is not None:
-        notes.append(result.truncation.note(_name(source)))
+        notes.append(result.truncation.note(a.name or source_name(source)))
 
     sources = [clock.Source(_label(g, len(st.joints) > 1), g.times, g.all_times) for g in groups]
     if st.odom is not None:
@@ -218,10 +221,6 @@ def _rows(arr: np.ndarray, rows: np.ndarray) -> np.ndarray:
 
 def _label(g: JointGroup, several: bool) -> str:
     return f"{g.topic} ({', '.join(g.names[:3])}...)" if several else g.topic
-
-
-def _name(source: Source) -> str:
-    return "<bytes>" if isinstance(source, bytes | bytearray | memoryview) else str(source)
 
 
 def _listing(st: Streams) -> str:

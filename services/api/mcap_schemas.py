@@ -28,7 +28,11 @@ class LogSummaryOut(BaseModel):
     source_rates_hz: dict[str, float] = Field(description="median message rate per topic used")
     has_base: bool
     phases: list[str]
-    notes: list[str]
+    notes: list[str] = Field(
+        description="what reading did: a cut file, sorted messages, clocks, ignored scene keys"
+    )
+    clock: str = Field("stamp", description="the times the streams were aligned on: stamp or log_time")
+    truncated: bool = Field(False, description="the file was cut short: read up to its last readable message")
     sha256: str = Field(description="of the raw file, which is kept for audit")
     size_bytes: int
 
@@ -80,6 +84,8 @@ class McapCreated(TrajectoryCreated):
                         "has_base": False,
                         "phases": ["accelerate", "cruise", "decelerate", "rest"],
                         "notes": [],
+                        "clock": "stamp",
+                        "truncated": False,
                         "sha256": "9b1c…",
                         "size_bytes": 48213,
                     },

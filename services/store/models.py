@@ -236,7 +236,8 @@ class MonitorRow(Base):
 
 
 class LogFileRow(Base):
-    """The raw robot-log file an uploaded trajectory was imported from, kept for audit.
+    """A raw robot-log file, once per content (sha256), kept for audit; its bytes are the
+    ``log_file_parts`` rows. Each import of it (scenario, rate, scene) is a ``log_imports`` row.
 
     In the database (not the data dir) so that it commits in the same transaction as its
     trajectory and every API replica and backup sees it.
@@ -246,11 +247,34 @@ class LogFileRow(Base):
     __table_args__ = (UniqueConstraint("sha256"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    trajectory_id: Mapped[int] = mapped_column(ForeignKey("trajectories.id"), index=True)
     sha256: Mapped[str] = mapped_column(String(64))
     filename: Mapped[str] = mapped_column(String(255))
     size: Mapped[int] = mapped_column(BigInteger)
     encoding: Mapped[str] = mapped_column(String(16))
-    summary: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = _ts()
+
+
+class LogFilePartRow(Base):
+    """One piece of a raw log file, in order: stored and read a piece at a time, so an upload is
+    never held in memory whole."""
+
+    __tablename__ = "log_file_parts"
+
+    log_file_id: Mapped[int] = mapped_column(ForeignKey("log_files.id"), primary_key=True)
+    part: Mapped[int] = mapped_column(Integer, primary_key=True)
     data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class LogImportRow(Base):
+    """A trajectory made from a log file with these options; every trajectory imported from a
+    log has exactly one (the identity of an upload is the file's content plus the options)."""
+
+    __tablename__ = "log_imports"
+    __table_args__ = (UniqueConstraint("trajectory_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    log_file_id: Mapped[int] = mapped_column(ForeignKey("log_files.id"), index=True)
+    trajectory_id: Mapped[int] = mapped_column(ForeignKey("trajectories.id"))
+    options: Mapped[dict[str, Any]] = mapped_column(JSON)  # scenario, version, rate_hz, scene
+    summary: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = _ts()

@@ -80,7 +80,16 @@ def test_upload_prints_the_summary_then_json_says_already_stored(api, log_file):
     assert r.returncode == 0, r.stderr
     assert "stored (block_brake" in r.stdout and "joints matched: x" in r.stdout
     assert "encoding ros2" in r.stdout and "/joint_states" in r.stdout
-    again = upload(str(log_file / "run.mcap"), "--api", api, "--scenario", "block_brake", "--json")
+    again = upload(  # the same file with the same options: the same upload
+        str(log_file / "run.mcap"),
+        "--api",
+        api,
+        "--scenario",
+        "block_brake",
+        "--scene",
+        str(log_file / "scene.json"),
+        "--json",
+    )
     assert again.returncode == 0, again.stderr
     body = json.loads(again.stdout)
     assert body["created"] is False and body["log"]["encoding"] == "ros2" and body["source"] == "uploaded"

@@ -1,51 +1,58 @@
 """POST /v1/trajectories/mcap: a robot log (MCAP) becomes an uploaded trajectory.
 
-The body is spooled to a temporary file on disk (never held whole in memory while it arrives),
-capped by PRISM_MAX_UPLOAD_BYTES in the BodyLimit middleware; reading and storing run in a worker
-thread so a large log does not stall the event loop. The trajectory and the raw file commit in
-one transaction: a rejected log leaves nothing behind.
+The body arrives spooled to disk (Starlette's multipart parser; PRISM_MAX_UPLOAD_BYTES caps it in
+the BodyLimit middleware) and is read from there once to hash it and once to import it; storing
+reads it again in pieces. Work runs in a worker thread so a large log does not stall the event
+loop. The identity of an upload is the file's content plus its import options (scenario and
+version, rate, scene): the same file with the same options is found before it is read again;
+with other options it is another trajectory of the same stored file. The trajectory, its
+``log_imports`` link and (once per content) the file commit in one transaction: a rejected log
+leaves nothing behind, and no trajectory from a log exists without its file.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 from typing import IO, Annotated, Any
 
-from fastapi import APIRouter, File, Form, Request, Response, UploadFile, status
+from fastapi import APIRouter, File, Form, Response, UploadFile, status
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import select
+from sqlalchemy import insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
-from prism_core.logs.convert import import_log
-from prism_core.logs.errors import LogFormatError
+from prism_core.logs.convert import check_options, check_scene, import_log, scenario_rate_hz
+from prism_core.logs.limits import MAX_RATE_HZ
 from prism_core.scenarios import get_scenario
+from prism_core.scenarios.base import Scenario
 from prism_core.trajectory import Trajectory
 from services.api.deps import SessionDep, WriteKey
 from services.api.errors import responses
 from services.api.mcap_schemas import LogSummaryOut, McapCreated
 from services.api.strict_json import loads_strict
 from services.api.views import trajectory_out
-from services.store.models import LogFileRow, TrajectoryRow
+from services.store.models import LogFilePartRow, LogFileRow, LogImportRow, TrajectoryRow
 from services.store.repo import add_trajectory
 
 PATH = "/v1/trajectories/mcap"
 router = APIRouter(tags=["trajectories"])
-_COPY = 1 << 20
+_PIECE = 8 << 20  # bytes of a log_file_parts row, and of a read while hashing
 
 _ERRORS = responses()
 _ERRORS[422]["content"]["application/json"].pop("example")  # OpenAPI: "example" or "examples"
 _ERRORS[422]["content"]["application/json"]["examples"] = {
-    "not_mcap": {"value": {"detail": "not an MCAP file: it does not start with the MCAP magic bytes"}},
+    "not_mcap": {"value": {"detail": "the upload 'run.mcap' is not an MCAP file (it starts with …)"}},
     "no_channel": {
         "value": {"detail": "no usable channel: the log has no joint-state messages (…); found: …"}
     },
-    "missing_joints": {"value": {"detail": "the log misses joints of the scenario: …"}},
+    "missing_joints": {"value": {"detail": "missing joints: the log lacks … (it has 29 joints: …)"}},
+    "bomb": {
+        "value": {"detail": "the upload 'run.mcap' decompresses to more than 67108864 bytes, the limit …"}
+    },
+    "scene": {"value": {"detail": "g1_conveyor scene field 'grasp_time' must be a finite number …"}},
 }
 _ERRORS[413]["content"]["application/json"]["example"] = {
     "detail": "request body exceeds the limit of 268435456 bytes"
@@ -53,8 +60,9 @@ _ERRORS[413]["content"]["application/json"]["example"] = {
 
 
 @dataclass
-class _Spooled:
-    path: Path
+class _Upload:
+    file: IO[bytes]
+    filename: str
     sha256: str
     size: int
 
@@ -68,7 +76,6 @@ class _Spooled:
     summary="Upload a robot log (MCAP, JSON or ROS 2 CDR) as a nominal trajectory",
 )
 async def upload_mcap(
-    request: Request,
     session: SessionDep,
     response: Response,
     file: Annotated[UploadFile, File(description="the .mcap robot log")],
@@ -80,88 +87,127 @@ async def upload_mcap(
         Form(max_length=1_000_000, description="JSON object: the scene (non-robot state) of the run"),
     ] = None,
     rate_hz: Annotated[
-        float | None, Form(description="resampling rate; default: the scenario's control rate")
+        float | None,
+        Form(
+            gt=0,
+            le=MAX_RATE_HZ,
+            description="resampling rate; default and at most: the scenario's control rate",
+        ),
     ] = None,
 ) -> McapCreated:
-    tmp_dir = Path(request.app.state.settings.data_dir) / "tmp"
-    spooled = await run_in_threadpool(_spool, file.file, tmp_dir)
     try:
-        created, out = await run_in_threadpool(
-            _ingest, session, spooled, _display_name(file.filename), scenario, scene, rate_hz
-        )
+        up = await run_in_threadpool(_hashed, file.file, _display_name(file.filename))
+        created, out = await run_in_threadpool(_ingest, session, up, scenario, scene, rate_hz)
     finally:
-        spooled.path.unlink(missing_ok=True)
         await file.close()
     if not created:
         response.status_code = status.HTTP_200_OK
     return out
 
 
-def _spool(src: IO[bytes], tmp_dir: Path) -> _Spooled:
-    """Copy the upload to our own file (a path the MCAP reader can seek) while hashing it."""
-    tmp_dir.mkdir(parents=True, exist_ok=True)
+def _hashed(src: IO[bytes], filename: str) -> _Upload:
     digest = hashlib.sha256()
     size = 0
-    with tempfile.NamedTemporaryFile("wb", dir=tmp_dir, suffix=".mcap", delete=False) as dst:
-        try:
-            while block := src.read(_COPY):
-                digest.update(block)
-                size += len(block)
-                dst.write(block)
-        except BaseException:
-            Path(dst.name).unlink(missing_ok=True)  # e.g. disk full: leave no partial file
-            raise
-    return _Spooled(Path(dst.name), digest.hexdigest(), size)
+    src.seek(0)
+    while block := src.read(_PIECE):
+        digest.update(block)
+        size += len(block)
+    src.seek(0)
+    return _Upload(src, filename, digest.hexdigest(), size)
+
+
+def upload_key(sha256: str, options: dict[str, Any]) -> str:
+    """The trajectory key of a log upload: the file's content and the import options."""
+    text = json.dumps({"file": sha256, **options}, sort_keys=True, separators=(",", ":"))
+    return "log:" + hashlib.sha256(text.encode()).hexdigest()
+
+
+def import_options(sc: Scenario, rate_hz: float | None, scene: dict[str, Any]) -> dict[str, Any]:
+    """What besides the file decides the trajectory (the default rate spelled out: same identity)."""
+    rate = float(rate_hz) if rate_hz is not None else scenario_rate_hz(sc)
+    return {"scenario": sc.name, "version": sc.version, "rate_hz": rate, "scene": scene}
 
 
 def _ingest(
-    session: Session,
-    up: _Spooled,
-    filename: str,
-    scenario_name: str,
-    scene_text: str | None,
-    rate_hz: float | None,
+    session: Session, up: _Upload, scenario_name: str, scene_text: str | None, rate_hz: float | None
 ) -> tuple[bool, McapCreated]:
     sc = get_scenario(scenario_name)  # unknown -> InputError naming the available ones
     scene = _scene(scene_text)
-    try:
-        traj, summary = import_log(up.path, sc, scene, rate_hz=rate_hz)
-    except LogFormatError as exc:
-        # name the client's file, not the server's temporary path
-        raise LogFormatError(str(exc).replace(str(up.path), f"the upload '{filename}'")) from None
+    check_scene(sc, scene)  # a bad scene or rate is refused before the file is read
+    check_options(sc, rate_hz)
+    options = import_options(sc, rate_hz, scene)
+    key = upload_key(up.sha256, options)
+    known = _known(session, key)
+    if known is not None:
+        return False, _created(session, known[0], known[1], up, created=False)
+    traj, summary = import_log(up.file, sc, scene, rate_hz=rate_hz, name=f"the upload '{up.filename}'")
     sc.check_trajectory(traj)
     summary_dict = summary.to_dict()
     try:
-        row, created = _store(session, traj, summary_dict, up, filename)
+        row, created = _store(session, traj, key, options, summary_dict, up)
     except IntegrityError:
-        # a concurrent upload of the same log committed first: answer as for a repeat
+        # a concurrent upload of the same file committed first: store again against its rows
         session.rollback()
-        row, created = _store(session, traj, summary_dict, up, filename)
+        row, created = _store(session, traj, key, options, summary_dict, up)
+    return created, _created(session, row, summary_dict, up, created=created)
+
+
+def _known(session: Session, key: str) -> tuple[TrajectoryRow, dict[str, Any]] | None:
+    row = session.scalar(select(TrajectoryRow).where(TrajectoryRow.key == key))
+    if row is None:
+        return None
+    summary = session.scalar(select(LogImportRow.summary).where(LogImportRow.trajectory_id == row.id))
+    return (row, summary) if summary is not None else None
+
+
+def _created(
+    session: Session, row: TrajectoryRow, summary: dict[str, Any], up: _Upload, *, created: bool
+) -> McapCreated:
     base = trajectory_out(session, row).model_dump()
-    log = LogSummaryOut.from_summary(summary_dict, up.sha256, up.size)
-    return created, McapCreated(**base, created=created, log=log)
+    return McapCreated(**base, created=created, log=LogSummaryOut.from_summary(summary, up.sha256, up.size))
 
 
 def _store(
-    session: Session, traj: Trajectory, summary: dict[str, Any], up: _Spooled, filename: str
+    session: Session,
+    traj: Trajectory,
+    key: str,
+    options: dict[str, Any],
+    summary: dict[str, Any],
+    up: _Upload,
 ) -> tuple[TrajectoryRow, bool]:
-    """The trajectory and the raw file, committed together (or neither)."""
-    row, created = add_trajectory(session, traj)
-    known = session.scalar(select(LogFileRow.id).where(LogFileRow.sha256 == up.sha256))
-    if known is None:
-        session.add(
-            LogFileRow(
-                trajectory_id=row.id,
-                sha256=up.sha256,
-                filename=filename[:255],
-                size=up.size,
-                encoding=str(summary["encoding"]),
-                summary=summary,
-                data=up.path.read_bytes(),
-            )
+    """The trajectory, its link to the file and (the first time) the file, committed together."""
+    row, created = add_trajectory(session, traj, key=key)
+    file_id = session.scalar(select(LogFileRow.id).where(LogFileRow.sha256 == up.sha256))
+    if file_id is None:
+        f = LogFileRow(
+            sha256=up.sha256, filename=up.filename[:255], size=up.size, encoding=str(summary["encoding"])
         )
+        session.add(f)
+        session.flush()
+        file_id = f.id
+        _store_parts(session, file_id, up.file)
+    linked = session.scalar(select(LogImportRow.id).where(LogImportRow.trajectory_id == row.id))
+    if linked is None:
+        session.add(LogImportRow(log_file_id=file_id, trajectory_id=row.id, options=options, summary=summary))
     session.commit()
     return row, created
+
+
+def _store_parts(session: Session, file_id: int, src: IO[bytes]) -> None:
+    """The file's bytes in pieces, one statement each: never the whole file in memory."""
+    src.seek(0)
+    part = 0
+    while piece := src.read(_PIECE):
+        session.execute(insert(LogFilePartRow), [{"log_file_id": file_id, "part": part, "data": piece}])
+        part += 1
+
+
+def read_log_file(session: Session, file_id: int) -> bytes:
+    """A stored raw file's bytes, joined back from its parts."""
+    parts = session.scalars(
+        select(LogFilePartRow.data).where(LogFilePartRow.log_file_id == file_id).order_by(LogFilePartRow.part)
+    )
+    return b"".join(parts)
 
 
 def _display_name(filename: str | None) -> str:
