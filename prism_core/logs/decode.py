@@ -286,12 +286,11 @@ class ChannelDecoder:
         """(indexes matching the template, their stamps, indexes that do not)."""
         assert self.template is not None
         match = self.template.match
-        view = memoryview(buf)
         matched: list[int] = []
         stamps: list[int | None] = []
         rest: list[int] = []
         for k, (s, e) in enumerate(zip(refs.starts, refs.ends, strict=True)):
-            ok, stamp = match(view[s:e])
+            ok, stamp = match(buf, s, e)
             if ok:
                 matched.append(k)
                 stamps.append(stamp)

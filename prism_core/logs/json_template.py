@@ -26,9 +26,9 @@ class Template:
     pattern: re.Pattern[bytes]
     has_stamp: bool
 
-    def match(self, payload: bytes) -> tuple[bool, int | None]:
-        """(matches, stamp_ns of the match or None)."""
-        m = self.pattern.fullmatch(payload)
+    def match(self, buf: bytes, start: int = 0, end: int | None = None) -> tuple[bool, int | None]:
+        """Whether ``buf[start:end]`` matches (no copy), and the stamp_ns it carries (or None)."""
+        m = self.pattern.fullmatch(buf, start, len(buf) if end is None else end)
         if m is None:
             return False, None
         return True, int(m.group(1)) if self.has_stamp else None

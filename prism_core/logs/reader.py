@@ -15,7 +15,7 @@ from prism_core.logs.errors import LogFormatError
 from prism_core.logs.grid import Grid
 from prism_core.logs.limits import DEFAULT_LIMITS, DEFAULT_ROW_BYTES, MAX_RATE_HZ, ReadLimits, max_samples
 from prism_core.logs.model import LogSummary, PhaseMarker, RobotLog, RobotStates
-from prism_core.logs.resample import finite_difference, lerp, slerp, uniform_grid
+from prism_core.logs.resample import finite_difference, lerp, slerp
 from prism_core.logs.sink import StreamSink
 
 __all__ = ["DEFAULT_MAX_GAP", "DEFAULT_MIN_DURATION", "Source", "check_rate", "read_mcap"]
@@ -137,18 +137,19 @@ def _read(source: Source, a: _Args, lazy: Grid | None) -> RobotLog:
             s.check_gap(t0, t1, a.max_gap)
 
     rate = float(a.rate_hz) if a.rate_hz is not None else _median_rate(streams[0].t_all)
-    start = t0 + Grid(rate).first_at_or_after(t0) * 1e9  # the grid's first instant, ns
-    duration = max((t1 - start) * 1e-9, 0.0)
+    clock_grid = Grid(rate)
+    start = clock_grid.start(t0)  # the first grid instant (ns): time 0 of the trajectory
+    duration = max(float(t1 - start) * 1e-9, 0.0)
     limit = a.sample_limit if a.sample_limit is not None else max_samples(DEFAULT_ROW_BYTES)
     if duration * rate + 1 > limit:
         raise LogFormatError(
             f"log too long: {duration:.1f} s at {rate:g} Hz would be {duration * rate + 1:.0f} samples "
             f"(at most {limit}); give a lower rate or split the log"
         )
-    grid = uniform_grid(0.0, duration, rate)
+    grid = clock_grid.times(start, t1)
 
     def since_start(t_ns: np.ndarray) -> np.ndarray:
-        return (t_ns - t0) * 1e-9 - (start - t0) * 1e-9
+        return clock_grid.seconds(t_ns, start)
 
     jpos = np.zeros((len(grid), len(order)))
     jvel = np.zeros((len(grid), len(order)))
