@@ -1,7 +1,9 @@
-"""`prism bench service`: service vs embedded labels/s with 1 and 2 workers (figures only)."""
+"""`prism bench service | worker-start | polling | logs`: service benchmarks (figures only)."""
 
 from __future__ import annotations
 
+import statistics
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -195,3 +197,81 @@ def polling_cmd(
     out.print(f"load generator lag behind schedule: p99 {f.lag_p99_ms:.1f} ms, max {f.lag_max_ms:.1f} ms")
     for e in f.error_examples:
         out.print(f"error: {e}")
+
+
+@bench_app.command(
+    "logs",
+    epilog=examples(
+        "prism bench logs",
+        "prism bench logs --encoding ros2 --repeats 3 --json",
+        "prism bench logs --database-url postgresql+psycopg://127.0.0.1/prism",
+    ),
+)
+@friendly_errors
+def logs_cmd(
+    encoding: Annotated[
+        list[str] | None, typer.Option("--encoding", help="json and/or ros2 (repeatable; default both)")
+    ] = None,
+    seconds: Annotated[float, typer.Option(min=5, help="length of the benchmark log")] = 600.0,
+    rate: Annotated[float, typer.Option(min=50, help="joint-state / odometry rate of the log (Hz)")] = 500.0,
+    repeats: Annotated[int, typer.Option(min=1, help="imports (and mcap iterations) per encoding")] = 1,
+    workdir: Annotated[
+        Path, typer.Option(help="where the benchmark logs are written once and reused")
+    ] = Path.home() / ".cache" / "prism" / "bench-logs",
+    database_url: Annotated[
+        str | None, typer.Option(help="database of the API (default: a temporary SQLite)")
+    ] = None,
+    json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
+) -> None:
+    """A long G1 log imported through the API: time over the mcap library's own iteration of the
+    same file, and the API's peak memory over the file's size (figures only; nothing asserted)."""
+    from prism_core.errors import InputError
+    from services.bench.logs_bench import as_dict, run
+
+    encodings = encoding or ["ros2", "json"]
+    bad = [e for e in encodings if e not in ("json", "ros2")]
+    if bad:
+        raise InputError(f"--encoding must be json or ros2, got {', '.join(bad)}")
+    with console.status("benchmarking log imports ...") as status:
+        figures = run(
+            encodings=encodings,
+            seconds=seconds,
+            rate=rate,
+            repeats=repeats,
+            workdir=workdir,
+            database_url=database_url,
+            progress=lambda m: status.update(m),
+        )
+    if json:
+        print_json([as_dict(f) for f in figures])
+        return
+    t = Table(
+        title=f"prism bench logs: {seconds:g} s G1 log at {rate:g} Hz -> {figures[0].samples} states, "
+        f"{repeats} import(s) per encoding (medians)"
+    )
+    columns = (
+        "enc",
+        "MB",
+        "mcap s",
+        "import s",
+        "time ×",
+        "× file order",
+        "peak MB",
+        "peak/file",
+        "grown/file",
+    )
+    for col in columns:
+        t.add_column(col, justify="right")
+    for f in figures:
+        t.add_row(
+            f.encoding,
+            f"{f.file_bytes / 2**20:.0f}",
+            f"{statistics.median(f.iterate_s):.1f}",
+            f"{statistics.median(f.import_s):.1f}",
+            f"{f.time_ratio:.2f}",
+            f"{f.time_ratio_file_order:.2f}",
+            f"{max(f.rss_peak) / 2**20:.0f}",
+            f"{f.peak_ratio:.2f}",
+            f"{f.growth_ratio:.2f}",
+        )
+    out.print(t)

@@ -1,0 +1,263 @@
+"""`prism bench logs`: importing a long G1 log through POST /v1/trajectories/mcap, against the
+``mcap`` library iterating the same file, and the API's peak memory against the file's size.
+
+The log is a simulated g1_conveyor run (seed 0) looped and interpolated to ``seconds`` at ``rate``
+Hz (29 joints + odometry, as a robot's drivers publish them), written once per encoding with PRISM's
+writer and cached. A real ``prism api`` process (its own child, on the given database) imports it
+as a client uploads it (``prism upload``: streamed multipart); the time is the request's wall time,
+the memory the API process's peak RSS during the request (``VmHWM`` after resetting it through
+``/proc/<pid>/clear_refs``) beside its RSS before. In the same run, alternating with the imports,
+the parent iterates the file with ``mcap.reader.make_reader(f).iter_messages()`` (its default, log
+time order) and in file order: the machine is shared, so the ratio is the figure to compare. The
+rows an import wrote are deleted before the next one, so every import reads and stores the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import httpx
+import numpy as np
+from sqlalchemy import delete
+
+from prism_core.errors import PrismError
+from prism_core.logs import RobotLog, RobotStates
+from services.store.db import make_engine, session_factory
+from services.store.models import LogFilePartRow, LogFileRow, LogImportRow, TrajectoryRow
+
+ROOT = Path(__file__).resolve().parents[2]
+KEY = "bench-logs-key"
+SCENARIO = "g1_conveyor"
+
+
+@dataclass
+class LogFigure:
+    encoding: str
+    file_bytes: int
+    messages: int
+    samples: int
+    iterate_s: list[float] = field(default_factory=list)  # make_reader(...).iter_messages()
+    iterate_file_order_s: list[float] = field(default_factory=list)  # log_time_order=False
+    import_s: list[float] = field(default_factory=list)  # the upload request, end to end
+    rss_before: list[int] = field(default_factory=list)  # bytes, the API process before the request
+    rss_peak: list[int] = field(default_factory=list)  # bytes, its peak during the request
+
+    @property
+    def time_ratio(self) -> float:
+        return statistics.median(i / m for i, m in zip(self.import_s, self.iterate_s, strict=True))
+
+    @property
+    def time_ratio_file_order(self) -> float:
+        return statistics.median(i / m for i, m in zip(self.import_s, self.iterate_file_order_s, strict=True))
+
+    @property
+    def peak_ratio(self) -> float:
+        """Peak RSS of the API process during the import, over the file's size."""
+        return max(self.rss_peak) / self.file_bytes
+
+    @property
+    def growth_ratio(self) -> float:
+        """What the import added to the process's RSS at its peak, over the file's size."""
+        return max(p - b for p, b in zip(self.rss_peak, self.rss_before, strict=True)) / self.file_bytes
+
+
+def as_dict(f: LogFigure) -> dict[str, object]:
+    return {
+        **asdict(f),
+        "time_ratio": f.time_ratio,
+        "time_ratio_file_order": f.time_ratio_file_order,
+        "peak_ratio": f.peak_ratio,
+        "growth_ratio": f.growth_ratio,
+    }
+
+
+# ---------------------------------------------------------------- the log
+
+
+def bench_log(workdir: Path, encoding: str, seconds: float, rate: float) -> tuple[Path, Path]:
+    """(the .mcap, its scene .json): written once per (duration, rate, encoding), then reused."""
+    stem = f"g1_{seconds:g}s_{rate:g}hz"
+    path, scene = workdir / f"{stem}_{encoding}.mcap", workdir / f"{stem}.scene.json"
+    if path.is_file() and scene.is_file():
+        return path, scene
+    from prism_core.logs import write_mcap
+    from prism_core.logs.adapters import adapter_for
+    from prism_core.logs.convert import trajectory_to_log
+    from prism_core.scenarios import get_scenario
+
+    sc = get_scenario(SCENARIO)
+    traj = sc.nominal(0)
+    workdir.mkdir(parents=True, exist_ok=True)
+    scene.write_text(json.dumps(adapter_for(sc).log_scene(sc, traj)))
+    write_mcap(_looped(trajectory_to_log(traj, sc), seconds, rate), path, encoding)
+    return path, scene
+
+
+def _looped(log: RobotLog, seconds: float, rate: float) -> RobotLog:
+    """The run repeated end to end for ``seconds`` and sampled at ``rate`` Hz."""
+    from prism_core.logs.resample import lerp, slerp
+
+    st = log.states
+    t = np.arange(round(seconds * rate) + 1) / rate
+    tl = t % st.time[-1]
+    states = RobotStates(
+        t,
+        lerp(st.time, st.joint_pos, tl),
+        lerp(st.time, st.joint_vel, tl),
+        lerp(st.time, st.base_pos, tl),
+        slerp(st.time, st.base_quat, tl),
+        lerp(st.time, st.base_linvel, tl),
+        lerp(st.time, st.base_angvel, tl),
+    )
+    return RobotLog(log.joint_names, states, [], rate, True)
+
+
+# ---------------------------------------------------------------- the API process
+
+
+class _Api:
+    def __init__(self, database_url: str, data_dir: Path, max_upload: int) -> None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_") or k == "PRISM_ASSETS"}
+        env |= {
+            "PYTHONPATH": str(ROOT),
+            "PRISM_DATABASE_URL": database_url,
+            "PRISM_DATA_DIR": str(data_dir),
+            "PRISM_API_KEYS": f"{KEY}:write",
+            "PRISM_SCENARIOS": SCENARIO,
+            "PRISM_MAX_UPLOAD_BYTES": str(max_upload),
+        }
+        if "PRISM_REDIS_URL" in os.environ:
+            env["PRISM_REDIS_URL"] = os.environ["PRISM_REDIS_URL"]
+        self.log = (data_dir / "api.log").open("w")
+        argv = [sys.executable, "-m", "services.cli", "api", "--host", "127.0.0.1", "--port", str(self.port)]
+        self.proc = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
+        self.url = f"http://127.0.0.1:{self.port}"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise PrismError(f"prism api exited ({self.proc.returncode}); see {data_dir / 'api.log'}")
+            try:
+                if httpx.get(self.url + "/healthz", timeout=2).status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.3)
+        self.stop()
+        raise PrismError("prism api did not answer within 120 s")
+
+    def _status(self, field_name: str) -> int:
+        for line in Path(f"/proc/{self.proc.pid}/status").read_text().splitlines():
+            if line.startswith(field_name + ":"):
+                return int(line.split()[1]) * 1024
+        raise PrismError(f"no {field_name} in /proc/{self.proc.pid}/status")
+
+    def rss(self) -> int:
+        return self._status("VmRSS")
+
+    def reset_peak(self) -> None:
+        Path(f"/proc/{self.proc.pid}/clear_refs").write_text("5")  # VmHWM := VmRSS
+
+    def peak(self) -> int:
+        return self._status("VmHWM")
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.log.close()
+
+
+# ---------------------------------------------------------------- the measurement
+
+
+def _iterate(path: Path, log_time_order: bool) -> tuple[float, int]:
+    from mcap.reader import make_reader
+
+    t0 = time.perf_counter()
+    n = 0
+    with path.open("rb") as fh:
+        for _ in make_reader(fh).iter_messages(log_time_order=log_time_order):
+            n += 1
+    return time.perf_counter() - t0, n
+
+
+def _clear(database_url: str) -> None:
+    """Forget what the imports stored, so that the next one reads and stores the file again."""
+    engine = make_engine(database_url)
+    with session_factory(engine)() as s:
+        s.execute(delete(LogImportRow))
+        s.execute(delete(LogFilePartRow))
+        s.execute(delete(LogFileRow))
+        s.execute(delete(TrajectoryRow).where(TrajectoryRow.key.like("log:%")))
+        s.commit()
+    engine.dispose()
+
+
+def run(
+    *,
+    encodings: list[str],
+    seconds: float,
+    rate: float,
+    repeats: int,
+    workdir: Path,
+    database_url: str | None,
+    progress: Callable[[str], object] = lambda message: None,
+) -> list[LogFigure]:
+    from services.upload_cli import upload
+
+    files = {}
+    for enc in encodings:
+        progress(f"writing the {seconds:g} s {rate:g} Hz {enc} log (once, cached in {workdir}) ...")
+        files[enc] = bench_log(workdir, enc, seconds, rate)
+    warm_path, warm_scene = bench_log(workdir, "ros2", 5.0, rate)
+    figures: list[LogFigure] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        url = database_url or f"sqlite:///{Path(tmp) / 'bench.db'}"
+        biggest = max(p.stat().st_size for p, _ in files.values())
+        progress("starting prism api ...")
+        api = _Api(url, Path(tmp), max(256 << 20, 2 * biggest))
+        try:
+            progress("warming up (the G1 model and policy load on the first upload) ...")
+            upload(warm_path, api.url, SCENARIO, scene=warm_scene, key=KEY, timeout=600)
+            _clear(url)
+            for enc in encodings:
+                path, scene = files[enc]
+                fig = LogFigure(enc, path.stat().st_size, 0, 0)
+                for r in range(repeats):
+                    order = (0, 1) if r % 2 == 0 else (1, 0)
+                    for step in order:
+                        if step == 0:
+                            progress(f"{enc}: the mcap library iterates the file ({r + 1}/{repeats}) ...")
+                            t, fig.messages = _iterate(path, True)
+                            fig.iterate_s.append(t)
+                            fig.iterate_file_order_s.append(_iterate(path, False)[0])
+                        else:
+                            progress(f"{enc}: importing through the API ({r + 1}/{repeats}) ...")
+                            fig.rss_before.append(api.rss())
+                            api.reset_peak()
+                            t0 = time.perf_counter()
+                            body = upload(path, api.url, SCENARIO, scene=scene, key=KEY, timeout=3600)
+                            fig.import_s.append(time.perf_counter() - t0)
+                            fig.rss_peak.append(api.peak())
+                            fig.samples = int(body["n_states"])
+                            _clear(url)
+                figures.append(fig)
+        finally:
+            api.stop()
+    return figures
