@@ -85,3 +85,30 @@ def test_export_rejects_unknown_encoding(traj_file: str, tmp_path) -> None:
         app, ["logs", "export", traj_file, "--encoding", "protobuf", "--out", str(tmp_path / "a")]
     )
     assert res.exit_code == 2 and "--encoding must be one of json, ros2" in res.output
+
+
+def test_import_checks_the_scene_and_rate_before_reading(tmp_path) -> None:
+    mcap = tmp_path / "run.mcap"
+    mcap.write_bytes(mcap_bytes(make_log(n=200, rate=100.0, names=("x",), base=False, phases=False), "json"))
+    res = runner.invoke(
+        app,
+        [
+            "logs",
+            "import",
+            str(mcap),
+            "--scenario",
+            "block_brake",
+            "--out",
+            str(tmp_path / "t.npz"),
+            "--rate",
+            "80",
+        ],
+    )
+    assert res.exit_code == 2 and "rate_hz must be at most 50 Hz" in res.output
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap.read_bytes()[: mcap.stat().st_size * 2 // 3])
+    res = runner.invoke(
+        app, ["logs", "import", str(cut), "--scenario", "block_brake", "--out", str(tmp_path / "c.npz")]
+    )
+    assert res.exit_code == 0, res.output
+    assert "note: " in res.output and "is truncated" in res.output

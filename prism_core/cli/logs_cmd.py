@@ -14,7 +14,7 @@ from prism_core.cli import app, friendly_errors, out, print_json
 from prism_core.errors import InputError
 from prism_core.logs import read_mcap, write_mcap
 from prism_core.logs.adapters import adapter_for
-from prism_core.logs.convert import log_to_trajectory, read_log_for_scenario, trajectory_to_log
+from prism_core.logs.convert import import_log, read_log_for_scenario, trajectory_to_log
 from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.model import LogSummary
 from prism_core.logs.writer import ENCODINGS
@@ -80,16 +80,18 @@ def import_cmd(
     file: Path = typer.Argument(..., help="An MCAP robot log."),
     scenario: str = typer.Option(..., help="The scenario the log belongs to."),
     out_path: Path = typer.Option(..., "--out", help="The trajectory file (.npz) to write."),
-    scene: Path | None = typer.Option(None, help="JSON file with the scene (objects, furniture)."),
+    scene: Path | None = typer.Option(None, help="JSON file with the scene (furniture and object poses)."),
+    rate: float | None = typer.Option(None, help="Resample at this rate (Hz); default: the control rate."),
 ) -> None:
-    """Turn a log into an uploaded trajectory, usable like a simulated one."""
+    """Turn a log into an uploaded trajectory, usable like a simulated one (as an upload does)."""
     sc = get_scenario(scenario)
-    log = read_log_for_scenario(file, sc)
-    traj = log_to_trajectory(log, sc, _load_scene(scene))
+    traj, summary = import_log(file, sc, _load_scene(scene), rate_hz=rate)  # scene and rate checked first
     traj.save(out_path)
     out.print(
         f"wrote {out_path} ({len(traj)} states at {traj.rate_hz:g} Hz)", highlight=False, soft_wrap=True
     )
+    for note in summary.notes:
+        out.print(f"note: {note}", highlight=False, soft_wrap=True)
 
 
 @logs_app.command("shifted")
@@ -139,7 +141,7 @@ def _load_scene(path: Path | None) -> dict[str, Any]:
 def _print_summary(s: LogSummary) -> None:
     out.print(
         f"{s.duration_s:.3f} s, {s.samples} samples at {s.rate_hz:g} Hz, encoding {s.encoding}, "
-        f"base {'yes' if s.has_base else 'no'}",
+        f"base {'yes' if s.has_base else 'no'}, clock {s.clock}" + (", cut short" if s.truncated else ""),
         highlight=False,
         soft_wrap=True,
     )

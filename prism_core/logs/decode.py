@@ -285,17 +285,17 @@ class ChannelDecoder:
     def _match(self, buf: bytes, refs: MessageRefs) -> tuple[list[int], list[int | None], list[int]]:
         """(indexes matching the template, their stamps, indexes that do not)."""
         assert self.template is not None
-        match = self.template.match
+        fullmatch, stamped = self.template.pattern.fullmatch, self.template.has_stamp
         matched: list[int] = []
         stamps: list[int | None] = []
         rest: list[int] = []
         for k, (s, e) in enumerate(zip(refs.starts, refs.ends, strict=True)):
-            ok, stamp = match(buf, s, e)
-            if ok:
-                matched.append(k)
-                stamps.append(stamp)
-            else:
+            m = fullmatch(buf, s, e)  # in place: no copy of the message
+            if m is None:
                 rest.append(k)
+            else:
+                matched.append(k)
+                stamps.append(int(m.group(1)) if stamped else None)
         return matched, stamps, rest
 
     def _needed(self, stamps: list[int | None] | np.ndarray, log_times: list[int]) -> np.ndarray:
