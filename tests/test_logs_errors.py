@@ -232,7 +232,9 @@ def test_implausible_rate_is_refused_before_allocating() -> None:
     assert msg.startswith("log too long") and "1e+09 Hz" in msg
 
 
-@pytest.mark.parametrize(("rate", "expect"), [(0.0, "positive"), (-5.0, "positive"), (2000.0, "at most 1000 Hz")])
+@pytest.mark.parametrize(
+    ("rate", "expect"), [(0.0, "positive"), (-5.0, "positive"), (2000.0, "at most 1000 Hz")]
+)
 def test_rate_out_of_bounds(rate: float, expect: str) -> None:
     assert expect in reject(json_mcap({"/joint_states": (S.JOINT_STATE, joint_msgs())}), rate_hz=rate)
 

@@ -39,7 +39,8 @@ def test_export_carries_the_robot_and_the_scene_events(g1, run: Trajectory) -> N
         "cart", "cart_height", "place_kind", "place", "place_height", "object", "object_yaw",
         "grasp_time", "release_time",
     }
-    assert scene["cart"] == pytest.approx(run.scene["cart"]) and scene["place_kind"] == run.scene["place_kind"]
+    assert scene["cart"] == pytest.approx(run.scene["cart"])
+    assert scene["place_kind"] == run.scene["place_kind"]
 
 
 @pytest.mark.parametrize("encoding", ["json", "ros2"])

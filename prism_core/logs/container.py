@@ -6,9 +6,9 @@ on a long log, for records PRISM never uses) and cannot resume a record cut off 
 file. The data section's and each chunk's CRC are checked. Chunks are inflated here too, because
 the library's inflate trusts the size a zstd frame declares (a 23 KB chunk can ask for gigabytes):
 the declared size must fit the file's remaining budget (``limits.ReadLimits``) and the output is
-capped at it while decompressing. Records inside a chunk are walked by offset, and only the messages of the
-channels a ``Sink`` wants are handed over, as (start, end) offsets into the chunk's bytes: nothing
-per message is kept beyond what the sink decodes.
+capped at it while decompressing (``inflate``). Records inside a chunk are walked by offset, and
+only the messages of the channels a ``Sink`` wants are handed over, as (start, end) offsets into
+the chunk's bytes: nothing per message is kept beyond what the sink decodes.
 
 A file that ends early (a crash, a power loss) is read up to its last readable message, including
 the complete records of a partly written last chunk; ``ScanResult.truncation`` says so.
@@ -30,6 +30,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema
 
 from prism_core.logs.errors import LogFormatError
+from prism_core.logs.inflate import decompress
 from prism_core.logs.limits import DEFAULT_LIMITS, ReadLimits
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -382,7 +383,7 @@ class _Scanner:
     def _inflate(self, chunk: Chunk) -> bytes:
         size = chunk.uncompressed_size
         self._take_inflate(size)
-        out = _decompress(chunk.compression, chunk.data, size, partial=False)
+        out = decompress(chunk.compression, chunk.data, size, partial=False)
         if len(out) != size:
             raise LogFormatError(
                 f"corrupt MCAP chunk: {len(out)}{'+' if len(out) > size else ''} bytes after "
@@ -484,7 +485,7 @@ class _Scanner:
         pos += clen + 8  # the data length, which the cut made wrong
         size = min(size, self.inflate_left)
         try:
-            buf = _decompress(compression, tail[pos:], size, partial=True)
+            buf = decompress(compression, tail[pos:], size, partial=True)
         except LogFormatError:
             return
         self._take_inflate(len(buf))
@@ -493,44 +494,3 @@ class _Scanner:
 
 class _Cut(Exception):
     """A record of a chunk continues past the bytes at hand."""
-
-
-def _decompress(compression: str, data: bytes, size: int, *, partial: bool) -> bytes:
-    """At most ``size + 1`` bytes of output (one more shows a lie); ``partial``: keep what inflates."""
-    try:
-        if compression == "":
-            return bytes(data[: size + 1])
-        if compression == "zstd":
-            import zstandard
-
-            reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
-            return _read_upto(reader.read, size + 1, partial)
-        if compression == "lz4":
-            import lz4.frame
-
-            dec = lz4.frame.LZ4FrameDecompressor()
-            return dec.decompress(data, max_length=size + 1)
-    except LogFormatError:
-        raise
-    except Exception as exc:  # decompressors on corrupt input raise their own error types
-        if partial:
-            return b""
-        raise LogFormatError(f"corrupt MCAP chunk: {compression} decompression failed: {exc}") from None
-    raise LogFormatError(f"MCAP chunk uses unsupported compression '{compression}'")
-
-
-def _read_upto(read: Callable[[int], bytes], limit: int, partial: bool) -> bytes:
-    parts: list[bytes] = []
-    got = 0
-    while got < limit:
-        try:
-            piece = read(limit - got)
-        except Exception:
-            if partial:
-                break
-            raise
-        if not piece:
-            break
-        parts.append(piece)
-        got += len(piece)
-    return b"".join(parts) if len(parts) != 1 else parts[0]
