@@ -251,12 +251,12 @@ def logs_cmd(
     )
     columns = (
         "enc",
-        "MB",
+        "MiB",
         "mcap s",
         "import s",
         "time ×",
         "× file order",
-        "peak MB",
+        "peak MiB",
         "peak/file",
         "grown/file",
     )
