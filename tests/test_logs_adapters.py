@@ -68,7 +68,6 @@ class TinyHumanoid:
 
     def __init__(self) -> None:
         self._model = mujoco.MjModel.from_xml_string(_XML)
-        self.state_dim = mujoco.mj_stateSize(self._model, STATE_SPEC)  # Scenario.check_trajectory reads it
 
     def model(self) -> mujoco.MjModel:
         return self._model

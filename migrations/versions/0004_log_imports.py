@@ -1,7 +1,7 @@
 """log uploads: a file once (its bytes in parts), one log_imports row per trajectory made from it
 
 Revision ID: 0004
-Revises: 0002
+Revises: 0003
 Create Date: 2026-12-16 15:00:00
 
 The identity of a log upload is the file's content plus the import options (scenario, rate, scene):
@@ -18,7 +18,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0004"
-down_revision: str | None = "0002"
+down_revision: str | None = "0003"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 

@@ -62,7 +62,7 @@ def test_uploads_of_0002_are_carried_over_and_back(empty_url):
     assert [p for p, _ in parts] == [0] and bytes(parts[0][1]) == DATA
     assert not {"data", "summary", "trajectory_id"} & cols
 
-    command.downgrade(alembic_config(empty_url), "0002")
+    command.downgrade(alembic_config(empty_url), "0003")
     with engine.connect() as c:
         row = c.execute(text("SELECT trajectory_id, data, summary FROM log_files")).one()
         tables = set(c.execute(text("SELECT * FROM log_files")).keys())
