@@ -99,6 +99,10 @@ class CampaignDetail(CampaignOut):
     labels: int = Field(description="labels stored so far")
     chunks: ChunkCounts
     iterations: list[dict[str, Any]] = Field(description="the per-iteration table (Table I rows)")
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="why a metric is missing or weak, e.g. a test set without unsafe labels (from the rows)",
+    )
 
 
 class IterationOut(BaseModel):
@@ -125,6 +129,23 @@ class LabelOut(BaseModel):
     contact: list[str] | None
     margins: dict[str, float | None]
     dr_factors: dict[str, float]
+
+
+class LabelPage(BaseModel):
+    """Labels in id order. Page on with ``after_id=next_after_id`` (keyset: every page is as cheap
+    as the first, and labels stored meanwhile are neither skipped nor repeated)."""
+
+    items: list[LabelOut]
+    total: int | None = Field(
+        ge=0,
+        description="labels of the campaign matching the filters (all of them, not only those after "
+        "after_id/offset), read from counters the writes keep; null when filtering by reason or "
+        "trajectory_id, which have no counter",
+    )
+    limit: int = Field(ge=1)
+    offset: int = Field(ge=0)
+    after_id: int | None
+    next_after_id: int | None = Field(description="after_id of the next page; null on the last page")
 
 
 class ScoreOut(BaseModel):

@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
+import json
 from typing import Annotated
 
 import numpy as np
 from fastapi import APIRouter, Body, Path, Query, Response
-from sqlalchemy import func, select
+from sqlalchemy import Text, cast, select, text
+from sqlalchemy.orm import Session
 
 from prism_core.scenarios import get_scenario
 from services.api.bodies import ScoreIn, score_example
 from services.api.deps import ReadKey, SessionDep
 from services.api.errors import Conflict, NotFound, responses
-from services.api.pagination import PageDep
-from services.api.schemas import MAX_ID, LabelOut, Page, ScoreOut
+from services.api.pagination import AfterId, PageDep
+from services.api.schemas import MAX_ID, LabelPage, ScoreOut
 from services.api.strict_json import StrictJsonRoute
-from services.api.views import get_campaign, scenario_of
+from services.api.views import get_campaign, require_campaign, scenario_of
+from services.store.counters import totals, totals_table
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
@@ -24,19 +27,21 @@ IterQuery = Annotated[int | None, Query(ge=0, le=1_000_000, description="default
 
 
 @router.get(
-    "/{campaign_id}/labels", response_model=Page[LabelOut], dependencies=[ReadKey], responses=responses(404)
+    "/{campaign_id}/labels", response_model=LabelPage, dependencies=[ReadKey], responses=responses(404)
 )
 def list_labels(
     campaign_id: IdPath,
     session: SessionDep,
     page: PageDep,
+    after_id: AfterId = None,
     iteration: Annotated[int | None, Query(ge=0, le=1_000_000)] = None,
     safe: bool | None = None,
     reason: Annotated[str | None, Query(max_length=32)] = None,
     trajectory_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
-) -> Page[LabelOut]:
-    camp = get_campaign(session, campaign_id)
-    where = [LabelRow.campaign_id == camp.id]
+) -> LabelPage:
+    cid = campaign_id
+    where = [LabelRow.campaign_id == cid]
+    # each filter has an index (campaign_id, filter, id): the page is one ordered index range
     if iteration is not None:
         where.append(LabelRow.iteration == iteration)
     if safe is not None:
@@ -44,33 +49,93 @@ def list_labels(
     if reason is not None:
         where.append(LabelRow.reason == reason)
     if trajectory_id is not None:
-        where.append(TriggerStateRow.trajectory_id == trajectory_id)
-    base = (
-        select(LabelRow, TriggerStateRow)
-        .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
+        where.append(LabelRow.trajectory_id == trajectory_id)
+    if after_id is not None:
+        where.append(LabelRow.id > after_id)
+    # ids first (from the index alone), then the page's rows: an offset skips index entries only;
+    # one row past the page tells whether there is a next one
+    ids = (
+        select(LabelRow.id)
         .where(*where)
+        .order_by(LabelRow.id)
+        .offset(page.offset)
+        .limit(page.limit + 1)
+        .subquery()
     )
-    total = int(session.scalar(select(func.count()).select_from(base.subquery())) or 0)
-    rows = session.execute(base.order_by(LabelRow.id).limit(page.limit).offset(page.offset)).all()
-    items = [
-        LabelOut(
-            id=lab.id,
-            trajectory_id=st.trajectory_id,
-            state_index=st.state_index,
-            phase=st.phase,
-            dr_seed=lab.dr_seed,
-            iteration=lab.iteration,
-            safe=lab.safe,
-            reason=lab.reason,
-            decision_time=lab.decision_time,
-            steps=lab.steps,
-            contact=lab.contact,
-            margins=lab.margins,
-            dr_factors=lab.dr_factors,
-        )
-        for lab, st in rows
+    columns = [
+        LabelRow.id,
+        LabelRow.trajectory_id,
+        TriggerStateRow.state_index,
+        TriggerStateRow.phase,
+        LabelRow.dr_seed,
+        LabelRow.iteration,
+        LabelRow.safe,
+        LabelRow.reason,
+        LabelRow.decision_time,
+        LabelRow.steps,
+        # as text, parsed below in one json.loads for the page: the drivers would decode each
+        # value on its own through Python's json module, the largest per-label cost of a page
+        cast(LabelRow.contact, Text).label("contact"),
+        cast(LabelRow.margins, Text).label("margins"),
+        cast(LabelRow.dr_factors, Text).label("dr_factors"),
     ]
-    return Page(items=items, total=total, limit=page.limit, offset=page.offset)
+    counted = reason is None and trajectory_id is None  # the filters the counters cover
+    if counted:  # the totals ride along as two constant subqueries: no round trip of their own
+        t = totals_table(cid, iteration)
+        columns += [
+            select(t.c.labels).scalar_subquery().label("total_labels"),
+            select(t.c.safe_labels).scalar_subquery().label("total_safe"),
+        ]
+    _ordered_index_scans(session)
+    rows = session.execute(
+        select(*columns)
+        .join(ids, ids.c.id == LabelRow.id)
+        .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
+        .order_by(LabelRow.id)
+    ).all()
+    total: int | None = None
+    if counted:
+        if rows:
+            n, n_safe = int(rows[0].total_labels or 0), int(rows[0].total_safe or 0)
+        else:
+            counts = totals(session, cid, iteration)
+            n, n_safe = counts.labels, counts.safe_labels
+        total = n if safe is None else n_safe if safe else n - n_safe
+    if not rows and not total:  # a label or a counter proves the campaign exists; else look
+        require_campaign(session, cid)
+    more = len(rows) > page.limit
+    rows = rows[: page.limit]
+    docs = json.loads(
+        "[" + ",".join(f"[{r.contact or 'null'},{r.margins},{r.dr_factors}]" for r in rows) + "]"
+    )
+    items = [
+        {**r._mapping, "contact": contact, "margins": margins, "dr_factors": factors}
+        for r, (contact, margins, factors) in zip(rows, docs, strict=True)
+    ]
+    # one validation of the whole page (pydantic-core), not a model built per label in Python
+    return LabelPage.model_validate(
+        {
+            "items": items,
+            "total": total,
+            "limit": page.limit,
+            "offset": page.offset,
+            "after_id": after_id,
+            "next_after_id": rows[-1].id if more else None,
+        }
+    )
+
+
+def _ordered_index_scans(session: Session) -> None:
+    """PostgreSQL, for this transaction: read the page in index order, never by collecting the
+    campaign's matching labels and sorting them. That second plan looks cheaper whenever the
+    statistics underestimate a campaign (a new campaign, a table not analyzed since it grew),
+    and then costs a scan of every matching label per page."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(
+            text(
+                "SELECT set_config('enable_sort', 'off', true), set_config('enable_bitmapscan', 'off', true)"
+            )
+        )
 
 
 def _monitor(session, campaign_id: int, iteration: int | None) -> MonitorRow:
