@@ -17,6 +17,7 @@ with the standardizer, the nets, the sigmoid and the ensemble mean inside, batch
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -30,6 +31,7 @@ from prism_core.errors import InputError
 from prism_core.losses import class_weights
 from prism_core.monitor_config import MonitorConfig
 from prism_core.provenance import provenance
+from prism_core.reliability import LOGIT_EPS, CalibrationMap
 
 FILE_FORMAT = "prism-monitor"
 FILE_VERSION = 1
@@ -78,6 +80,8 @@ class Monitor:
     metrics: dict[str, Any] = field(default_factory=dict)
     #: prism version, git commit and library versions that trained it (prism_core.provenance)
     provenance: dict[str, Any] = field(default_factory=dict)
+    #: monotone map raw ensemble mean -> V̂ (identity until one is fitted on validation data)
+    calibration: CalibrationMap = field(default_factory=CalibrationMap)
 
     # -- inference ---------------------------------------------------------------------------
 
@@ -99,9 +103,13 @@ class Monitor:
         with torch.no_grad():
             return np.stack([torch.sigmoid(net(z)).squeeze(1).double().numpy() for net in self.nets])
 
-    def predict(self, x: np.ndarray) -> np.ndarray:
-        """V̂(x) ∈ [0, 1] for N feature rows."""
+    def predict_raw(self, x: np.ndarray) -> np.ndarray:
+        """The ensemble's mean output before the calibration map."""
         return self.member_scores(x).mean(axis=0)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """V̂(x) ∈ [0, 1] for N feature rows (calibrated when a map has been fitted)."""
+        return self.calibration.apply(self.predict_raw(x))
 
     def disagreement(self, x: np.ndarray) -> np.ndarray:
         """Std of the members' V̂ (0 for a single net)."""
@@ -126,6 +134,7 @@ class Monitor:
             "alpha": float(self.alpha),
             "metrics": self.metrics,
             "provenance": self.provenance,
+            "calibration": self.calibration.to_dict(),
             "nets": [net.state_dict() for net in self.nets],
         }
 
@@ -168,6 +177,8 @@ class Monitor:
             alpha=float(p["alpha"]),
             metrics=dict(p.get("metrics", {})),
             provenance=dict(p.get("provenance", {})),
+            # files written before calibration existed carry none: identity
+            calibration=CalibrationMap.from_dict(p.get("calibration")),
         )
 
     @classmethod
@@ -373,7 +384,9 @@ def _onnx_graph(mon: Monitor):
                 cur += "_t"
         nodes.append(helper.make_node("Sigmoid", [cur], [f"m{m}_v"]))
         outs.append(f"m{m}_v")
-    nodes.append(helper.make_node("Mean", outs, ["v_hat"]))
+    nodes.append(helper.make_node("Mean", outs, ["v_raw" if not mon.calibration.is_identity else "v_hat"]))
+    if not mon.calibration.is_identity:
+        nodes += _calibration_nodes(mon.calibration, "v_raw", "v_hat", inits)
     graph = helper.make_graph(
         nodes,
         "prism_monitor",
@@ -389,6 +402,7 @@ def _onnx_graph(mon: Monitor):
         "scenario_version": mon.scenario_version,
         "alpha": str(mon.alpha),
         "feature_names": ",".join(mon.feature_names),
+        "calibration": json.dumps(mon.calibration.to_dict()),
         "prism_version": str(prov.get("prism", "unknown")),
         "git_commit": str(prov.get("git_commit") or "unknown"),
         **{f"{lib}_version": str(v) for lib, v in prov.get("libraries", {}).items()},
@@ -397,3 +411,37 @@ def _onnx_graph(mon: Monitor):
         model.metadata_props.add(key=k, value=v)
     onnx.checker.check_model(model)
     return model
+
+
+def _calibration_nodes(cal: CalibrationMap, src: str, dst: str, inits: list) -> list:
+    """The calibration map as ONNX nodes, in the same form as CalibrationMap.apply."""
+    from onnx import helper, numpy_helper
+
+    def const(name: str, value: np.ndarray | float) -> str:
+        inits.append(numpy_helper.from_array(np.asarray(value, dtype=np.float32), name))
+        return name
+
+    if cal.kind == "temperature":
+        lo, hi = const("cal_lo", LOGIT_EPS), const("cal_hi", 1.0 - LOGIT_EPS)
+        one, t, b = const("cal_one", 1.0), const("cal_t", cal.temperature), const("cal_b", cal.bias)
+        return [
+            helper.make_node("Clip", [src, lo, hi], ["cal_q"]),
+            helper.make_node("Sub", [one, "cal_q"], ["cal_1mq"]),
+            helper.make_node("Div", ["cal_q", "cal_1mq"], ["cal_odds"]),
+            helper.make_node("Log", ["cal_odds"], ["cal_logit"]),
+            helper.make_node("Div", ["cal_logit", t], ["cal_scaled"]),
+            helper.make_node("Add", ["cal_scaled", b], ["cal_z"]),
+            helper.make_node("Sigmoid", ["cal_z"], [dst]),
+        ]
+    x = np.asarray(cal.knots_x, dtype=np.float64)
+    y = np.asarray(cal.knots_y, dtype=np.float64)
+    x0, width = const("cal_x0", x[:-1]), const("cal_w", np.diff(x))
+    dy, y0 = const("cal_dy", np.diff(y)[:, None]), const("cal_y0", y[0])
+    zero, one = const("cal_zero", 0.0), const("cal_one", 1.0)
+    return [
+        helper.make_node("Sub", [src, x0], ["cal_dx"]),  # (N, 1) - (K,) -> (N, K)
+        helper.make_node("Div", ["cal_dx", width], ["cal_u"]),
+        helper.make_node("Clip", ["cal_u", zero, one], ["cal_ramp"]),
+        helper.make_node("MatMul", ["cal_ramp", dy], ["cal_rise"]),
+        helper.make_node("Add", ["cal_rise", y0], [dst]),
+    ]
