@@ -17,6 +17,7 @@ with the standardizer, the nets, the sigmoid and the ensemble mean inside, batch
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -31,7 +32,7 @@ from prism_core.errors import InputError
 from prism_core.losses import class_weights
 from prism_core.monitor_config import MonitorConfig
 from prism_core.provenance import provenance
-from prism_core.reliability import LOGIT_EPS, CalibrationMap
+from prism_core.reliability import CalibrationMap
 
 FILE_FORMAT = "prism-monitor"
 FILE_VERSION = 1
@@ -331,6 +332,7 @@ def train_monitor(
         stats.append(st)
     metrics: dict[str, Any] = {
         "n_train": int(x.shape[0]),
+        "data_sha256": training_data_hash(x, y),
         "n_unsafe": int((~y).sum()),
         "epochs": [s["epochs"] for s in stats],
         "holdout_loss": [s["holdout_loss"] for s in stats],
@@ -349,6 +351,14 @@ def train_monitor(
     )
 
 
+def training_data_hash(x: np.ndarray, y: np.ndarray) -> str:
+    """sha256 of the training features (float64, row-major) and labels: names the data in a model card."""
+    h = hashlib.sha256(f"{x.shape[0]}x{x.shape[1]}:".encode())
+    h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(y, dtype=np.bool_).tobytes())
+    return h.hexdigest()
+
+
 def _deterministic_torch() -> None:
     # 2 cores are shared by the labeling workers; one intra-op thread keeps results bit-identical
     torch.set_num_threads(1)
@@ -356,46 +366,14 @@ def _deterministic_torch() -> None:
 
 
 def _onnx_graph(mon: Monitor):
-    """Build the ONNX graph by hand: Sub/Div (standardizer), Gemm+Tanh layers, Sigmoid, Mean."""
-    import onnx
-    from onnx import TensorProto, helper, numpy_helper
+    """The features graph: features (N, F) float32 -> V̂ (N, 1) float32, with the deployable
+    monitor's head (``prism_core.deploy.head``: standardizer, nets, mean, calibration) inside."""
+    from prism_core.deploy.head import monitor_head
+    from prism_core.deploy.ops import GraphBuilder, make_model, tensor
 
-    inits = [
-        numpy_helper.from_array(mon.standardizer.mean.astype(np.float32), "mean"),
-        numpy_helper.from_array(mon.standardizer.scale.astype(np.float32), "scale"),
-    ]
-    nodes = [
-        helper.make_node("Sub", ["features", "mean"], ["centered"]),
-        helper.make_node("Div", ["centered", "scale"], ["z"]),
-    ]
-    outs = []
-    for m, net in enumerate(mon.nets):
-        cur = "z"
-        linears = [layer for layer in net if isinstance(layer, nn.Linear)]
-        for i, lin in enumerate(linears):
-            w, b = f"m{m}_w{i}", f"m{m}_b{i}"
-            inits.append(numpy_helper.from_array(lin.weight.detach().numpy().astype(np.float32), w))
-            inits.append(numpy_helper.from_array(lin.bias.detach().numpy().astype(np.float32), b))
-            nxt = f"m{m}_h{i}"
-            nodes.append(helper.make_node("Gemm", [cur, w, b], [nxt], transB=1))
-            cur = nxt
-            if i < len(linears) - 1:
-                nodes.append(helper.make_node("Tanh", [cur], [cur + "_t"]))
-                cur += "_t"
-        nodes.append(helper.make_node("Sigmoid", [cur], [f"m{m}_v"]))
-        outs.append(f"m{m}_v")
-    nodes.append(helper.make_node("Mean", outs, ["v_raw" if not mon.calibration.is_identity else "v_hat"]))
-    if not mon.calibration.is_identity:
-        nodes += _calibration_nodes(mon.calibration, "v_raw", "v_hat", inits)
-    graph = helper.make_graph(
-        nodes,
-        "prism_monitor",
-        [helper.make_tensor_value_info("features", TensorProto.FLOAT, ["batch", len(mon.feature_names)])],
-        [helper.make_tensor_value_info("v_hat", TensorProto.FLOAT, ["batch", 1])],
-        inits,
-    )
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
+    g = GraphBuilder(np.float64)
+    v = monitor_head(g, mon, g.op("Cast", "features", to=11))  # 11: DOUBLE, as predict computes
+    g.op("Cast", v, to=1, out="v_hat")  # 1: FLOAT
     prov = mon.provenance
     meta = {
         "scenario": mon.scenario,
@@ -407,41 +385,10 @@ def _onnx_graph(mon: Monitor):
         "git_commit": str(prov.get("git_commit") or "unknown"),
         **{f"{lib}_version": str(v) for lib, v in prov.get("libraries", {}).items()},
     }
-    for k, v in meta.items():
-        model.metadata_props.add(key=k, value=v)
-    onnx.checker.check_model(model)
-    return model
-
-
-def _calibration_nodes(cal: CalibrationMap, src: str, dst: str, inits: list) -> list:
-    """The calibration map as ONNX nodes, in the same form as CalibrationMap.apply."""
-    from onnx import helper, numpy_helper
-
-    def const(name: str, value: np.ndarray | float) -> str:
-        inits.append(numpy_helper.from_array(np.asarray(value, dtype=np.float32), name))
-        return name
-
-    if cal.kind == "temperature":
-        lo, hi = const("cal_lo", LOGIT_EPS), const("cal_hi", 1.0 - LOGIT_EPS)
-        one, t, b = const("cal_one", 1.0), const("cal_t", cal.temperature), const("cal_b", cal.bias)
-        return [
-            helper.make_node("Clip", [src, lo, hi], ["cal_q"]),
-            helper.make_node("Sub", [one, "cal_q"], ["cal_1mq"]),
-            helper.make_node("Div", ["cal_q", "cal_1mq"], ["cal_odds"]),
-            helper.make_node("Log", ["cal_odds"], ["cal_logit"]),
-            helper.make_node("Div", ["cal_logit", t], ["cal_scaled"]),
-            helper.make_node("Add", ["cal_scaled", b], ["cal_z"]),
-            helper.make_node("Sigmoid", ["cal_z"], [dst]),
-        ]
-    x = np.asarray(cal.knots_x, dtype=np.float64)
-    y = np.asarray(cal.knots_y, dtype=np.float64)
-    x0, width = const("cal_x0", x[:-1]), const("cal_w", np.diff(x))
-    dy, y0 = const("cal_dy", np.diff(y)[:, None]), const("cal_y0", y[0])
-    zero, one = const("cal_zero", 0.0), const("cal_one", 1.0)
-    return [
-        helper.make_node("Sub", [src, x0], ["cal_dx"]),  # (N, 1) - (K,) -> (N, K)
-        helper.make_node("Div", ["cal_dx", width], ["cal_u"]),
-        helper.make_node("Clip", ["cal_u", zero, one], ["cal_ramp"]),
-        helper.make_node("MatMul", ["cal_ramp", dy], ["cal_rise"]),
-        helper.make_node("Add", ["cal_rise", y0], [dst]),
-    ]
+    return make_model(
+        g,
+        "prism_monitor",
+        [tensor("features", 1, ["batch", len(mon.feature_names)])],
+        [tensor("v_hat", 1, ["batch", 1])],
+        meta,
+    )

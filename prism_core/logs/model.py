@@ -85,6 +85,11 @@ class LogSummary:
     notes: list[str] = field(default_factory=list)
     clock: str = "stamp"  # the times the streams were aligned on: "stamp" (the messages') or "log_time"
     truncated: bool = False  # the file was cut short (crash, power loss): read up to its last message
+    #: time 0 of the resampled states on ``clock`` (ns): sample k is at t0_ns + k / rate_hz
+    t0_ns: int = 0
+    #: median (log time − stamp) of the reference stream when ``clock`` is "stamp", else 0: how to
+    #: put a result on the recorder's timeline beside the logged messages
+    log_time_offset_ns: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -209,8 +209,17 @@ def _read(source: Source, a: _Args, lazy: Grid | None) -> RobotLog:
         notes=notes,
         clock=aligned.clock,
         truncated=result.truncation is not None and not result.truncation.data_complete,
+        t0_ns=round(start),
+        log_time_offset_ns=_log_time_offset(aligned.clock, sources),
     )
     return RobotLog(order, states, phases, rate, od is not None, frame_id, child, summary)
+
+
+def _log_time_offset(mode: str, sources: list[clock.Source]) -> int:
+    if mode != "stamp":
+        return 0
+    ref = next(s.all_times for s in sources if clock.is_stamped(s.all_times))
+    return int(np.median(ref.log_time - ref.stamp))
 
 
 def _rows(arr: np.ndarray, rows: np.ndarray) -> np.ndarray:

@@ -1,0 +1,139 @@
+"""The deployable monitor: one ONNX graph from the robot's observation to V̂ and the decision.
+
+observation (N, D) float64 -> in-graph features (N, F) -> standardizer, nets, mean, calibration
+(float64 around float32 nets) -> ``v_hat`` (N, 1) float32 and ``stoppable`` (N, 1) bool = V̂ ≥ α.
+The model card rides in the metadata (``prism_model_card``, JSON) and is written beside the file
+(``NAME.card.json``, ``NAME.card.md``). Running the file needs onnxruntime alone.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from prism_core.deploy.card import CARD_KEY, INPUT, card_markdown, model_card
+from prism_core.deploy.layout import ObservationLayout
+from prism_core.deploy.ops import GraphBuilder, make_model, tensor
+from prism_core.errors import InputError
+
+if TYPE_CHECKING:
+    from prism_core.monitor import Monitor
+    from prism_core.scenarios.base import Scenario
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """How one scenario's monitor is deployed: its observation, and the features from it."""
+
+    layout: ObservationLayout
+    #: the observation of simulator rows (physics, controller), numpy: for checks and log scoring
+    observe: Callable[[Scenario, np.ndarray, np.ndarray], np.ndarray]
+    #: ONNX nodes from the observation to the features, in the scenario's feature order
+    features: Callable[[GraphBuilder, str], str]
+
+
+def deployment(scenario: str) -> Deployment:
+    """The deployment of a scenario by name (InputError for a scenario without one)."""
+    if scenario == "block_brake":
+        from prism_core.deploy.block import block_features, block_layout, block_observe
+
+        return Deployment(block_layout(), block_observe, block_features)
+    if scenario in ("g1_conveyor", "g1_warehouse"):
+        from prism_core.deploy.g1 import g1_features, g1_layout, g1_observe
+
+        wh = scenario == "g1_warehouse"
+        layout = g1_layout(scenario, wh)
+        return Deployment(
+            layout,
+            lambda s, p, c: g1_observe(s, p, c, wh),
+            lambda g, obs: g1_features(g, layout, obs, wh),
+        )
+    raise InputError(
+        f"scenario '{scenario}' has no deployable observation layout "
+        "(block_brake, g1_conveyor and g1_warehouse have one)"
+    )
+
+
+def deployable_graph(mon: Monitor, feature_names: list[str] | None = None) -> tuple[Any, dict[str, Any]]:
+    """(ONNX model, model card) of ``mon``. ``feature_names``: the scenario's current features,
+    checked against the monitor's (the graph computes them in that order)."""
+    from prism_core.deploy.head import monitor_head
+
+    dep = deployment(mon.scenario)
+    if feature_names is not None and list(feature_names) != list(mon.feature_names):
+        raise InputError(
+            f"monitor features differ from scenario {mon.scenario}'s "
+            f"({len(mon.feature_names)} vs {len(feature_names)}): retrain it on this version"
+        )
+    g = GraphBuilder(np.float64)
+    feats = g.op("Identity", dep.features(g, INPUT), out="features")
+    v = monitor_head(g, mon, feats)
+    g.op("Cast", v, to=1, out="v_hat")  # 1: FLOAT
+    g.op("GreaterOrEqual", v, g.const(float(mon.alpha), np.float64, "alpha"), out="stoppable")
+    card = model_card(mon, dep.layout)
+    meta = {
+        CARD_KEY: json.dumps(card),
+        "scenario": mon.scenario,
+        "scenario_version": mon.scenario_version,
+        "alpha": repr(float(mon.alpha)),
+        "input_layout": ",".join(dep.layout.names()),
+    }
+    model = make_model(
+        g,
+        "prism_deployable_monitor",
+        [tensor(INPUT, 11, ["batch", dep.layout.size])],  # 11: DOUBLE
+        [tensor("v_hat", 1, ["batch", 1]), tensor("stoppable", 9, ["batch", 1])],  # FLOAT, BOOL
+        meta,
+    )
+    return model, card
+
+
+def card_paths(onnx_path: Path) -> tuple[Path, Path]:
+    stem = onnx_path.name.removesuffix(".onnx")
+    return onnx_path.with_name(stem + ".card.json"), onnx_path.with_name(stem + ".card.md")
+
+
+def export_deployable(mon: Monitor, path: str | Path, feature_names: list[str] | None = None) -> dict[str, Any]:
+    """Write the deployable ONNX and its card (JSON + markdown) beside it; returns the card."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model, card = deployable_graph(mon, feature_names)
+    js, md = card_paths(path)
+    for target, data in (
+        (path, model.SerializeToString()),
+        (js, (json.dumps(card, indent=2) + "\n").encode()),
+        (md, card_markdown(card).encode()),
+    ):
+        tmp = target.with_name(target.name + ".part")
+        tmp.write_bytes(data)
+        tmp.replace(target)
+    return card
+
+
+def deployable_bytes(mon: Monitor, feature_names: list[str] | None = None) -> bytes:
+    return deployable_graph(mon, feature_names)[0].SerializeToString()
+
+
+@dataclass(frozen=True)
+class Agreement:
+    states: int
+    max_abs_diff: float
+    decisions_differ: int  # states whose decision differs (only possible within float rounding of α)
+
+
+def check_deployable(path: str | Path, mon: Monitor, scenario: Scenario, physics, controller) -> Agreement:
+    """Run the file on the observations of simulator rows and compare with ``mon`` on their features."""
+    import onnxruntime as ort
+
+    dep = deployment(mon.scenario)
+    obs = dep.observe(scenario, physics, controller)
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    v, stop = sess.run(["v_hat", "stoppable"], {INPUT: obs})
+    want = mon.predict(scenario.features(physics, controller))
+    diff = float(np.max(np.abs(v[:, 0] - want))) if len(want) else 0.0
+    return Agreement(len(want), diff, int(np.count_nonzero(stop[:, 0] != (want >= mon.alpha))))

@@ -1,0 +1,203 @@
+"""A small ONNX graph builder: named nodes and constants, and the few composite operations the
+deployable monitor needs (atan2, yaw of a quaternion, quaternion products, floored modulo).
+
+ONNX has no Atan2 and its Mod follows C's fmod; both are written out here so that the graph
+computes exactly what numpy's ``arctan2`` and ``%`` do in the feature code (up to float rounding).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from onnx import NodeProto, TensorProto, helper, numpy_helper
+
+ONNX_OPSET = 17
+IR_VERSION = 8
+DTYPES = {np.dtype(np.float64): TensorProto.DOUBLE, np.dtype(np.float32): TensorProto.FLOAT}
+
+
+class GraphBuilder:
+    """Nodes and initializers of one graph; every intermediate gets a fresh, readable name."""
+
+    def __init__(self, dtype: type = np.float64) -> None:
+        self.dtype = np.dtype(dtype)
+        self.nodes: list[NodeProto] = []
+        self.inits: list[TensorProto] = []
+        self._n = 0
+        self._consts: dict[tuple[str, bytes, tuple[int, ...]], str] = {}
+
+    def name(self, hint: str) -> str:
+        self._n += 1
+        return f"{hint}_{self._n}"
+
+    def op(self, op_type: str, *inputs: str, out: str | None = None, **attrs: Any) -> str:
+        name = out or self.name(op_type.lower())
+        self.nodes.append(helper.make_node(op_type, list(inputs), [name], **attrs))
+        return name
+
+    def ops(self, op_type: str, inputs: list[str], n_out: int, hint: str, **attrs: Any) -> list[str]:
+        names = [self.name(hint) for _ in range(n_out)]
+        self.nodes.append(helper.make_node(op_type, inputs, names, **attrs))
+        return names
+
+    def const(self, value: Any, dtype: Any = None, name: str | None = None) -> str:
+        """An initializer (deduplicated by value when unnamed)."""
+        arr = np.asarray(value, dtype=dtype or self.dtype)
+        key = (str(arr.dtype), arr.tobytes(), arr.shape)
+        if name is None and key in self._consts:
+            return self._consts[key]
+        nm = name or self.name("c")
+        self.inits.append(numpy_helper.from_array(arr, nm))
+        if name is None:
+            self._consts[key] = nm
+        return nm
+
+    def ints(self, values: list[int]) -> str:
+        return self.const(np.asarray(values, dtype=np.int64), dtype=np.int64)
+
+    # -- shapes --------------------------------------------------------------------------------
+
+    def cols(self, x: str, start: int, stop: int) -> str:
+        """x[:, start:stop]."""
+        return self.op("Slice", x, self.ints([start]), self.ints([stop]), self.ints([1]))
+
+    def col(self, x: str, i: int) -> str:
+        return self.cols(x, i, i + 1)
+
+    def concat(self, parts: list[str]) -> str:
+        return self.op("Concat", *parts, axis=1)
+
+    # -- arithmetic ------------------------------------------------------------------------------
+
+    def add(self, a: str, b: str) -> str:
+        return self.op("Add", a, b)
+
+    def sub(self, a: str, b: str) -> str:
+        return self.op("Sub", a, b)
+
+    def mul(self, a: str, b: str) -> str:
+        return self.op("Mul", a, b)
+
+    def div(self, a: str, b: str) -> str:
+        return self.op("Div", a, b)
+
+    def scale(self, a: str, k: float) -> str:
+        return self.mul(a, self.const(k))
+
+    def hypot(self, x: str, y: str) -> str:
+        return self.op("Sqrt", self.add(self.mul(x, x), self.mul(y, y)))
+
+    def where(self, cond: str, a: str, b: str) -> str:
+        return self.op("Where", cond, a, b)
+
+    def atan2(self, y: str, x: str) -> str:
+        """numpy's arctan2 in float64 (onnxruntime's Atan is float32 only): the angle of the
+        smaller over the larger of |x|, |y| (in [0, 1]), halved twice to ≤ tan(π/16) and summed
+        as the Taylor series (error < 1e-16 after 11 terms), then put in its octant."""
+        zero, one = self.const(0.0), self.const(1.0)
+        ax, ay = self.op("Abs", x), self.op("Abs", y)
+        lo, hi = self.op("Min", ax, ay), self.op("Max", ax, ay)
+        t = self.div(lo, self.where(self.op("Equal", hi, zero), one, hi))
+        for _ in range(2):  # atan(t) = 2 atan(t / (1 + sqrt(1 + t²)))
+            t = self.div(t, self.add(one, self.op("Sqrt", self.add(one, self.mul(t, t)))))
+        t2 = self.mul(t, t)
+        terms = 11  # Σ_k (−1)^k t^(2k+1) / (2k + 1), Horner in t²
+        acc = self.const((-1.0) ** (terms - 1) / (2 * terms - 1))
+        for k in range(terms - 2, -1, -1):
+            acc = self.add(self.const((-1.0) ** k / (2 * k + 1)), self.mul(t2, acc))
+        a = self.scale(self.mul(t, acc), 4.0)
+        a = self.where(self.op("Greater", ay, ax), self.sub(self.const(math.pi / 2), a), a)
+        a = self.where(self.op("Less", x, zero), self.sub(self.const(math.pi), a), a)
+        return self.where(self.op("Less", y, zero), self.op("Neg", a), a)
+
+    def floor_mod(self, x: str, m: float) -> str:
+        """Python's ``x % m`` for m > 0 (the sign of the divisor)."""
+        k = self.op("Floor", self.div(x, self.const(m)))
+        return self.sub(x, self.mul(k, self.const(m)))
+
+    def wrap_angle(self, a: str) -> str:
+        """(a + π) % 2π − π, as the feature code wraps relative yaws."""
+        pi = self.const(math.pi)
+        return self.sub(self.floor_mod(self.add(a, pi), 2 * math.pi), pi)
+
+
+def quat_parts(g: GraphBuilder, q: str) -> tuple[str, str, str, str]:
+    """Columns w, x, y, z of an (N, 4) quaternion block."""
+    w, x, y, z = (g.col(q, i) for i in range(4))
+    return w, x, y, z
+
+
+def yaw_terms(g: GraphBuilder, q: tuple[str, str, str, str]) -> tuple[str, str]:
+    """(2(wz + xy), 1 − 2(y² + z²)): the yaw of a quaternion is their atan2."""
+    w, x, y, z = q
+    num = g.scale(g.add(g.mul(w, z), g.mul(x, y)), 2.0)
+    den = g.sub(g.const(1.0), g.scale(g.add(g.mul(y, y), g.mul(z, z)), 2.0))
+    return num, den
+
+
+def yaw_of(g: GraphBuilder, q: tuple[str, str, str, str]) -> str:
+    """atan2(2(wz + xy), 1 − 2(y² + z²)): the feature code's yaw of a quaternion."""
+    return g.atan2(*yaw_terms(g, q))
+
+
+def quat_mul(g: GraphBuilder, a: tuple[str, ...], b: tuple[str, ...]) -> tuple[str, str, str, str]:
+    """Hamilton product a ⊗ b of (w, x, y, z) column tuples."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+
+    def dot4(*terms: tuple[float, str, str]) -> str:
+        acc = None
+        for sign, u, v in terms:
+            t = g.mul(u, v)
+            acc = t if acc is None else (g.add(acc, t) if sign > 0 else g.sub(acc, t))
+        assert acc is not None
+        return acc
+
+    w = dot4((1, aw, bw), (-1, ax, bx), (-1, ay, by), (-1, az, bz))
+    x = dot4((1, aw, bx), (1, ax, bw), (1, ay, bz), (-1, az, by))
+    y = dot4((1, aw, by), (-1, ax, bz), (1, ay, bw), (1, az, bx))
+    z = dot4((1, aw, bz), (1, ax, by), (-1, ay, bx), (1, az, bw))
+    return w, x, y, z
+
+
+def rotate(g: GraphBuilder, q: tuple[str, ...], v: tuple[str, str, str]) -> tuple[str, str, str]:
+    """R(q) v for a unit quaternion q: v + 2w (u × v) + 2 u × (u × v)."""
+    w, ux, uy, uz = q
+    vx, vy, vz = v
+
+    def cross(a: tuple[str, str, str], b: tuple[str, str, str]) -> tuple[str, str, str]:
+        return (
+            g.sub(g.mul(a[1], b[2]), g.mul(a[2], b[1])),
+            g.sub(g.mul(a[2], b[0]), g.mul(a[0], b[2])),
+            g.sub(g.mul(a[0], b[1]), g.mul(a[1], b[0])),
+        )
+
+    u = (ux, uy, uz)
+    t = cross(u, v)
+    tt = cross(u, t)
+    two_w = g.scale(w, 2.0)
+    return tuple(g.add(g.add(vi, g.mul(two_w, ti)), g.scale(tti, 2.0)) for vi, ti, tti in zip(v, t, tt))  # type: ignore[return-value]
+
+
+def normalize_quat(g: GraphBuilder, q: str) -> str:
+    """q / |q| for an (N, 4) block: a robot's estimator may hand over a quaternion a little off unit."""
+    norm = g.op("Sqrt", g.op("ReduceSum", g.mul(q, q), g.ints([1]), keepdims=1))
+    return g.div(q, norm)
+
+
+def make_model(g: GraphBuilder, name: str, inputs: list, outputs: list, meta: dict[str, str]):
+    import onnx
+
+    graph = helper.make_graph(g.nodes, name, inputs, outputs, g.inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)])
+    model.ir_version = IR_VERSION
+    for k, v in meta.items():
+        model.metadata_props.add(key=k, value=v)
+    onnx.checker.check_model(model)
+    return model
+
+
+def tensor(name: str, dtype: int, shape: list[Any]):
+    return helper.make_tensor_value_info(name, dtype, shape)

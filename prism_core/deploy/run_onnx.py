@@ -1,0 +1,94 @@
+"""Run a deployable monitor with onnxruntime and numpy alone, as the robot would.
+
+This file imports nothing of PRISM (nor MuJoCo, nor torch), so it is also the reference of what a
+robot-side runner needs. Run it as a script:
+
+    python run_onnx.py MODEL.onnx --obs OBS.npy --out OUT.npz   # v_hat, stoppable of every row
+    python run_onnx.py MODEL.onnx --bench 20000                 # batch-1 latency, µs
+
+and it prints one JSON line, including which of mujoco / torch / prism_core were loaded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+import onnxruntime as ort
+
+CARD_KEY = "prism_model_card"
+
+
+def session(path: str, threads: int = 1) -> ort.InferenceSession:
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads  # batch 1 is latency-bound: one thread, no hand-offs
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
+
+
+def card(sess: ort.InferenceSession) -> dict:
+    return json.loads(sess.get_modelmeta().custom_metadata_map[CARD_KEY])
+
+
+def neutral_observation(c: dict) -> np.ndarray:
+    """A valid observation of one row: zeros, unit quaternions where the layout has them."""
+    inp = c["inputs"][0]
+    row = np.zeros((1, inp["shape"][1]), dtype=np.float64)
+    for b in inp["blocks"]:
+        if b["elements"] == ["w", "x", "y", "z"]:
+            row[0, b["columns"][0]] = 1.0
+    return row
+
+
+def bench(sess: ort.InferenceSession, obs: np.ndarray, runs: int) -> dict:
+    """Latency of single-row calls: median, 1st and 99th percentile (µs) after a warm-up."""
+    feed = {sess.get_inputs()[0].name: obs[:1]}
+    for _ in range(min(runs, 500)):
+        sess.run(None, feed)
+    t = np.empty(runs)
+    for i in range(runs):
+        t0 = time.perf_counter_ns()
+        sess.run(None, feed)
+        t[i] = time.perf_counter_ns() - t0
+    us = t / 1000.0
+    return {
+        "runs": runs,
+        "median_us": float(np.median(us)),
+        "p01_us": float(np.percentile(us, 1)),
+        "p99_us": float(np.percentile(us, 99)),
+    }
+
+
+def loaded() -> dict:
+    return {m: m in sys.modules for m in ("mujoco", "torch", "prism_core")}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("model")
+    ap.add_argument("--obs", help="observations, .npy (N, D) float64")
+    ap.add_argument("--out", help="write v_hat and stoppable here (.npz)")
+    ap.add_argument("--bench", type=int, default=0, help="time this many batch-1 calls")
+    a = ap.parse_args(argv)
+    sess = session(a.model)
+    c = card(sess)
+    report: dict = {"scenario": c["scenario"], "alpha": c["decision"]["alpha"]}
+    if a.obs:
+        obs = np.load(a.obs)
+        v, stop = sess.run(["v_hat", "stoppable"], {"observation": obs})
+        if a.out:
+            np.savez(a.out, v_hat=v, stoppable=stop)
+        report["rows"] = int(obs.shape[0])
+    if a.bench:
+        report["batch1"] = bench(sess, neutral_observation(c), a.bench)
+    report["onnxruntime"] = ort.__version__
+    report["loaded"] = loaded()
+    print(json.dumps(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
