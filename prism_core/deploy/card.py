@@ -112,6 +112,13 @@ def model_card(mon: Monitor, layout: ObservationLayout) -> dict[str, Any]:
                 "shape": ["batch", 1],
                 "description": "V̂ ≥ α, compared in float64 inside the graph",
             },
+            {
+                "name": "features",
+                "dtype": "float64",
+                "shape": ["batch", len(mon.feature_names)],
+                "description": "the monitor's features computed from the observation (for inspection), "
+                "named in monitor.features",
+            },
         ],
         "decision": {
             "alpha": float(mon.alpha),

@@ -1,7 +1,8 @@
 """The deployable monitor: one ONNX graph from the robot's observation to V̂ and the decision.
 
 observation (N, D) float64 -> in-graph features (N, F) -> standardizer, nets, mean, calibration
-(float64 around float32 nets) -> ``v_hat`` (N, 1) float32 and ``stoppable`` (N, 1) bool = V̂ ≥ α.
+(float64 around float32 nets) -> ``v_hat`` (N, 1) float32 and ``stoppable`` (N, 1) bool = V̂ ≥ α; the features are an output too, to
+inspect what the monitor saw.
 The model card rides in the metadata (``prism_model_card``, JSON) and is written beside the file
 (``NAME.card.json``, ``NAME.card.md``). Running the file needs onnxruntime alone.
 """
@@ -87,7 +88,11 @@ def deployable_graph(mon: Monitor, feature_names: list[str] | None = None) -> tu
         g,
         "prism_deployable_monitor",
         [tensor(INPUT, 11, ["batch", dep.layout.size])],  # 11: DOUBLE
-        [tensor("v_hat", 1, ["batch", 1]), tensor("stoppable", 9, ["batch", 1])],  # FLOAT, BOOL
+        [
+            tensor("v_hat", 1, ["batch", 1]),  # FLOAT
+            tensor("stoppable", 9, ["batch", 1]),  # BOOL
+            tensor("features", 11, ["batch", len(mon.feature_names)]),  # DOUBLE
+        ],
         meta,
     )
     return model, card

@@ -1,0 +1,209 @@
+"""The deployable monitor: observation in, calibrated V̂ and the decision out, agreeing with
+prism_core's Monitor on real G1 states when run by onnxruntime alone (no mujoco, no torch).
+
+The monitor here is trained on the rollout's own states with phase-derived labels (Pick and Place
+unsafe): the test is of the graph's arithmetic, not of learning, and such a net is as non-linear
+in its features as a campaign's. A non-trivial isotonic map and an α inside the score range make
+both the calibration and the decision count.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+
+from prism_core.deploy.card import CARD_KEY
+from prism_core.deploy.export import card_paths, deployment, export_deployable
+from prism_core.errors import InputError
+from prism_core.monitor import Monitor, MonitorConfig, train_monitor
+from prism_core.reliability import CalibrationMap
+
+RUNNER = Path(__file__).resolve().parents[1] / "prism_core" / "deploy" / "run_onnx.py"
+N_STATES = 1000
+
+
+def _monitor(scenario, x: np.ndarray, y: np.ndarray) -> Monitor:
+    mon = train_monitor(
+        x,
+        y,
+        feature_names=scenario.feature_names(),
+        scenario=scenario.name,
+        scenario_version=scenario.version,
+        config=MonitorConfig(members=3, max_epochs=25, seed=3),
+    )
+    mon.calibration = CalibrationMap("isotonic", knots_x=(0.0, 0.2, 0.5, 0.9, 1.0), knots_y=(0.0, 0.05, 0.4, 0.9, 1.0))
+    mon.alpha = float(np.median(mon.predict(x)))  # half the states on each side of α
+    return mon
+
+
+def _run_standalone(model: Path, obs: np.ndarray, tmp: Path) -> tuple[dict, np.ndarray, np.ndarray]:
+    np.save(tmp / "obs.npy", obs)
+    proc = subprocess.run(
+        [sys.executable, str(RUNNER), str(model), "--obs", str(tmp / "obs.npy"), "--out", str(tmp / "out.npz")],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp,  # not the repository: prism_core is not importable by accident
+    )
+    report = json.loads(proc.stdout)
+    out = np.load(tmp / "out.npz")
+    return report, out["v_hat"][:, 0], out["stoppable"][:, 0]
+
+
+def _assert_agrees(mon: Monitor, x: np.ndarray, v: np.ndarray, stop: np.ndarray) -> float:
+    want = mon.predict(x)
+    diff = float(np.max(np.abs(v - want)))
+    assert diff <= 1e-5
+    near = np.abs(want - mon.alpha) <= 1e-6  # float32 nets may round across α only this close to it
+    assert np.array_equal(stop[~near], want[~near] >= mon.alpha)
+    assert 0 < stop.sum() < stop.size  # both decisions occur
+    return diff
+
+
+@pytest.fixture(scope="module")
+def conveyor(g1_assets):
+    from prism_core.scenarios import get_scenario
+
+    s = get_scenario("g1_conveyor")
+    traj = s.nominal(seed=0)
+    pick = np.linspace(0, len(traj) - 1, N_STATES).round().astype(int)
+    physics, controller = traj.physics[pick], traj.controller[pick]
+    x = s.features(physics, controller)
+    y = np.array([traj.phase_labels[i] not in ("Pick", "Place") for i in pick])
+    return s, physics, controller, x, _monitor(s, x, y)
+
+
+@pytest.mark.g1
+def test_g1_onnx_agrees_with_the_monitor_without_mujoco_or_torch(conveyor, tmp_path: Path) -> None:
+    s, physics, controller, x, mon = conveyor
+    path = tmp_path / "g1.onnx"
+    export_deployable(mon, path, s.feature_names())
+    obs = deployment(s.name).observe(s, physics, controller)
+    assert obs.shape == (N_STATES, deployment(s.name).layout.size)
+    report, v, stop = _run_standalone(path, obs, tmp_path)
+    assert report["loaded"] == {"mujoco": False, "torch": False, "prism_core": False}
+    assert report["rows"] == N_STATES and report["alpha"] == mon.alpha
+    diff = _assert_agrees(mon, x, v, stop)
+    print(f"max |ONNX - monitor| over {N_STATES} G1 states: {diff:.2e}")
+
+
+@pytest.mark.g1
+def test_g1_in_graph_features_are_the_scenarios(conveyor, tmp_path: Path) -> None:
+    s, physics, controller, x, mon = conveyor
+    path = tmp_path / "g1.onnx"
+    export_deployable(mon, path, s.feature_names())
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    obs = deployment(s.name).observe(s, physics, controller)
+    (feats,) = sess.run(["features"], {"observation": obs})
+    np.testing.assert_allclose(feats, x, rtol=0, atol=1e-9)
+
+
+@pytest.mark.g1
+def test_g1_features_do_not_depend_on_the_imus_heading(conveyor, tmp_path: Path) -> None:
+    """Poses are relative to the base, so a base orientation off by any yaw (a drifting IMU)
+    changes nothing: the heading cancels between the base and the relative orientations."""
+    s, physics, controller, x, mon = conveyor
+    path = tmp_path / "g1.onnx"
+    export_deployable(mon, path, s.feature_names())
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    layout = deployment(s.name).layout
+    obs = deployment(s.name).observe(s, physics, controller)[:200]
+    lo, hi = layout.span("base_quat")
+    turned = obs.copy()
+    h = 0.5 * 1.234  # yaw 1.234 rad about the world z: q -> q_z ⊗ q
+    cz, sz = np.cos(h), np.sin(h)
+    w, qx, qy, qz = obs[:, lo : hi].T
+    turned[:, lo:hi] = np.stack([cz * w - sz * qz, cz * qx - sz * qy, cz * qy + sz * qx, cz * qz + sz * w], 1)
+    a = sess.run(["features"], {"observation": obs})[0]
+    b = sess.run(["features"], {"observation": turned})[0]
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-9)
+
+
+@pytest.mark.g1
+def test_g1_model_card_in_metadata_and_beside_the_file(conveyor, tmp_path: Path) -> None:
+    s, _, _, x, mon = conveyor
+    mon.metrics["calibration"] = {
+        "alpha": mon.alpha, "epsilon": 0.05, "delta": 0.05, "unit": "trajectory", "guarantee": "mean",
+        "statement": "expected per-trajectory false-safe fraction <= 0.05 (trajectories i.i.d.)",
+        "n_units": 60, "n_trajectories": 64, "n_unsafe": 900, "safe_acc": 0.8, "safe_acc_ci": [0.7, 0.9],
+        "false_safe_on_calibration": 3, "false_safe_bound": 0.049,
+    }  # fmt: skip
+    path = tmp_path / "g1.onnx"
+    card = export_deployable(mon, path, s.feature_names())
+    js, md = card_paths(path)
+    meta = {p.key: p.value for p in onnx.load(path).metadata_props}
+    assert json.loads(meta[CARD_KEY]) == card == json.loads(js.read_text())
+    blocks = card["inputs"][0]["blocks"]
+    assert [b["block"] for b in blocks[:6]] == [
+        "joint_pos", "joint_vel", "base_quat", "base_ang_vel", "base_lin_vel", "base_height",
+    ]  # fmt: skip
+    assert blocks[0]["unit"] == "rad" and blocks[1]["unit"] == "rad/s" and len(blocks[0]["elements"]) == 29
+    assert blocks[-1]["block"] == "last_action" and blocks[-1]["columns"][1] == card["inputs"][0]["shape"][1]
+    assert card["decision"]["certified"] and card["decision"]["certificate"]["epsilon"] == 0.05
+    assert card["training"]["data_sha256"] == mon.metrics["data_sha256"] and len(mon.metrics["data_sha256"]) == 64
+    assert card["calibration_map"]["kind"] == "isotonic"
+    assert {"mujoco", "torch", "onnxruntime", "numpy"} <= set(card["provenance"]["trained"]["libraries"])
+    assert "onnx" in card["provenance"]["exported"]["libraries"]
+    text = md.read_text()
+    assert "Certified" in text and "joint_pos" in text and f"{mon.alpha:.6g}" in text
+    mon.metrics.pop("calibration")
+
+
+def test_block_brake_onnx_agrees_and_a_nan_row_is_not_stoppable(tmp_path: Path) -> None:
+    from prism_core.scenarios import get_scenario
+
+    s = get_scenario("block_brake")
+    trajs = [s.nominal(seed) for seed in range(6)]
+    physics = np.concatenate([t.physics for t in trajs])
+    controller = np.concatenate([t.controller for t in trajs])
+    x = s.features(physics, controller)
+    mon = _monitor(s, x, s.true_stoppable(physics))
+    path = tmp_path / "bb.onnx"
+    card = export_deployable(mon, path, s.feature_names())
+    assert card["decision"]["certified"] is False and "not a certified" in card["decision"]["note"]
+    obs = deployment(s.name).observe(s, physics, controller)
+    report, v, stop = _run_standalone(path, obs, tmp_path)
+    assert report["loaded"]["torch"] is False and report["loaded"]["mujoco"] is False
+    _assert_agrees(mon, x, v, stop)
+
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    bad = obs[:3].copy()
+    bad[1, 0] = np.nan
+    v, stop = sess.run(["v_hat", "stoppable"], {"observation": bad})
+    assert np.isnan(v[1, 0]) and not stop[1, 0] and np.isfinite(v[[0, 2], 0]).all()
+
+
+def test_a_monitor_of_other_features_is_refused() -> None:
+    from prism_core.scenarios import get_scenario
+
+    s = get_scenario("block_brake")
+    x = np.random.default_rng(0).normal(size=(40, 3))
+    mon = _monitor(s, x, x[:, 0] > 0)
+    with pytest.raises(InputError, match="features differ"):
+        export_deployable(mon, "/nonexistent/never.onnx", ["gap", "speed"])
+    mon.scenario = "no_such_task"
+    with pytest.raises(InputError, match="no deployable observation layout"):
+        export_deployable(mon, "/nonexistent/never.onnx")
+
+
+@pytest.mark.g1
+@pytest.mark.slow
+def test_g1_warehouse_onnx_agrees_with_its_patches(tmp_path: Path, g1_assets) -> None:
+    from prism_core.deploy.export import check_deployable
+    from prism_core.scenarios import get_scenario
+
+    s = get_scenario("g1_warehouse")
+    traj = s.nominal(seed=1000)
+    x = s.features(traj.physics, traj.controller)
+    mon = _monitor(s, x, np.array([p not in ("Pick", "Place") for p in traj.phase_labels]))
+    path = tmp_path / "wh.onnx"
+    export_deployable(mon, path, s.feature_names())
+    got = check_deployable(path, mon, s, traj.physics, traj.controller)
+    assert got.states == len(traj) and got.max_abs_diff <= 1e-5 and got.decisions_differ == 0
