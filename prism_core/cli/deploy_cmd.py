@@ -1,0 +1,182 @@
+"""`prism export`, `prism score`, `prism bench onnx`: the monitor on the robot and along its logs."""
+
+from __future__ import annotations
+
+import json as jsonlib
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.table import Table
+
+from prism_core.cli import app, console, examples, friendly_errors, out, print_json
+from prism_core.cli.bench_cmd import bench_app
+from prism_core.errors import InputError
+
+
+def _load_monitor(path: Path):
+    from prism_core.monitor import Monitor
+
+    return Monitor.load(path)
+
+
+def _scenario_of(mon):
+    from prism_core.scenarios import get_scenario
+    from prism_core.score.run import check_monitor_for
+
+    s = get_scenario(mon.scenario)
+    check_monitor_for(mon, s)
+    return s
+
+
+@app.command(
+    "export",
+    epilog=examples(
+        "prism export monitor.pt --out deploy/monitor.onnx",
+        "prism export monitor.pt --out deploy/monitor.onnx --check run.npz",
+    ),
+)
+@friendly_errors
+def export_cmd(
+    monitor: Path = typer.Argument(..., help="Monitor file (.pt) from `prism train` / `prism calibrate`."),
+    out_path: Path = typer.Option(..., "--out", help="The deployable ONNX to write; its card goes beside it."),
+    check: list[Path] | None = typer.Option(
+        None, "--check", help="Trajectory files (.npz): compare the ONNX with the monitor on their states."
+    ),
+    json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Write the deployable ONNX (observation in; features, calibration, V̂ and decision inside)."""
+    from prism_core.deploy.export import card_paths, check_deployable, export_deployable
+    from prism_core.trajectory import Trajectory
+
+    mon = _load_monitor(monitor)
+    scenario = _scenario_of(mon)
+    card = export_deployable(mon, out_path, scenario.feature_names())
+    js, md = card_paths(out_path)
+    summary: dict[str, Any] = {
+        "onnx": str(out_path),
+        "card": [str(js), str(md)],
+        "inputs": card["inputs"][0]["shape"][1],
+        "alpha": card["decision"]["alpha"],
+        "certified": card["decision"]["certified"],
+    }
+    for f in check or []:
+        traj = Trajectory.load(f)
+        scenario.check_trajectory(traj)
+        a = check_deployable(out_path, mon, scenario, traj.physics, traj.controller)
+        summary.setdefault("checks", []).append(
+            {"trajectory": str(f), "states": a.states, "max_abs_diff": a.max_abs_diff,
+             "decisions_differ": a.decisions_differ}
+        )  # fmt: skip
+    print_json(summary) if json else out.print(summary)
+
+
+@app.command(
+    "score",
+    epilog=examples(
+        "prism score run.mcap --monitor monitor.pt --scene scene.json --out run.scored.mcap",
+        "prism score run.mcap --monitor monitor.pt --scene scene.json --out s.mcap --png s.png --json",
+    ),
+)
+@friendly_errors
+def score_cmd(
+    log: Path = typer.Argument(..., help="A robot log (.mcap, JSON or ROS 2 encoded)."),
+    monitor: Path = typer.Option(..., "--monitor", help="Monitor file (.pt); its scenario reads the log."),
+    out_path: Path | None = typer.Option(None, "--out", help="Scored MCAP (default: LOG.scored.mcap)."),
+    png: Path | None = typer.Option(None, "--png", help="V̂ over time (default: beside --out, .png)."),
+    scene: Path | None = typer.Option(None, "--scene", help="Scene JSON (furniture and object poses)."),
+    rate: float | None = typer.Option(None, "--rate", help="Resampling rate, Hz (default: the scenario's)."),
+    alpha: float | None = typer.Option(None, "--alpha", help="Decision threshold (default: the monitor's α)."),
+    encoding: str | None = typer.Option(None, "--encoding", help="json or ros2 (default: the log's)."),
+    json: bool = typer.Option(False, "--json"),
+) -> None:
+    """V̂ and the decision along a robot log, as MCAP channels beside the log's own, and a PNG."""
+    from prism_core.score.files import score_files
+
+    if not log.is_file():
+        raise InputError(f"log file not found: {log}")
+    scene_dict = _read_scene(scene)
+    mon = _load_monitor(monitor)
+    scenario = _scenario_of(mon)
+    target = out_path or log.with_name(log.name.removesuffix(".mcap") + ".scored.mcap")
+    picture = png or target.with_name(target.name.removesuffix(".mcap") + ".png")
+    with console.status(f"scoring {log.name} with {monitor.name} ..."):
+        scored = score_files(
+            log, mon, scenario, target, png=picture, scene=scene_dict, encoding=encoding, rate_hz=rate, alpha=alpha
+        )
+    rep = scored.report()
+    if json:
+        print_json(rep)
+        return
+    t = Table(title=f"prism score {log.name}: {rep['samples']} samples, {rep['duration_s']:.1f} s, α = {rep['alpha']:.4g}")
+    for col in ("phase", "samples", "stoppable", "min V̂"):
+        t.add_column(col, justify="left" if col == "phase" else "right")
+    for name, p in rep["phases"].items():
+        t.add_row(name, str(p["samples"]), f"{p['stoppable_share']:.1%}", f"{p['min_v_hat']:.3f}")
+    out.print(t)
+    out.print(f"wrote {rep['out']} ({rep['encoding']}, {rep['copied_messages']} log messages + PRISM channels) and {rep['png']}")
+    for n in rep["notes"]:
+        out.print(f"  note: {n}")
+
+
+def _read_scene(path: Path | None) -> dict[str, Any] | None:
+    if path is None:
+        return None
+    try:
+        scene = jsonlib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"scene file not found: {path}") from None
+    except ValueError as exc:
+        raise InputError(f"scene file {path} is not JSON: {exc}") from None
+    if not isinstance(scene, dict):
+        raise InputError(f"scene file {path} must hold a JSON object")
+    return scene
+
+
+@bench_app.command(
+    "onnx",
+    epilog=examples("prism bench onnx deploy/monitor.onnx", "prism bench onnx monitor.pt --runs 50000 --json"),
+)
+@friendly_errors
+def bench_onnx_cmd(
+    model: Path = typer.Argument(..., help="A deployable ONNX, or a monitor (.pt) to export first."),
+    runs: int = typer.Option(20000, "--runs", help="Timed batch-1 calls."),
+    json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Batch-1 latency of the deployable monitor, run as the robot would: onnxruntime alone, one
+    thread, in a process that imports neither PRISM nor MuJoCo nor torch (goal ≤ 50 µs)."""
+    import tempfile
+
+    from prism_core.deploy import run_onnx
+
+    if runs < 1:
+        raise InputError(f"--runs must be >= 1, got {runs}")
+    if not model.is_file():
+        raise InputError(f"file not found: {model}")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = model
+        if model.suffix != ".onnx":
+            from prism_core.deploy.export import export_deployable
+
+            mon = _load_monitor(model)
+            path = Path(tmp) / "monitor.onnx"
+            export_deployable(mon, path, _scenario_of(mon).feature_names())
+        with console.status(f"timing {runs} batch-1 calls ..."):
+            proc = subprocess.run(
+                [sys.executable, run_onnx.__file__, str(path), "--bench", str(runs)],
+                capture_output=True, text=True, cwd=tmp,
+            )  # fmt: skip
+    if proc.returncode != 0:
+        raise InputError(f"{model} could not be run: {proc.stderr.strip().splitlines()[-1] if proc.stderr else ''}")
+    rep = jsonlib.loads(proc.stdout)
+    if json:
+        print_json(rep)
+        return
+    b = rep["batch1"]
+    out.print(
+        f"{rep['scenario']}: batch-1 inference median {b['median_us']:.1f} µs "
+        f"(p1 {b['p01_us']:.1f}, p99 {b['p99_us']:.1f}; {b['runs']} runs, onnxruntime {rep['onnxruntime']}, "
+        f"one thread; goal ≤ 50 µs); process loaded mujoco={rep['loaded']['mujoco']} torch={rep['loaded']['torch']}"
+    )
