@@ -17,15 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from prism_core.deploy.layout import Block, ObservationLayout, pose_blocks
-from prism_core.deploy.ops import (
-    GraphBuilder,
-    normalize_quat,
-    quat_mul,
-    quat_parts,
-    rotate,
-    yaw_of,
-    yaw_terms,
-)
+from prism_core.deploy.ops import GraphBuilder, normalize_quat, rotation_entries
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario
@@ -122,56 +114,76 @@ def g1_observe(scenario: Scenario, physics: np.ndarray, controller: np.ndarray, 
 
 
 def g1_features(g: GraphBuilder, layout: ObservationLayout, obs: str, warehouse: bool) -> str:
-    """ONNX nodes from the observation (N, D) to the monitor's features (N, F), float64."""
+    """ONNX nodes from the observation (N, D) to the monitor's features (N, F), float64.
 
-    def block(name: str) -> str:
-        return g.cols(obs, *layout.span(name))
+    Written on whole blocks rather than columns (batch-1 latency is per node): R(q) of the base
+    from quadratic forms in one MatMul; every thing's position and heading vector rotated by it
+    in one batched MatMul; one atan2 for all yaws."""
+    things = [t for t, _ in _things(warehouse)]
+    k = len(things)
+    idx = {n: layout.offset(n) for n in ("base_quat", "base_height", "base_lin_vel", "base_ang_vel", "grasp")}
+    first = layout.offset(f"{things[0]}_pos")
+    assert all(layout.offset(f"{t}_pos") == first + 7 * i for i, t in enumerate(things))  # contiguous
 
-    q = quat_parts(g, normalize_quat(g, block("base_quat")))
-    # gravity in the pelvis frame: R(q)ᵀ (0, 0, −1) = R(q⁻¹) (0, 0, −1)
-    q_inv = (q[0], g.op("Neg", q[1]), g.op("Neg", q[2]), g.op("Neg", q[3]))
-    zero = g.mul(q[0], g.const(0.0))  # an (N, 1) column of zeros
-    grav = rotate(g, q_inv, (zero, zero, g.sub(zero, g.const(1.0))))
-    # the heading frame as relative_pose builds it: cos ψ and sin ψ of ψ = yaw(q) = atan2(num, den)
-    num, den = yaw_terms(g, q)
-    psi = g.atan2(num, den)
-    r = g.hypot(num, den)
-    c, s = g.div(den, r), g.div(num, r)
+    def gather(cols: list[int]) -> str:
+        return g.op("Gather", obs, g.ints(cols), axis=1)
 
-    def planar(thing: str) -> tuple[str, str, str]:
-        p = block(f"{thing}_pos")
-        d = rotate(g, q, (g.col(p, 0), g.col(p, 1), g.col(p, 2)))  # p_thing − p_base, world frame
-        x_h = g.add(g.mul(c, d[0]), g.mul(s, d[1]))
-        y_h = g.sub(g.mul(c, d[1]), g.mul(s, d[0]))
-        yaw_world = yaw_of(g, quat_mul(g, q, quat_parts(g, block(f"{thing}_quat"))))
-        return x_h, y_h, g.wrap_angle(g.sub(yaw_world, psi))
+    q = normalize_quat(g, g.cols(obs, idx["base_quat"], idx["base_quat"] + 4))
+    rt = g.op("Reshape", rotation_entries(g, q, [0, 3, 6, 1, 4, 7, 2, 5, 8], 1), g.ints([-1, 3, 3]))  # R(q)ᵀ
+    grav = g.op("Neg", rotation_entries(g, q, [6, 7, 8], 1))  # R(q)ᵀ (0, 0, −1): minus R's last row
 
-    cart, table, shelf, obj = (planar(t) for t in ("cart", "table", "shelf", "object"))
-    shelf_active = g.op("Less", g.hypot(shelf[0], shelf[1]), g.hypot(table[0], table[1]))
-    place = [g.where(shelf_active, s, t) for s, t in zip(shelf, table, strict=True)]
+    # per thing: position, and the heading vector R(q_rel) e_x (quadratic forms too: q_rel's scale cancels)
+    pos = g.op("Reshape", gather([first + 7 * i + j for i in range(k) for j in range(3)]), g.ints([-1, k, 3]))
+    qrel = g.op("Reshape", gather([first + 7 * i + 3 + j for i in range(k) for j in range(4)]), g.ints([-1, k, 4]))
+    head = rotation_entries(g, qrel, [0, 3, 6], 2)  # (N, K, 3): first column of R(q_rel)
+    world = g.op("MatMul", g.op("Concat", pos, head, axis=1), rt)  # (N, 2K, 3): R(q) v, all at once
+    d = g.op("Slice", world, g.ints([0, 0]), g.ints([k, 2]), g.ints([1, 2]))  # (N, K, 2): Δx, Δy world
+    e = g.op("Slice", world, g.ints([k, 0]), g.ints([2 * k, 2]), g.ints([1, 2]))  # heading, world
+
+    # base yaw ψ = atan2(R10, R00), as yaw_of reads it; the things' yaws; one atan2 for all
+    r00_r10 = rotation_entries(g, q, [0, 3], 1)  # (N, 2)
+    e_flat = g.op("Reshape", e, g.ints([-1, 2 * k]))  # x0, y0, x1, y1, ...
+    num = g.concat([g.col(r00_r10, 1), g.op("Gather", e_flat, g.ints(list(range(1, 2 * k, 2))), axis=1)])
+    den = g.concat([g.col(r00_r10, 0), g.op("Gather", e_flat, g.ints(list(range(0, 2 * k, 2))), axis=1)])
+    yaws = g.atan2(num, den)  # (N, 1 + K)
+    psi = g.col(yaws, 0)
+    rel_yaw = g.wrap_angle(g.sub(g.cols(yaws, 1, 1 + k), psi))  # (N, K)
+
+    # into the heading frame: [x_h, y_h] = [Δx, Δy] [[c, −s], [s, c]], c, s = cos ψ, sin ψ
+    r = g.hypot(g.col(r00_r10, 0), g.col(r00_r10, 1))
+    c, s = g.div(g.col(r00_r10, 0), r), g.div(g.col(r00_r10, 1), r)
+    rot = g.op("Reshape", g.concat([c, g.op("Neg", s), s, c]), g.ints([-1, 1, 2, 2]))
+    xy = g.op("MatMul", g.op("Unsqueeze", d, g.ints([2])), rot)  # (N, K, 1, 2)
+    xy = g.op("Reshape", xy, g.ints([-1, k, 2]))
+    planar = g.op("Concat", xy, g.op("Unsqueeze", rel_yaw, g.ints([2])), axis=2)  # (N, K, 3)
+    dist2 = g.op("ReduceSum", g.mul(xy, xy), g.ints([2]), keepdims=0)  # (N, K)
+    flat = g.op("Reshape", planar, g.ints([-1, 3 * k]))
+
+    def planar_of(thing: str) -> str:
+        i = things.index(thing)
+        return g.cols(flat, 3 * i, 3 * i + 3)
+
+    shelf_active = g.op(
+        "Less", g.col(dist2, things.index("shelf")), g.col(dist2, things.index("table"))
+    )  # the nearer place area is the one in use
+    place = g.where(shelf_active, planar_of("shelf"), planar_of("table"))
+    jp = layout.offset("joint_pos")
+    la = layout.offset("last_action")
     cols = [
-        block("base_height"),
-        *grav,
-        block("base_lin_vel"),
-        block("base_ang_vel"),
-        block("joint_pos"),
-        block("joint_vel"),
-        *cart,
-        *place,
-        *obj,
+        gather([idx["base_height"]]),
+        grav,
+        gather([*range(idx["base_lin_vel"], idx["base_lin_vel"] + 3), *range(idx["base_ang_vel"], idx["base_ang_vel"] + 3)]),
+        g.cols(obs, jp, jp + 2 * 29),  # joint positions then velocities, as the features
+        planar_of("cart"),
+        place,
+        planar_of("object"),
         g.op("Cast", shelf_active, to=11),  # 11: DOUBLE
-        block("grasp"),
-        block("last_action"),
+        gather([idx["grasp"], *range(la, la + 29)]),
     ]
     if warehouse:
-        from prism_core.scenarios.g1_warehouse.scene import PATCHES
-
-        for k in PATCHES:
-            x, y, yaw = planar(k.name)
-            far = g.op("Greater", g.hypot(x, y), g.const(PATCH_FAR))
-            cols += [
-                g.where(far, g.const(PATCH_FAR), x),
-                g.where(far, g.const(0.0), y),
-                g.where(far, g.const(0.0), yaw),
-            ]
+        n_p = k - 4
+        patches = g.op("Reshape", g.cols(flat, 12, 3 * k), g.ints([-1, n_p, 3]))
+        far = g.op("Greater", g.cols(dist2, 4, k), g.const(PATCH_FAR**2))
+        parked = g.where(g.op("Unsqueeze", far, g.ints([2])), g.const([PATCH_FAR, 0.0, 0.0]), patches)
+        cols.append(g.op("Reshape", parked, g.ints([-1, 3 * n_p])))
     return g.concat(cols)

@@ -93,21 +93,17 @@ class GraphBuilder:
         return self.op("Where", cond, a, b)
 
     def atan2(self, y: str, x: str) -> str:
-        """numpy's arctan2 in float64 (onnxruntime's Atan is float32 only): the angle of the
-        smaller over the larger of |x|, |y| (in [0, 1]), halved twice to ≤ tan(π/16) and summed
-        as the Taylor series (error < 1e-16 after 11 terms), then put in its octant."""
+        """numpy's arctan2, elementwise, in float64. onnxruntime's Atan is float32 only: it gives
+        θ₀ = atan(t) of the octant-reduced t = min(|x|, |y|) / max(|x|, |y|) ∈ [0, 1] to ~1e-7, and
+        one Newton step in float64, θ₀ + (t cos θ₀ − sin θ₀) / (cos θ₀ + t sin θ₀), leaves an error
+        of order 1e-21; then θ is put in its octant."""
         zero, one = self.const(0.0), self.const(1.0)
         ax, ay = self.op("Abs", x), self.op("Abs", y)
-        lo, hi = self.op("Min", ax, ay), self.op("Max", ax, ay)
-        t = self.div(lo, self.where(self.op("Equal", hi, zero), one, hi))
-        for _ in range(2):  # atan(t) = 2 atan(t / (1 + sqrt(1 + t²)))
-            t = self.div(t, self.add(one, self.op("Sqrt", self.add(one, self.mul(t, t)))))
-        t2 = self.mul(t, t)
-        terms = 11  # Σ_k (−1)^k t^(2k+1) / (2k + 1), Horner in t²
-        acc = self.const((-1.0) ** (terms - 1) / (2 * terms - 1))
-        for k in range(terms - 2, -1, -1):
-            acc = self.add(self.const((-1.0) ** k / (2 * k + 1)), self.mul(t2, acc))
-        a = self.scale(self.mul(t, acc), 4.0)
+        hi = self.op("Max", ax, ay)
+        t = self.div(self.op("Min", ax, ay), self.where(self.op("Equal", hi, zero), one, hi))
+        a0 = self.op("Cast", self.op("Atan", self.op("Cast", t, to=TensorProto.FLOAT)), to=TensorProto.DOUBLE)
+        c, s = self.op("Cos", a0), self.op("Sin", a0)
+        a = self.add(a0, self.div(self.sub(self.mul(t, c), s), self.add(c, self.mul(t, s))))
         a = self.where(self.op("Greater", ay, ax), self.sub(self.const(math.pi / 2), a), a)
         a = self.where(self.op("Less", x, zero), self.sub(self.const(math.pi), a), a)
         return self.where(self.op("Less", y, zero), self.op("Neg", a), a)
@@ -121,6 +117,33 @@ class GraphBuilder:
         """(a + π) % 2π − π, as the feature code wraps relative yaws."""
         pi = self.const(math.pi)
         return self.sub(self.floor_mod(self.add(a, pi), 2 * math.pi), pi)
+
+
+#: R(q) of a unit quaternion q = (w, x, y, z) as quadratic forms: R.flat[k] = Σ_ab A[4a + b, k] q_a q_b
+ROTATION_FORMS = np.zeros((16, 9))
+for _k, _terms in enumerate(
+    [
+        ((0, 0, 1), (1, 1, 1), (2, 2, -1), (3, 3, -1)),  # R00 = ww + xx − yy − zz
+        ((1, 2, 2), (0, 3, -2)),  # R01 = 2(xy − wz)
+        ((1, 3, 2), (0, 2, 2)),  # R02 = 2(xz + wy)
+        ((1, 2, 2), (0, 3, 2)),  # R10 = 2(xy + wz)
+        ((0, 0, 1), (1, 1, -1), (2, 2, 1), (3, 3, -1)),  # R11
+        ((2, 3, 2), (0, 1, -2)),  # R12 = 2(yz − wx)
+        ((1, 3, 2), (0, 2, -2)),  # R20 = 2(xz − wy)
+        ((2, 3, 2), (0, 1, 2)),  # R21 = 2(yz + wx)
+        ((0, 0, 1), (1, 1, -1), (2, 2, -1), (3, 3, 1)),  # R22
+    ]
+):
+    for _a, _b, _c in _terms:
+        ROTATION_FORMS[4 * _a + _b, _k] += _c
+
+
+def rotation_entries(g: GraphBuilder, q: str, columns: list[int], batch_dims: int) -> str:
+    """Entries ``columns`` of R(q).flat for quaternions q (..., 4): outer product, then one MatMul."""
+    eq = "ni,nj->nij" if batch_dims == 1 else "nki,nkj->nkij"
+    outer = g.op("Einsum", q, q, equation=eq)
+    flat = g.op("Reshape", outer, g.ints([0, 16] if batch_dims == 1 else [0, 0, 16]))
+    return g.op("MatMul", flat, g.const(ROTATION_FORMS[:, columns]))
 
 
 def quat_parts(g: GraphBuilder, q: str) -> tuple[str, str, str, str]:

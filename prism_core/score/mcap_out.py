@@ -108,7 +108,9 @@ def _readable(records: Iterator[Any]) -> Iterator[Any]:
         yield rec
 
 
-def write_scored_mcap(source: Path | bytes, scored: ScoredLog, out: IO[bytes], encoding: str = "json") -> int:
+def write_scored_mcap(
+    source: Path | bytes | IO[bytes], scored: ScoredLog, out: IO[bytes], encoding: str = "json"
+) -> int:
     """The input log's records with the PRISM channels merged in log-time order; returns the number
     of input messages copied. ``source`` was read successfully before (the bounded reader
     accepted it), so copying stops quietly where a cut file ends."""
@@ -119,7 +121,14 @@ def write_scored_mcap(source: Path | bytes, scored: ScoredLog, out: IO[bytes], e
 
     if encoding not in ENCODINGS:
         raise InputError(f"unknown output encoding '{encoding}'; use one of {', '.join(ENCODINGS)}")
-    fh: IO[bytes] = io.BytesIO(source) if isinstance(source, bytes) else open(source, "rb")  # noqa: SIM115
+    own = isinstance(source, str | Path)
+    if isinstance(source, bytes):
+        fh: IO[bytes] = io.BytesIO(source)
+    elif own:
+        fh = open(source, "rb")  # noqa: SIM115 - closed below
+    else:
+        fh = source  # type: ignore[assignment]
+        fh.seek(0)
     w = McapWriter(out, compression=CompressionType.ZSTD)
     w.start(profile="", library="prism score")
     enc = _Encoder(w, encoding)
@@ -155,7 +164,7 @@ def write_scored_mcap(source: Path | bytes, scored: ScoredLog, out: IO[bytes], e
                 )
                 copied += 1
     finally:
-        if not isinstance(source, bytes):
+        if own:
             fh.close()
     flush_until(np.inf)
     w.finish()

@@ -11,7 +11,7 @@ from redis import Redis
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
-from services.api.routes import campaigns, health, mcap, results, trajectories
+from services.api.routes import campaigns, health, mcap, results, score_mcap, trajectories
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 
@@ -40,11 +40,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.redis = redis
     app.state.api_keys = resolve_keys(settings)
     errors.install(app)
-    for module in (mcap, trajectories, campaigns, results, health):
+    for module in (mcap, trajectories, campaigns, results, score_mcap, health):
         app.include_router(module.router)
     app.add_middleware(
         BodyLimit,
         max_bytes=settings.max_request_bytes,
-        overrides={mcap.PATH: settings.max_upload_bytes},
+        overrides={mcap.PATH: settings.max_upload_bytes, score_mcap.PATH_PATTERN: settings.max_upload_bytes},
     )
     return app

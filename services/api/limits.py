@@ -1,6 +1,7 @@
 """Request size limit as plain ASGI middleware: rejects with 413 before the body is parsed.
 
-Paths in ``overrides`` (the MCAP upload) get their own, larger limit.
+Paths in ``overrides`` (the MCAP uploads) get their own, larger limit; a key ``*SUFFIX`` covers
+every path ending in SUFFIX (``*/score/mcap`` for any campaign).
 """
 
 from __future__ import annotations
@@ -19,11 +20,19 @@ class BodyLimit:
         self.max_bytes = max_bytes
         self.overrides = dict(overrides or {})
 
+    def _limit(self, path: str) -> int:
+        if path in self.overrides:
+            return self.overrides[path]
+        for key, limit in self.overrides.items():
+            if key.startswith("*") and path.endswith(key[1:]):
+                return limit
+        return self.max_bytes
+
     async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        limit = self.overrides.get(scope.get("path", ""), self.max_bytes)
+        limit = self._limit(scope.get("path", ""))
         headers = dict(scope.get("headers") or [])
         declared = headers.get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > limit:

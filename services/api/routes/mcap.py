@@ -96,7 +96,7 @@ async def upload_mcap(
     ] = None,
 ) -> McapCreated:
     try:
-        up = await run_in_threadpool(_hashed, file.file, _display_name(file.filename))
+        up = await run_in_threadpool(_hashed, file.file, display_name(file.filename))
         created, out = await run_in_threadpool(_ingest, session, up, scenario, scene, rate_hz)
     finally:
         await file.close()
@@ -132,7 +132,7 @@ def _ingest(
     session: Session, up: _Upload, scenario_name: str, scene_text: str | None, rate_hz: float | None
 ) -> tuple[bool, McapCreated]:
     sc = get_scenario(scenario_name)  # unknown -> InputError naming the available ones
-    scene = _scene(scene_text)
+    scene = scene_from_form(scene_text)
     check_scene(sc, scene)  # a bad scene or rate is refused before the file is read
     check_options(sc, rate_hz)
     options = import_options(sc, rate_hz, scene)
@@ -210,14 +210,14 @@ def read_log_file(session: Session, file_id: int) -> bytes:
     return b"".join(parts)
 
 
-def _display_name(filename: str | None) -> str:
+def display_name(filename: str | None) -> str:
     """The client's file name as stored and shown: printable, at most 255 characters (a text
     column cannot hold NUL, and a name is only a label: the content hash identifies the file)."""
     name = "".join(ch for ch in (filename or "") if ch.isprintable())[:255]
     return name or "upload.mcap"
 
 
-def _scene(text: str | None) -> dict[str, Any]:
+def scene_from_form(text: str | None) -> dict[str, Any]:
     if text is None or not text.strip():
         return {}
     try:

@@ -1,0 +1,123 @@
+"""POST /v1/campaigns/{id}/score/mcap: V̂ and the decision along an uploaded robot log.
+
+The MCAP sibling of ``POST /v1/campaigns/{id}/score`` (which takes simulator states as JSON), as
+``/v1/trajectories/mcap`` is of ``/v1/trajectories``. The log is read as an upload is, scored by
+the campaign's monitor, and answered as the scored MCAP (the log's channels plus
+``/prism/stoppability`` and ``/prism/decision``) or, with ``output=json``, as the series itself.
+Nothing is stored: a rejected log (4xx, JSON naming the problem) leaves no trace.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Iterator
+from typing import IO, Annotated, Any, Literal
+
+from fastapi import APIRouter, File, Form, Path, UploadFile
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse, StreamingResponse
+
+from prism_core.logs.limits import MAX_RATE_HZ
+from prism_core.scenarios import get_scenario
+from services.api.deps import ReadKey, SessionDep
+from services.api.errors import responses
+from services.api.routes.mcap import display_name, scene_from_form
+from services.api.routes.results import _monitor
+from services.api.schemas import MAX_ID
+from services.api.views import get_campaign, scenario_of
+
+PATH_PATTERN = "*/score/mcap"  # BodyLimit: the upload limit for every campaign's route
+router = APIRouter(prefix="/v1/campaigns", tags=["results"])
+_PIECE = 1 << 20
+MCAP_MEDIA = "application/x-mcap"
+
+
+@router.post(
+    "/{campaign_id}/score/mcap",
+    dependencies=[ReadKey],
+    response_class=StreamingResponse,
+    responses={
+        200: {
+            "content": {MCAP_MEDIA: {}, "application/json": {}},
+            "description": "the scored log as MCAP (default), or the series as JSON (output=json)",
+        },
+        **responses(404, 409),
+    },
+    summary="V̂ and the stoppable decision along a robot log (MCAP), with a monitor of the campaign",
+)
+async def score_mcap(
+    campaign_id: Annotated[int, Path(ge=1, le=MAX_ID)],
+    session: SessionDep,
+    file: Annotated[UploadFile, File(description="the .mcap robot log")],
+    scene: Annotated[
+        str | None, Form(max_length=1_000_000, description="JSON object: the scene (furniture, object poses)")
+    ] = None,
+    rate_hz: Annotated[float | None, Form(gt=0, le=MAX_RATE_HZ, description="resampling rate")] = None,
+    alpha: Annotated[float | None, Form(gt=0, lt=1, description="default: the monitor's α")] = None,
+    iteration: Annotated[int | None, Form(ge=0, le=1_000_000, description="default: the latest")] = None,
+    encoding: Annotated[Literal["json", "ros2"] | None, Form(description="default: the log's")] = None,
+    output: Annotated[Literal["mcap", "json"], Form()] = "mcap",
+):
+    try:
+        result = await run_in_threadpool(
+            _score, session, campaign_id, file.file, display_name(file.filename), scene, rate_hz, alpha,
+            iteration, encoding, output,
+        )  # fmt: skip
+    finally:
+        await file.close()
+    if output == "json":
+        return JSONResponse(result)
+    body, headers = result
+    return StreamingResponse(_chunks(body), media_type=MCAP_MEDIA, headers=headers)
+
+
+def _score(
+    session, campaign_id: int, src: IO[bytes], filename: str, scene_text: str | None, rate_hz, alpha,
+    iteration, encoding, output: str,
+) -> Any:  # fmt: skip
+    from prism_core.monitor import Monitor
+    from prism_core.score.files import default_encoding
+    from prism_core.score.mcap_out import write_scored_mcap
+    from prism_core.score.run import score_log
+
+    camp = get_campaign(session, campaign_id)
+    scenario = get_scenario(scenario_of(session, camp.scenario_id).name)
+    scene = scene_from_form(scene_text)  # a bad scene is refused before the file is read
+    row = _monitor(session, campaign_id, iteration)
+    mon = Monitor.from_bytes(row.model)
+    session.rollback()  # reading is done: no transaction held open while the log is scored
+    scored = score_log(src, mon, scenario, scene, rate_hz=rate_hz, alpha=alpha, name=f"the upload '{filename}'")
+    if output == "json":
+        return {
+            "iteration": row.iteration,
+            **scored.report(),
+            "stamp_ns": scored.stamp_ns.tolist(),
+            "log_time_ns": scored.log_time_ns.tolist(),
+            "values": scored.v_hat.tolist(),
+            "stoppable": scored.stoppable.tolist(),
+            "phase": scored.phase,
+        }
+    enc = encoding or default_encoding(scored)
+    out = tempfile.TemporaryFile()  # noqa: SIM115 - streamed, then closed by _chunks
+    try:
+        write_scored_mcap(src, scored, out, enc)
+    except BaseException:
+        out.close()
+        raise
+    out.seek(0)
+    stem = filename.removesuffix(".mcap") or "log"
+    headers = {
+        "Content-Disposition": f'attachment; filename="{stem}.scored.mcap"',
+        "X-Prism-Iteration": str(row.iteration),
+        "X-Prism-Alpha": repr(scored.alpha),
+        "X-Prism-Samples": str(len(scored)),
+    }
+    return out, headers
+
+
+def _chunks(fh: IO[bytes]) -> Iterator[bytes]:
+    try:
+        while piece := fh.read(_PIECE):
+            yield piece
+    finally:
+        fh.close()
