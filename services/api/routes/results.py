@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
-from typing import Annotated
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, Body, Path, Query, Response
 from sqlalchemy import Text, cast, select, text
 from sqlalchemy.orm import Session
 
+from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 from services.api.bodies import ScoreIn, score_example
 from services.api.deps import ReadKey, SessionDep
@@ -159,19 +160,65 @@ def _monitor(session, campaign_id: int, iteration: int | None) -> MonitorRow:
     response_class=Response,
     responses={
         200: {"content": {"application/octet-stream": {}}, "description": "the monitor as an ONNX model"},
-        **responses(404),
+        **responses(404, 409),
     },
 )
-def get_monitor(campaign_id: IdPath, session: SessionDep, iteration: IterQuery = None) -> Response:
+def get_monitor(
+    campaign_id: IdPath,
+    session: SessionDep,
+    iteration: IterQuery = None,
+    form: Annotated[
+        Literal["features", "deployable"],
+        Query(
+            description="features: the graph of the monitor's features; deployable: the robot's "
+            "observation in, features, calibration and the decision inside, model card in its metadata"
+        ),
+    ] = "features",
+) -> Response:
     row = _monitor(session, campaign_id, iteration)
+    data, suffix = row.onnx, ""
+    if form == "deployable":
+        data, suffix = _deployable(session, campaign_id, row), "_deployable"
     return Response(
-        row.onnx,
+        data,
         media_type="application/octet-stream",
         headers={
-            "Content-Disposition": f'attachment; filename="campaign{campaign_id}_it{row.iteration}.onnx"',
+            "Content-Disposition": f'attachment; filename="campaign{campaign_id}_it{row.iteration}{suffix}.onnx"',
             "X-Prism-Iteration": str(row.iteration),
         },
     )
+
+
+@router.get(
+    "/{campaign_id}/monitor/card",
+    dependencies=[ReadKey],
+    responses=responses(404, 409),
+    summary="The model card of the deployable monitor (inputs, outputs, α and its certificate, metrics)",
+)
+def get_monitor_card(campaign_id: IdPath, session: SessionDep, iteration: IterQuery = None) -> dict[str, Any]:
+    from prism_core.deploy.export import deployment
+    from prism_core.deploy.card import model_card
+    from prism_core.monitor import Monitor
+
+    row = _monitor(session, campaign_id, iteration)
+    mon = Monitor.from_bytes(row.model)
+    try:
+        layout = deployment(mon.scenario).layout
+    except InputError as exc:
+        raise Conflict(str(exc)) from None
+    return model_card(mon, layout) | {"iteration": row.iteration}
+
+
+def _deployable(session: Session, campaign_id: int, row: MonitorRow) -> bytes:
+    from prism_core.deploy.export import deployable_bytes
+    from prism_core.monitor import Monitor
+
+    camp = get_campaign(session, campaign_id)
+    scenario = get_scenario(scenario_of(session, camp.scenario_id).name)
+    try:
+        return deployable_bytes(Monitor.from_bytes(row.model), scenario.feature_names())
+    except InputError as exc:  # no observation layout for the scenario, or a stale monitor
+        raise Conflict(str(exc)) from None
 
 
 @router.post(
