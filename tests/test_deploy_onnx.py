@@ -38,7 +38,9 @@ def _monitor(scenario, x: np.ndarray, y: np.ndarray) -> Monitor:
         scenario_version=scenario.version,
         config=MonitorConfig(members=3, max_epochs=25, seed=3),
     )
-    mon.calibration = CalibrationMap("isotonic", knots_x=(0.0, 0.2, 0.5, 0.9, 1.0), knots_y=(0.0, 0.05, 0.4, 0.9, 1.0))
+    mon.calibration = CalibrationMap(
+        "isotonic", knots_x=(0.0, 0.2, 0.5, 0.9, 1.0), knots_y=(0.0, 0.05, 0.4, 0.9, 1.0)
+    )
     mon.alpha = float(np.median(mon.predict(x)))  # half the states on each side of α
     return mon
 
@@ -46,7 +48,15 @@ def _monitor(scenario, x: np.ndarray, y: np.ndarray) -> Monitor:
 def _run_standalone(model: Path, obs: np.ndarray, tmp: Path) -> tuple[dict, np.ndarray, np.ndarray]:
     np.save(tmp / "obs.npy", obs)
     proc = subprocess.run(
-        [sys.executable, str(RUNNER), str(model), "--obs", str(tmp / "obs.npy"), "--out", str(tmp / "out.npz")],
+        [
+            sys.executable,
+            str(RUNNER),
+            str(model),
+            "--obs",
+            str(tmp / "obs.npy"),
+            "--out",
+            str(tmp / "out.npz"),
+        ],
         capture_output=True,
         text=True,
         check=True,
@@ -109,7 +119,7 @@ def test_g1_in_graph_features_are_the_scenarios(conveyor, tmp_path: Path) -> Non
 def test_g1_features_do_not_depend_on_the_imus_heading(conveyor, tmp_path: Path) -> None:
     """Poses are relative to the base, so a base orientation off by any yaw (a drifting IMU)
     changes nothing: the heading cancels between the base and the relative orientations."""
-    s, physics, controller, x, mon = conveyor
+    s, physics, controller, _, mon = conveyor
     path = tmp_path / "g1.onnx"
     export_deployable(mon, path, s.feature_names())
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
@@ -119,7 +129,7 @@ def test_g1_features_do_not_depend_on_the_imus_heading(conveyor, tmp_path: Path)
     turned = obs.copy()
     h = 0.5 * 1.234  # yaw 1.234 rad about the world z: q -> q_z ⊗ q
     cz, sz = np.cos(h), np.sin(h)
-    w, qx, qy, qz = obs[:, lo : hi].T
+    w, qx, qy, qz = obs[:, lo:hi].T
     turned[:, lo:hi] = np.stack([cz * w - sz * qz, cz * qx - sz * qy, cz * qy + sz * qx, cz * qz + sz * w], 1)
     a = sess.run(["features"], {"observation": obs})[0]
     b = sess.run(["features"], {"observation": turned})[0]
@@ -128,7 +138,7 @@ def test_g1_features_do_not_depend_on_the_imus_heading(conveyor, tmp_path: Path)
 
 @pytest.mark.g1
 def test_g1_model_card_in_metadata_and_beside_the_file(conveyor, tmp_path: Path) -> None:
-    s, _, _, x, mon = conveyor
+    s, _, _, _, mon = conveyor
     mon.metrics["calibration"] = {
         "alpha": mon.alpha, "epsilon": 0.05, "delta": 0.05, "unit": "trajectory", "guarantee": "mean",
         "statement": "expected per-trajectory false-safe fraction <= 0.05 (trajectories i.i.d.)",
@@ -147,7 +157,10 @@ def test_g1_model_card_in_metadata_and_beside_the_file(conveyor, tmp_path: Path)
     assert blocks[0]["unit"] == "rad" and blocks[1]["unit"] == "rad/s" and len(blocks[0]["elements"]) == 29
     assert blocks[-1]["block"] == "last_action" and blocks[-1]["columns"][1] == card["inputs"][0]["shape"][1]
     assert card["decision"]["certified"] and card["decision"]["certificate"]["epsilon"] == 0.05
-    assert card["training"]["data_sha256"] == mon.metrics["data_sha256"] and len(mon.metrics["data_sha256"]) == 64
+    assert (
+        card["training"]["data_sha256"] == mon.metrics["data_sha256"]
+        and len(mon.metrics["data_sha256"]) == 64
+    )
     assert card["calibration_map"]["kind"] == "isotonic"
     assert {"mujoco", "torch", "onnxruntime", "numpy"} <= set(card["provenance"]["trained"]["libraries"])
     assert "onnx" in card["provenance"]["exported"]["libraries"]

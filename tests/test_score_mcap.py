@@ -30,7 +30,9 @@ def _messages(path: Path) -> dict[str, list[tuple[int, int, dict]]]:
     with path.open("rb") as fh:
         for _, channel, msg in make_reader(fh).iter_messages():
             if channel.message_encoding == "json":
-                out.setdefault(channel.topic, []).append((msg.log_time, msg.publish_time, json.loads(msg.data)))
+                out.setdefault(channel.topic, []).append(
+                    (msg.log_time, msg.publish_time, json.loads(msg.data))
+                )
     return out
 
 
@@ -65,7 +67,9 @@ def block(tmp_path_factory):
 def test_scored_log_opens_as_mcap_with_prism_channels_on_the_logs_clock(block, tmp_path, encoding) -> None:
     s, mon, d, logs = block
     out = tmp_path / "scored.mcap"
-    res = runner.invoke(app, ["score", str(logs[encoding]), "--monitor", str(d / "m.pt"), "--out", str(out), "--json"])
+    res = runner.invoke(
+        app, ["score", str(logs[encoding]), "--monitor", str(d / "m.pt"), "--out", str(out), "--json"]
+    )
     assert res.exit_code == 0, res.output
     rep = json.loads(res.stdout)
     assert rep["encoding"] == encoding and rep["png"] == str(tmp_path / "scored.png")
@@ -91,7 +95,10 @@ def test_scored_log_opens_as_mcap_with_prism_channels_on_the_logs_clock(block, t
         src = _messages(logs[encoding])
         assert {k: len(v) for k, v in src.items()}.items() <= {k: len(v) for k, v in msgs.items()}.items()
     else:
-        assert score_ch.message_encoding == "cdr" and schemas[score_ch.schema_id].name == "prism_msgs/msg/Stoppability"
+        assert (
+            score_ch.message_encoding == "cdr"
+            and schemas[score_ch.schema_id].name == "prism_msgs/msg/Stoppability"
+        )
         score = _ros_decoded(out, TOPIC_SCORE)
         v = np.array([m.v_hat for _, m in score])
         stop = np.array([m.stoppable for _, m in score])
@@ -114,7 +121,7 @@ def test_a_scored_log_keeps_the_recorders_timeline_when_stamps_differ(block, tmp
     timeline by log time, beside the messages they score."""
     from mcap.writer import Writer
 
-    s, mon, d, logs = block
+    _, _, d, logs = block
     offset = 5 * 10**9 + 123
     path = tmp_path / "shifted.mcap"
     with logs["json"].open("rb") as src, path.open("wb") as dst:
@@ -123,9 +130,14 @@ def test_a_scored_log_keeps_the_recorders_timeline_when_stamps_differ(block, tmp
         w.start()
         summary = reader.get_summary()
         sids = {i: w.register_schema(sc.name, sc.encoding, sc.data) for i, sc in summary.schemas.items()}
-        cids = {i: w.register_channel(c.topic, c.message_encoding, sids[c.schema_id]) for i, c in summary.channels.items()}
+        cids = {
+            i: w.register_channel(c.topic, c.message_encoding, sids[c.schema_id])
+            for i, c in summary.channels.items()
+        }
         for _, ch, m in reader.iter_messages():
-            w.add_message(cids[ch.id], log_time=m.log_time + offset, publish_time=m.log_time + offset, data=m.data)
+            w.add_message(
+                cids[ch.id], log_time=m.log_time + offset, publish_time=m.log_time + offset, data=m.data
+            )
         w.finish()
     out = tmp_path / "o.mcap"
     res = runner.invoke(app, ["score", str(path), "--monitor", str(d / "m.pt"), "--out", str(out), "--json"])
@@ -141,7 +153,7 @@ def test_a_scored_log_keeps_the_recorders_timeline_when_stamps_differ(block, tmp
     ["not_mcap", "no_file", "bad_scene", "other_scenario", "bad_alpha"],
 )
 def test_bad_input_is_one_line_exit_2_and_no_output(block, tmp_path, case) -> None:
-    s, mon, d, logs = block
+    _, _, d, logs = block
     log, monitor, extra = logs["json"], d / "m.pt", []
     if case == "not_mcap":
         log = tmp_path / "junk.mcap"

@@ -41,7 +41,9 @@ def _scenario_of(mon):
 @friendly_errors
 def export_cmd(
     monitor: Path = typer.Argument(..., help="Monitor file (.pt) from `prism train` / `prism calibrate`."),
-    out_path: Path = typer.Option(..., "--out", help="The deployable ONNX to write; its card goes beside it."),
+    out_path: Path = typer.Option(
+        ..., "--out", help="The deployable ONNX to write; its card goes beside it."
+    ),
     check: list[Path] | None = typer.Option(
         None, "--check", help="Trajectory files (.npz): compare the ONNX with the monitor on their states."
     ),
@@ -88,7 +90,9 @@ def score_cmd(
     png: Path | None = typer.Option(None, "--png", help="V̂ over time (default: beside --out, .png)."),
     scene: Path | None = typer.Option(None, "--scene", help="Scene JSON (furniture and object poses)."),
     rate: float | None = typer.Option(None, "--rate", help="Resampling rate, Hz (default: the scenario's)."),
-    alpha: float | None = typer.Option(None, "--alpha", help="Decision threshold (default: the monitor's α)."),
+    alpha: float | None = typer.Option(
+        None, "--alpha", help="Decision threshold (default: the monitor's α)."
+    ),
     encoding: str | None = typer.Option(None, "--encoding", help="json or ros2 (default: the log's)."),
     json: bool = typer.Option(False, "--json"),
 ) -> None:
@@ -104,19 +108,33 @@ def score_cmd(
     picture = png or target.with_name(target.name.removesuffix(".mcap") + ".png")
     with console.status(f"scoring {log.name} with {monitor.name} ..."):
         scored = score_files(
-            log, mon, scenario, target, png=picture, scene=scene_dict, encoding=encoding, rate_hz=rate, alpha=alpha
+            log,
+            mon,
+            scenario,
+            target,
+            png=picture,
+            scene=scene_dict,
+            encoding=encoding,
+            rate_hz=rate,
+            alpha=alpha,
         )
     rep = scored.report()
     if json:
         print_json(rep)
         return
-    t = Table(title=f"prism score {log.name}: {rep['samples']} samples, {rep['duration_s']:.1f} s, α = {rep['alpha']:.4g}")
+    t = Table(
+        title=f"prism score {log.name}: {rep['samples']} samples, {rep['duration_s']:.1f} s, "
+        f"α = {rep['alpha']:.4g}"
+    )
     for col in ("phase", "samples", "stoppable", "min V̂"):
         t.add_column(col, justify="left" if col == "phase" else "right")
     for name, p in rep["phases"].items():
         t.add_row(name, str(p["samples"]), f"{p['stoppable_share']:.1%}", f"{p['min_v_hat']:.3f}")
     out.print(t)
-    out.print(f"wrote {rep['out']} ({rep['encoding']}, {rep['copied_messages']} log messages + PRISM channels) and {rep['png']}")
+    out.print(
+        f"wrote {rep['out']} ({rep['encoding']}, {rep['copied_messages']} log messages + PRISM "
+        f"channels) and {rep['png']}"
+    )
     for n in rep["notes"]:
         out.print(f"  note: {n}")
 
@@ -137,7 +155,9 @@ def _read_scene(path: Path | None) -> dict[str, Any] | None:
 
 @bench_app.command(
     "onnx",
-    epilog=examples("prism bench onnx deploy/monitor.onnx", "prism bench onnx monitor.pt --runs 50000 --json"),
+    epilog=examples(
+        "prism bench onnx deploy/monitor.onnx", "prism bench onnx monitor.pt --runs 50000 --json"
+    ),
 )
 @friendly_errors
 def bench_onnx_cmd(
@@ -169,7 +189,9 @@ def bench_onnx_cmd(
                 capture_output=True, text=True, cwd=tmp,
             )  # fmt: skip
     if proc.returncode != 0:
-        raise InputError(f"{model} could not be run: {proc.stderr.strip().splitlines()[-1] if proc.stderr else ''}")
+        raise InputError(
+            f"{model} could not be run: {proc.stderr.strip().splitlines()[-1] if proc.stderr else ''}"
+        )
     rep = jsonlib.loads(proc.stdout)
     if json:
         print_json(rep)
@@ -178,5 +200,6 @@ def bench_onnx_cmd(
     out.print(
         f"{rep['scenario']}: batch-1 inference median {b['median_us']:.1f} µs "
         f"(p1 {b['p01_us']:.1f}, p99 {b['p99_us']:.1f}; {b['runs']} runs, onnxruntime {rep['onnxruntime']}, "
-        f"one thread; goal ≤ 50 µs); process loaded mujoco={rep['loaded']['mujoco']} torch={rep['loaded']['torch']}"
+        f"one thread; goal ≤ 50 µs); process loaded mujoco={rep['loaded']['mujoco']} "
+        f"torch={rep['loaded']['torch']}"
     )

@@ -9,6 +9,7 @@ the monitor does not carry is stated as absent, never filled in.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import TYPE_CHECKING, Any
 
@@ -69,15 +70,15 @@ def model_card(mon: Monitor, layout: ObservationLayout) -> dict[str, Any]:
 
     cert = _certificate(mon)
     certified = cert is not None and cert["certified_alpha"] == mon.alpha
-    training = {k: mon.metrics[k] for k in ("n_train", "n_unsafe", "data_sha256", "config") if k in mon.metrics}
+    training = {
+        k: mon.metrics[k] for k in ("n_train", "n_unsafe", "data_sha256", "config") if k in mon.metrics
+    }
     if "data_sha256" not in training:
         training["data_sha256"] = None
         training["note"] = "trained before training data were hashed"
     exported = provenance()
-    try:
+    with contextlib.suppress(metadata.PackageNotFoundError):  # onnx is a dependency
         exported["libraries"]["onnx"] = metadata.version("onnx")
-    except metadata.PackageNotFoundError:  # pragma: no cover - onnx is a dependency
-        pass
     return {
         "format": CARD_FORMAT,
         "format_version": CARD_VERSION,
@@ -167,7 +168,9 @@ def card_markdown(card: dict[str, Any]) -> str:
     lines += ["", f"**Decision**: stoppable iff V̂ ≥ α = {d['alpha']:.6g}."]
     if d["certified"]:
         c = d["certificate"]
-        lines.append(f"Certified: {c['statement']}, with confidence 1 − δ = {1 - c['delta']:.3g} (ε = {c['epsilon']}).")
+        lines.append(
+            f"Certified: {c['statement']}, with confidence 1 − δ = {1 - c['delta']:.3g} (ε = {c['epsilon']})."
+        )
     else:
         lines.append(f"Not certified: {d['note']}.")
     cal = card["calibration_map"]
@@ -200,7 +203,8 @@ def card_markdown(card: dict[str, Any]) -> str:
     lines += [
         "",
         f"**Scenario** {card['scenario']} v{card['scenario_version']}; trained by prism "
-        f"{prov.get('prism', '?')} ({prov.get('git_commit') or 'unknown commit'}) with {libs or 'unknown libraries'}.",
+        f"{prov.get('prism', '?')} ({prov.get('git_commit') or 'unknown commit'}) "
+        f"with {libs or 'unknown libraries'}.",
         "",
     ]
     return "\n".join(lines)

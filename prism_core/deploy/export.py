@@ -1,8 +1,8 @@
 """The deployable monitor: one ONNX graph from the robot's observation to V̂ and the decision.
 
-observation (N, D) float64 -> in-graph features (N, F) -> standardizer, nets, mean, calibration
-(float64 around float32 nets) -> ``v_hat`` (N, 1) float32 and ``stoppable`` (N, 1) bool = V̂ ≥ α; the features are an output too, to
-inspect what the monitor saw.
+observation (N, D) float64 -> in-graph features (N, F) -> standardizer, nets, mean,
+calibration (float64 around float32 nets) -> ``v_hat`` (N, 1) float32 and ``stoppable`` (N, 1)
+bool = V̂ ≥ α; the features are an output too, to inspect what the monitor saw.
 The model card rides in the metadata (``prism_model_card``, JSON) and is written beside the file
 (``NAME.card.json``, ``NAME.card.md``). Running the file needs onnxruntime alone.
 """
@@ -103,7 +103,9 @@ def card_paths(onnx_path: Path) -> tuple[Path, Path]:
     return onnx_path.with_name(stem + ".card.json"), onnx_path.with_name(stem + ".card.md")
 
 
-def export_deployable(mon: Monitor, path: str | Path, feature_names: list[str] | None = None) -> dict[str, Any]:
+def export_deployable(
+    mon: Monitor, path: str | Path, feature_names: list[str] | None = None
+) -> dict[str, Any]:
     """Write the deployable ONNX and its card (JSON + markdown) beside it; returns the card."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

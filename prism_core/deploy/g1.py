@@ -76,7 +76,9 @@ def _quat_inv_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.concatenate([w, v], axis=1)
 
 
-def g1_observe(scenario: Scenario, physics: np.ndarray, controller: np.ndarray, warehouse: bool) -> np.ndarray:
+def g1_observe(
+    scenario: Scenario, physics: np.ndarray, controller: np.ndarray, warehouse: bool
+) -> np.ndarray:
     """The observation of simulator rows (what the robot would have known in those states)."""
     from prism_core.robots.g1 import constants as C
     from prism_core.robots.g1.policy import quat_rotate_inverse
@@ -134,7 +136,9 @@ def g1_features(g: GraphBuilder, layout: ObservationLayout, obs: str, warehouse:
 
     # per thing: position, and the heading vector R(q_rel) e_x (quadratic forms too: q_rel's scale cancels)
     pos = g.op("Reshape", gather([first + 7 * i + j for i in range(k) for j in range(3)]), g.ints([-1, k, 3]))
-    qrel = g.op("Reshape", gather([first + 7 * i + 3 + j for i in range(k) for j in range(4)]), g.ints([-1, k, 4]))
+    qrel = g.op(
+        "Reshape", gather([first + 7 * i + 3 + j for i in range(k) for j in range(4)]), g.ints([-1, k, 4])
+    )
     head = rotation_entries(g, qrel, [0, 3, 6], 2)  # (N, K, 3): first column of R(q_rel)
     world = g.op("MatMul", g.op("Concat", pos, head, axis=1), rt)  # (N, 2K, 3): R(q) v, all at once
     d = g.op("Slice", world, g.ints([0, 0]), g.ints([k, 2]), g.ints([1, 2]))  # (N, K, 2): Δx, Δy world
@@ -172,7 +176,12 @@ def g1_features(g: GraphBuilder, layout: ObservationLayout, obs: str, warehouse:
     cols = [
         gather([idx["base_height"]]),
         grav,
-        gather([*range(idx["base_lin_vel"], idx["base_lin_vel"] + 3), *range(idx["base_ang_vel"], idx["base_ang_vel"] + 3)]),
+        gather(
+            [
+                *range(idx["base_lin_vel"], idx["base_lin_vel"] + 3),
+                *range(idx["base_ang_vel"], idx["base_ang_vel"] + 3),
+            ]
+        ),
         g.cols(obs, jp, jp + 2 * 29),  # joint positions then velocities, as the features
         planar_of("cart"),
         place,

@@ -1,5 +1,5 @@
 """A small ONNX graph builder: named nodes and constants, and the few composite operations the
-deployable monitor needs (atan2, yaw of a quaternion, quaternion products, floored modulo).
+deployable monitor needs (atan2, floored modulo, rotation matrices of quaternions).
 
 ONNX has no Atan2 and its Mod follows C's fmod; both are written out here so that the graph
 computes exactly what numpy's ``arctan2`` and ``%`` do in the feature code (up to float rounding).
@@ -144,64 +144,6 @@ def rotation_entries(g: GraphBuilder, q: str, columns: list[int], batch_dims: in
     outer = g.op("Einsum", q, q, equation=eq)
     flat = g.op("Reshape", outer, g.ints([0, 16] if batch_dims == 1 else [0, 0, 16]))
     return g.op("MatMul", flat, g.const(ROTATION_FORMS[:, columns]))
-
-
-def quat_parts(g: GraphBuilder, q: str) -> tuple[str, str, str, str]:
-    """Columns w, x, y, z of an (N, 4) quaternion block."""
-    w, x, y, z = (g.col(q, i) for i in range(4))
-    return w, x, y, z
-
-
-def yaw_terms(g: GraphBuilder, q: tuple[str, str, str, str]) -> tuple[str, str]:
-    """(2(wz + xy), 1 − 2(y² + z²)): the yaw of a quaternion is their atan2."""
-    w, x, y, z = q
-    num = g.scale(g.add(g.mul(w, z), g.mul(x, y)), 2.0)
-    den = g.sub(g.const(1.0), g.scale(g.add(g.mul(y, y), g.mul(z, z)), 2.0))
-    return num, den
-
-
-def yaw_of(g: GraphBuilder, q: tuple[str, str, str, str]) -> str:
-    """atan2(2(wz + xy), 1 − 2(y² + z²)): the feature code's yaw of a quaternion."""
-    return g.atan2(*yaw_terms(g, q))
-
-
-def quat_mul(g: GraphBuilder, a: tuple[str, ...], b: tuple[str, ...]) -> tuple[str, str, str, str]:
-    """Hamilton product a ⊗ b of (w, x, y, z) column tuples."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-
-    def dot4(*terms: tuple[float, str, str]) -> str:
-        acc = None
-        for sign, u, v in terms:
-            t = g.mul(u, v)
-            acc = t if acc is None else (g.add(acc, t) if sign > 0 else g.sub(acc, t))
-        assert acc is not None
-        return acc
-
-    w = dot4((1, aw, bw), (-1, ax, bx), (-1, ay, by), (-1, az, bz))
-    x = dot4((1, aw, bx), (1, ax, bw), (1, ay, bz), (-1, az, by))
-    y = dot4((1, aw, by), (-1, ax, bz), (1, ay, bw), (1, az, bx))
-    z = dot4((1, aw, bz), (1, ax, by), (-1, ay, bx), (1, az, bw))
-    return w, x, y, z
-
-
-def rotate(g: GraphBuilder, q: tuple[str, ...], v: tuple[str, str, str]) -> tuple[str, str, str]:
-    """R(q) v for a unit quaternion q: v + 2w (u × v) + 2 u × (u × v)."""
-    w, ux, uy, uz = q
-    vx, vy, vz = v
-
-    def cross(a: tuple[str, str, str], b: tuple[str, str, str]) -> tuple[str, str, str]:
-        return (
-            g.sub(g.mul(a[1], b[2]), g.mul(a[2], b[1])),
-            g.sub(g.mul(a[2], b[0]), g.mul(a[0], b[2])),
-            g.sub(g.mul(a[0], b[1]), g.mul(a[1], b[0])),
-        )
-
-    u = (ux, uy, uz)
-    t = cross(u, v)
-    tt = cross(u, t)
-    two_w = g.scale(w, 2.0)
-    return tuple(g.add(g.add(vi, g.mul(two_w, ti)), g.scale(tti, 2.0)) for vi, ti, tti in zip(v, t, tt))  # type: ignore[return-value]
 
 
 def normalize_quat(g: GraphBuilder, q: str) -> str:

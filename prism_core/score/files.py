@@ -51,5 +51,10 @@ def score_files(
     part.replace(out)
     if png is not None:
         png.with_name(png.name + ".part").replace(png)
-    scored.meta |= {"out": str(out), "png": str(png) if png else None, "encoding": enc, "copied_messages": copied}
+    scored.meta |= {
+        "out": str(out),
+        "png": str(png) if png else None,
+        "encoding": enc,
+        "copied_messages": copied,
+    }
     return scored

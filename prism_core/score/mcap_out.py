@@ -103,7 +103,7 @@ def _readable(records: Iterator[Any]) -> Iterator[Any]:
             rec = next(records)
         except StopIteration:
             return
-        except Exception:  # noqa: BLE001 - the mcap reader raises several types at a cut
+        except Exception:
             return
         yield rec
 

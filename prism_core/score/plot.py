@@ -28,8 +28,14 @@ def plot_scored(s: ScoredLog, path: Path, title: str = "") -> Path:
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     for a, b in zip(starts, ends, strict=True):
         name = str(phase[a])
-        ax.axvspan(t[a], t[b - 1] + dt, color=colors(names.index(name) % 10), alpha=0.15, lw=0,
-                   label=None if name in seen else name)
+        ax.axvspan(
+            t[a],
+            t[b - 1] + dt,
+            color=colors(names.index(name) % 10),
+            alpha=0.15,
+            lw=0,
+            label=None if name in seen else name,
+        )
         seen.add(name)
     ax.plot(t, s.v_hat, color="black", lw=1.2, label="V̂")
     ax.axhline(s.alpha, color="crimson", ls="--", lw=1, label=f"α = {s.alpha:.3g}")
@@ -37,8 +43,15 @@ def plot_scored(s: ScoredLog, path: Path, title: str = "") -> Path:
     ax.set_ylabel("V̂ = P(safe stop)")
     ax.set_title(title or "PRISM stoppability along the log")
     ax.legend(loc="lower left", fontsize=8, ncol=min(len(names) + 2, 7))
-    strip.imshow(s.stoppable[None, :].astype(float), aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
-                 extent=(t[0], t[-1] + dt, 0, 1), interpolation="nearest")
+    strip.imshow(
+        s.stoppable[None, :].astype(float),
+        aspect="auto",
+        cmap="RdYlGn",
+        vmin=0,
+        vmax=1,
+        extent=(t[0], t[-1] + dt, 0, 1),
+        interpolation="nearest",
+    )
     strip.set_yticks([])
     strip.set_ylabel("stop ok", rotation=0, ha="right", va="center", fontsize=8)
     strip.set_xlabel("time since the first sample (s)")

@@ -47,7 +47,9 @@ def scored_campaign(client, settings):
         x, y, feature_names=s.feature_names(), scenario=s.name, scenario_version=s.version,
         config=MonitorConfig(max_epochs=30),
     )  # fmt: skip
-    cid = client.post("/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "config": SMALL}).json()["id"]
+    cid = client.post(
+        "/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "config": SMALL}
+    ).json()["id"]
     engine = make_engine(settings.db_url)
     with session_factory(engine)() as session:
         session.add(MonitorRow(campaign_id=cid, iteration=0, onnx=b"", model=mon.to_bytes(), metrics={}))
@@ -111,7 +113,9 @@ def test_bad_uploads_are_4xx_naming_the_problem(client, scored_campaign, form, d
 
 
 def test_a_campaign_without_a_monitor_is_404(client) -> None:
-    cid = client.post("/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "config": SMALL}).json()["id"]
+    cid = client.post(
+        "/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "config": SMALL}
+    ).json()["id"]
     r = _post(client, cid, b"x")
     assert r.status_code == 404 and "has no monitor" in r.json()["detail"]
     assert _post(client, 10**6, b"x").status_code == 404
@@ -125,7 +129,7 @@ def test_deployable_monitor_and_its_card_download(client, scored_campaign) -> No
     sess = ort.InferenceSession(r.content, providers=["CPUExecutionProvider"])
     traj = s.nominal(8)
     obs = deployment(s.name).observe(s, traj.physics, traj.controller)
-    v, stop = sess.run(["v_hat", "stoppable"], {"observation": obs})
+    (v,) = sess.run(["v_hat"], {"observation": obs})
     want = mon.predict(s.features(traj.physics, traj.controller))
     assert float(np.max(np.abs(v[:, 0] - want))) <= 1e-5
     card = client.get(f"/v1/campaigns/{cid}/monitor/card", headers=auth(READ)).json()

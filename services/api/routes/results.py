@@ -183,7 +183,9 @@ def get_monitor(
         data,
         media_type="application/octet-stream",
         headers={
-            "Content-Disposition": f'attachment; filename="campaign{campaign_id}_it{row.iteration}{suffix}.onnx"',
+            "Content-Disposition": (
+                f'attachment; filename="campaign{campaign_id}_it{row.iteration}{suffix}.onnx"'
+            ),
             "X-Prism-Iteration": str(row.iteration),
         },
     )
@@ -196,8 +198,8 @@ def get_monitor(
     summary="The model card of the deployable monitor (inputs, outputs, α and its certificate, metrics)",
 )
 def get_monitor_card(campaign_id: IdPath, session: SessionDep, iteration: IterQuery = None) -> dict[str, Any]:
-    from prism_core.deploy.export import deployment
     from prism_core.deploy.card import model_card
+    from prism_core.deploy.export import deployment
     from prism_core.monitor import Monitor
 
     row = _monitor(session, campaign_id, iteration)

@@ -86,7 +86,9 @@ def _score(
     row = _monitor(session, campaign_id, iteration)
     mon = Monitor.from_bytes(row.model)
     session.rollback()  # reading is done: no transaction held open while the log is scored
-    scored = score_log(src, mon, scenario, scene, rate_hz=rate_hz, alpha=alpha, name=f"the upload '{filename}'")
+    scored = score_log(
+        src, mon, scenario, scene, rate_hz=rate_hz, alpha=alpha, name=f"the upload '{filename}'"
+    )
     if output == "json":
         return {
             "iteration": row.iteration,
