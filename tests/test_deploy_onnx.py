@@ -41,7 +41,8 @@ def _monitor(scenario, x: np.ndarray, y: np.ndarray) -> Monitor:
     mon.calibration = CalibrationMap(
         "isotonic", knots_x=(0.0, 0.2, 0.5, 0.9, 1.0), knots_y=(0.0, 0.05, 0.4, 0.9, 1.0)
     )
-    mon.alpha = float(np.median(mon.predict(x)))  # half the states on each side of α
+    v = np.unique(mon.predict(x))
+    mon.alpha = float((v[v.size // 2 - 1] + v[v.size // 2]) / 2)  # about half on each side, none at α
     return mon
 
 

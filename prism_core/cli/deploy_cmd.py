@@ -199,7 +199,8 @@ def bench_onnx_cmd(
     b = rep["batch1"]
     out.print(
         f"{rep['scenario']}: batch-1 inference median {b['median_us']:.1f} µs "
-        f"(p1 {b['p01_us']:.1f}, p99 {b['p99_us']:.1f}; {b['runs']} runs, onnxruntime {rep['onnxruntime']}, "
+        f"(p1 {b['p01_us']:.1f}, p99 {b['p99_us']:.1f}; {b['runs']} runs, {rep['nodes']} nodes; "
+        f"a one-node graph takes {b['call_overhead_us']:.1f} µs here; onnxruntime {rep['onnxruntime']}, "
         f"one thread; goal ≤ 50 µs); process loaded mujoco={rep['loaded']['mujoco']} "
         f"torch={rep['loaded']['torch']}"
     )

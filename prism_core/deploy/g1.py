@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from prism_core.deploy.layout import Block, ObservationLayout, pose_blocks
-from prism_core.deploy.ops import GraphBuilder, normalize_quat, rotation_entries
+from prism_core.deploy.ops import GraphBuilder, rotation_entries
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario
@@ -118,81 +118,79 @@ def g1_observe(
 def g1_features(g: GraphBuilder, layout: ObservationLayout, obs: str, warehouse: bool) -> str:
     """ONNX nodes from the observation (N, D) to the monitor's features (N, F), float64.
 
-    Written on whole blocks rather than columns (batch-1 latency is per node): R(q) of the base
-    from quadratic forms in one MatMul; every thing's position and heading vector rotated by it
-    in one batched MatMul; one atan2 for all yaws."""
+    Written on whole blocks, not columns (at batch 1 a node costs about a microsecond, whatever
+    its width). The base's rotation entries are quadratic forms of its quaternion: one MatMul of
+    the quaternion's products. ``Tᵀ = R(q)ᵀ[:, :2] R_z(ψ)`` maps base-frame vectors to heading-frame
+    x, y; positions and heading vectors of all things go through it in one batched MatMul, and one
+    atan2 gives every relative yaw (the angle of the thing's heading in the robot's heading
+    frame, which is ``yaw_thing − ψ`` wrapped). Passed-through and computed columns are placed in
+    feature order by two 0/1 MatMuls (exact in float64)."""
     things = [t for t, _ in _things(warehouse)]
     k = len(things)
-    idx = {n: layout.offset(n) for n in ("base_quat", "base_height", "base_lin_vel", "base_ang_vel", "grasp")}
     first = layout.offset(f"{things[0]}_pos")
     assert all(layout.offset(f"{t}_pos") == first + 7 * i for i, t in enumerate(things))  # contiguous
+    qa = layout.offset("base_quat")
 
-    def gather(cols: list[int]) -> str:
-        return g.op("Gather", obs, g.ints(cols), axis=1)
+    q = g.op("Slice", obs, g.ints([qa]), g.ints([qa + 4]), g.ints([1]))
+    q = g.div(q, g.op("ReduceL2", q, axes=[1], keepdims=1))  # an estimator's q may be off unit
+    # columns: R00, R10 (the heading), −R2· (gravity in the base frame), R(q)ᵀ[:, :2] row-major
+    forms = rotation_entries(g, q, [0, 3, 6, 7, 8, 0, 3, 1, 4, 2, 5], 1, negate=[2, 3, 4])
+    heading = g.cols(forms, 0, 2)
+    cs = g.div(heading, g.op("ReduceL2", heading, axes=[1], keepdims=1))  # cos ψ, sin ψ
+    rz = g.op("Reshape", g.op("MatMul", cs, g.const([[1.0, 0, 0, 1], [0, -1, 1, 0]])), g.ints([-1, 2, 2]))
+    tt = g.op("MatMul", g.op("Reshape", g.cols(forms, 5, 11), g.ints([-1, 3, 2])), rz)  # (N, 3, 2)
 
-    q = normalize_quat(g, g.cols(obs, idx["base_quat"], idx["base_quat"] + 4))
-    rt = g.op("Reshape", rotation_entries(g, q, [0, 3, 6, 1, 4, 7, 2, 5, 8], 1), g.ints([-1, 3, 3]))  # R(q)ᵀ
-    grav = g.op("Neg", rotation_entries(g, q, [6, 7, 8], 1))  # R(q)ᵀ (0, 0, −1): minus R's last row
-
-    # per thing: position, and the heading vector R(q_rel) e_x (quadratic forms too: q_rel's scale cancels)
-    pos = g.op("Reshape", gather([first + 7 * i + j for i in range(k) for j in range(3)]), g.ints([-1, k, 3]))
-    qrel = g.op(
-        "Reshape", gather([first + 7 * i + 3 + j for i in range(k) for j in range(4)]), g.ints([-1, k, 4])
-    )
-    head = rotation_entries(g, qrel, [0, 3, 6], 2)  # (N, K, 3): first column of R(q_rel)
-    world = g.op("MatMul", g.op("Concat", pos, head, axis=1), rt)  # (N, 2K, 3): R(q) v, all at once
-    d = g.op("Slice", world, g.ints([0, 0]), g.ints([k, 2]), g.ints([1, 2]))  # (N, K, 2): Δx, Δy world
-    e = g.op("Slice", world, g.ints([k, 0]), g.ints([2 * k, 2]), g.ints([1, 2]))  # heading, world
-
-    # base yaw ψ = atan2(R10, R00), as yaw_of reads it; the things' yaws; one atan2 for all
-    r00_r10 = rotation_entries(g, q, [0, 3], 1)  # (N, 2)
-    e_flat = g.op("Reshape", e, g.ints([-1, 2 * k]))  # x0, y0, x1, y1, ...
-    num = g.concat([g.col(r00_r10, 1), g.op("Gather", e_flat, g.ints(list(range(1, 2 * k, 2))), axis=1)])
-    den = g.concat([g.col(r00_r10, 0), g.op("Gather", e_flat, g.ints(list(range(0, 2 * k, 2))), axis=1)])
-    yaws = g.atan2(num, den)  # (N, 1 + K)
-    psi = g.col(yaws, 0)
-    rel_yaw = g.wrap_angle(g.sub(g.cols(yaws, 1, 1 + k), psi))  # (N, K)
-
-    # into the heading frame: [x_h, y_h] = [Δx, Δy] [[c, −s], [s, c]], c, s = cos ψ, sin ψ
-    r = g.hypot(g.col(r00_r10, 0), g.col(r00_r10, 1))
-    c, s = g.div(g.col(r00_r10, 0), r), g.div(g.col(r00_r10, 1), r)
-    rot = g.op("Reshape", g.concat([c, g.op("Neg", s), s, c]), g.ints([-1, 1, 2, 2]))
-    xy = g.op("MatMul", g.op("Unsqueeze", d, g.ints([2])), rot)  # (N, K, 1, 2)
-    xy = g.op("Reshape", xy, g.ints([-1, k, 2]))
-    planar = g.op("Concat", xy, g.op("Unsqueeze", rel_yaw, g.ints([2])), axis=2)  # (N, K, 3)
-    dist2 = g.op("ReduceSum", g.mul(xy, xy), g.ints([2]), keepdims=0)  # (N, K)
+    posq = g.op("Reshape", g.cols(obs, first, first + 7 * k), g.ints([-1, k, 7]))
+    pos = g.op("Slice", posq, g.ints([0]), g.ints([3]), g.ints([2]))
+    head = rotation_entries(g, g.op("Slice", posq, g.ints([3]), g.ints([7]), g.ints([2])), [0, 3, 6], 2)
+    planar_xy = g.op("MatMul", g.op("Concat", pos, head, axis=1), tt)  # (N, 2K, 2): x, y heading frame
+    xy = g.op("Slice", planar_xy, g.ints([0]), g.ints([k]), g.ints([1]))
+    hx = g.op("Slice", planar_xy, g.ints([k, 0]), g.ints([2 * k, 1]), g.ints([1, 2]))
+    hy = g.op("Slice", planar_xy, g.ints([k, 1]), g.ints([2 * k, 2]), g.ints([1, 2]))
+    planar = g.op("Concat", xy, g.atan2(hy, hx), axis=2)  # (N, K, 3): x, y, yaw per thing
+    dist2 = g.op("ReduceSumSquare", xy, axes=[2], keepdims=0)  # (N, K)
+    if warehouse:  # a patch farther than PATCH_FAR reads as (PATCH_FAR, 0, 0)
+        is_patch = g.const(np.arange(k) >= 4, np.bool_)
+        far = g.op("And", g.op("Greater", dist2, g.const(PATCH_FAR**2)), is_patch)
+        planar = g.where(g.op("Unsqueeze", far, g.ints([2])), g.const([PATCH_FAR, 0.0, 0.0]), planar)
     flat = g.op("Reshape", planar, g.ints([-1, 3 * k]))
+    ti, si = things.index("table"), things.index("shelf")
+    shelf_active = g.op("Less", g.col(dist2, si), g.col(dist2, ti))  # the nearer area is in use
+    place = g.where(shelf_active, g.cols(flat, 3 * si, 3 * si + 3), g.cols(flat, 3 * ti, 3 * ti + 3))
+    computed = g.concat([g.cols(forms, 2, 5), flat, place, g.op("Cast", shelf_active, to=11)])  # 11: DOUBLE
+    s_obs, s_comp = _placement(layout, things, warehouse)
+    return g.add(g.op("MatMul", obs, g.const(s_obs)), g.op("MatMul", computed, g.const(s_comp)))
 
-    def planar_of(thing: str) -> str:
-        i = things.index(thing)
-        return g.cols(flat, 3 * i, 3 * i + 3)
 
-    shelf_active = g.op(
-        "Less", g.col(dist2, things.index("shelf")), g.col(dist2, things.index("table"))
-    )  # the nearer place area is the one in use
-    place = g.where(shelf_active, planar_of("shelf"), planar_of("table"))
-    jp = layout.offset("joint_pos")
-    la = layout.offset("last_action")
-    cols = [
-        gather([idx["base_height"]]),
-        grav,
-        gather(
-            [
-                *range(idx["base_lin_vel"], idx["base_lin_vel"] + 3),
-                *range(idx["base_ang_vel"], idx["base_ang_vel"] + 3),
-            ]
-        ),
-        g.cols(obs, jp, jp + 2 * 29),  # joint positions then velocities, as the features
-        planar_of("cart"),
-        place,
-        planar_of("object"),
-        g.op("Cast", shelf_active, to=11),  # 11: DOUBLE
-        gather([idx["grasp"], *range(la, la + 29)]),
+def _placement(
+    layout: ObservationLayout, things: list[str], warehouse: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """0/1 matrices putting observation columns and computed columns (gravity, the things' planar
+    poses, the place area, its shelf flag) where the features have them."""
+    src_obs: list[tuple[str, int]] = [("base_height", 0)]
+    src_obs += [("base_lin_vel", i) for i in range(3)] + [("base_ang_vel", i) for i in range(3)]
+    src_obs += [("joint_pos", i) for i in range(29)] + [("joint_vel", i) for i in range(29)]
+    order: list[tuple[str, int]] = [
+        ("obs", 0),
+        *[("grav", i) for i in range(3)],
+        *[("obs", 1 + i) for i in range(64)],
     ]
+    order += [("thing", 3 * things.index("cart") + i) for i in range(3)]
+    order += [("place", i) for i in range(3)]
+    order += [("thing", 3 * things.index("object") + i) for i in range(3)]
+    order += [("shelf", 0), ("obs", 65)]
+    src_obs += [("grasp", 0)] + [("last_action", i) for i in range(29)]
+    order += [("obs", 66 + i) for i in range(29)]
     if warehouse:
-        n_p = k - 4
-        patches = g.op("Reshape", g.cols(flat, 12, 3 * k), g.ints([-1, n_p, 3]))
-        far = g.op("Greater", g.cols(dist2, 4, k), g.const(PATCH_FAR**2))
-        parked = g.where(g.op("Unsqueeze", far, g.ints([2])), g.const([PATCH_FAR, 0.0, 0.0]), patches)
-        cols.append(g.op("Reshape", parked, g.ints([-1, 3 * n_p])))
-    return g.concat(cols)
+        order += [("thing", 3 * 4 + i) for i in range(3 * (len(things) - 4))]
+    n_thing = 3 * len(things)
+    comp_at = {"grav": 0, "thing": 3, "place": 3 + n_thing, "shelf": 6 + n_thing}
+    s_obs = np.zeros((layout.size, len(order)))
+    s_comp = np.zeros((7 + n_thing, len(order)))
+    for col, (kind, i) in enumerate(order):
+        if kind == "obs":
+            block, j = src_obs[i]
+            s_obs[layout.offset(block) + j, col] = 1.0
+        else:
+            s_comp[comp_at[kind] + i, col] = 1.0
+    return s_obs, s_comp

@@ -1,9 +1,10 @@
 """The monitor's learned part as ONNX nodes: standardizer, member nets, mean, calibration map.
 
 Arithmetic follows ``Monitor.predict`` step for step: the standardizer in float64, the nets in
-float32 (as torch runs them), each member's sigmoid cast to float64, then the ensemble mean and
-the calibration map in float64. So the graph and the monitor agree to float32 rounding of the
-nets, and a decision V̂ ≥ α taken inside the graph is taken on the same float64 number.
+float32 (as torch runs them; the members side by side in one block-diagonal net), each member's
+sigmoid cast to float64, then the ensemble mean and the calibration map in float64. So the graph
+and the monitor agree to float32 rounding of the nets, and a decision V̂ ≥ α taken inside the
+graph is taken on the same float64 number.
 """
 
 from __future__ import annotations
@@ -29,23 +30,32 @@ def monitor_head(g: GraphBuilder, mon: Monitor, features: str) -> str:
         g.const(mon.standardizer.scale, np.float64, "std_scale"),
     )
     z = g.op("Cast", z64, to=TensorProto.FLOAT, out="z")
-    members = []
-    for m, net in enumerate(mon.nets):
-        cur = z
-        linears = [layer for layer in net if isinstance(layer, nn.Linear)]
-        for i, lin in enumerate(linears):
-            w = g.const(lin.weight.detach().numpy(), np.float32, f"m{m}_w{i}")
-            b = g.const(lin.bias.detach().numpy(), np.float32, f"m{m}_b{i}")
-            cur = g.op("Gemm", cur, w, b, out=f"m{m}_h{i}", transB=1)
-            if i < len(linears) - 1:
-                cur = g.op("Tanh", cur, out=f"m{m}_t{i}")
-        v = g.op("Sigmoid", cur, out=f"m{m}_v")
-        members.append(g.op("Cast", v, to=TensorProto.DOUBLE, out=f"m{m}_v64"))
-    total = members[0]
-    for v in members[1:]:  # onnxruntime's Mean is float32 only; numpy's mean adds in this order
-        total = g.add(total, v)
-    raw = g.op("Div", total, g.const(float(len(members))), out="v_raw")
+    # the members side by side in one net: layer 0 stacked, later layers block-diagonal (a node
+    # costs about a microsecond at batch 1, whatever its width)
+    layers = [[layer for layer in net if isinstance(layer, nn.Linear)] for net in mon.nets]
+    cur = z
+    for i in range(len(layers[0])):
+        ws = [member[i].weight.detach().numpy().astype(np.float32) for member in layers]
+        bs = [member[i].bias.detach().numpy().astype(np.float32) for member in layers]
+        w = np.concatenate(ws, axis=0) if i == 0 else _block_diagonal(ws)
+        b = g.const(np.concatenate(bs), np.float32, f"b{i}")
+        cur = g.op("Gemm", cur, g.const(w, np.float32, f"w{i}"), b, out=f"h{i}", transB=1)
+        if i < len(layers[0]) - 1:
+            cur = g.op("Tanh", cur, out=f"t{i}")
+    members = g.op("Cast", g.op("Sigmoid", cur, out="v_members32"), to=TensorProto.DOUBLE, out="v_members")
+    total = g.op("ReduceSum", members, g.ints([1]), keepdims=1)  # (N, 1), members added in order
+    raw = g.op("Div", total, g.const(float(len(mon.nets))), out="v_raw")
     return calibration_nodes(g, mon.calibration, raw)
+
+
+def _block_diagonal(blocks: list[np.ndarray]) -> np.ndarray:
+    rows, cols = sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)
+    out = np.zeros((rows, cols), dtype=np.float32)
+    r = c = 0
+    for b in blocks:
+        out[r : r + b.shape[0], c : c + b.shape[1]] = b
+        r, c = r + b.shape[0], c + b.shape[1]
+    return out
 
 
 def calibration_nodes(g: GraphBuilder, cal: CalibrationMap, raw: str) -> str:

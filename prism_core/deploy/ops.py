@@ -138,12 +138,18 @@ for _k, _terms in enumerate(
         ROTATION_FORMS[4 * _a + _b, _k] += _c
 
 
-def rotation_entries(g: GraphBuilder, q: str, columns: list[int], batch_dims: int) -> str:
-    """Entries ``columns`` of R(q).flat for quaternions q (..., 4): outer product, then one MatMul."""
-    eq = "ni,nj->nij" if batch_dims == 1 else "nki,nkj->nkij"
-    outer = g.op("Einsum", q, q, equation=eq)
+def rotation_entries(
+    g: GraphBuilder, q: str, columns: list[int], batch_dims: int, negate: list[int] | None = None
+) -> str:
+    """Entries ``columns`` of R(q).flat for quaternions q (..., 4) (``negate``: positions in
+    ``columns`` taken with a minus sign): the products q_a q_b, then one MatMul."""
+    # q_a q_b as (…, 4, 1) * (…, 1, 4): onnxruntime's Einsum plans every call (~8 µs at batch 1)
+    outer = g.mul(g.op("Unsqueeze", q, g.ints([-1])), g.op("Unsqueeze", q, g.ints([-2])))
     flat = g.op("Reshape", outer, g.ints([0, 16] if batch_dims == 1 else [0, 0, 16]))
-    return g.op("MatMul", flat, g.const(ROTATION_FORMS[:, columns]))
+    forms = ROTATION_FORMS[:, columns].copy()
+    for i in negate or []:
+        forms[:, i] = -forms[:, i]
+    return g.op("MatMul", flat, g.const(forms))
 
 
 def normalize_quat(g: GraphBuilder, q: str) -> str:

@@ -1,7 +1,8 @@
 """Run a deployable monitor with onnxruntime and numpy alone, as the robot would.
 
 This file imports nothing of PRISM (nor MuJoCo, nor torch), so it is also the reference of what a
-robot-side runner needs. Run it as a script:
+robot-side runner needs (``--bench`` also uses the ``onnx`` package, to count nodes and to time
+a one-node graph: the per-call overhead every model pays). Run it as a script:
 
     python run_onnx.py MODEL.onnx --obs OBS.npy --out OUT.npz   # v_hat, stoppable of every row
     python run_onnx.py MODEL.onnx --bench 20000                 # batch-1 latency, µs
@@ -33,6 +34,12 @@ def card(sess: ort.InferenceSession) -> dict:
     return json.loads(sess.get_modelmeta().custom_metadata_map[CARD_KEY])
 
 
+def onnx_nodes(path: str) -> list:
+    import onnx
+
+    return list(onnx.load(path).graph.node)
+
+
 def neutral_observation(c: dict) -> np.ndarray:
     """A valid observation of one row: zeros, unit quaternions where the layout has them."""
     inp = c["inputs"][0]
@@ -62,6 +69,23 @@ def bench(sess: ort.InferenceSession, obs: np.ndarray, runs: int) -> dict:
     }
 
 
+def call_overhead(runs: int) -> float:
+    """Median µs of one call of a one-node graph (Identity): what any model pays per ``run``."""
+    from onnx import TensorProto, helper
+
+    x = helper.make_tensor_value_info("x", TensorProto.DOUBLE, [1, 1])
+    y = helper.make_tensor_value_info("y", TensorProto.DOUBLE, [1, 1])
+    graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "identity", [x], [y])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    sess = ort.InferenceSession(
+        model.SerializeToString(), sess_options=opts, providers=["CPUExecutionProvider"]
+    )
+    return bench(sess, np.zeros((1, 1)), runs)["median_us"]
+
+
 def loaded() -> dict:
     return {m: m in sys.modules for m in ("mujoco", "torch", "prism_core")}
 
@@ -84,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         report["rows"] = int(obs.shape[0])
     if a.bench:
         report["batch1"] = bench(sess, neutral_observation(c), a.bench)
+        report["batch1"]["call_overhead_us"] = call_overhead(min(a.bench, 5000))
+        report["nodes"] = len(onnx_nodes(a.model))
     report["onnxruntime"] = ort.__version__
     report["loaded"] = loaded()
     print(json.dumps(report))
