@@ -62,7 +62,13 @@ def g1_layout(scenario: str, warehouse: bool) -> ObservationLayout:
         blocks += pose_blocks(thing, what)
     blocks += [
         Block("grasp", ("held",), "1", "1 while the object is held in the hand, else 0"),
-        Block("last_action", joints, "rad", "the velocity policy's raw output of the previous period"),
+        Block(
+            "last_action",
+            joints,
+            "1",
+            "the velocity policy's raw output of the previous period (its joint targets are "
+            "default pose + ACTION_SCALE · action, rad)",
+        ),
     ]
     return ObservationLayout(scenario, tuple(blocks))
 
