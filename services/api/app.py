@@ -5,12 +5,13 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from redis import Redis
 
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
+from services.api.query import reject_unknown_query
 from services.api.routes import campaigns, health, mcap, results, score_mcap, trajectories
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
@@ -33,7 +34,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine.dispose()
         redis.close()
 
-    app = FastAPI(title="PRISM coordinator", version="1", description=DESCRIPTION, lifespan=lifespan)
+    app = FastAPI(
+        title="PRISM coordinator",
+        version="1",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        dependencies=[Depends(reject_unknown_query)],
+    )
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessions = session_factory(engine)

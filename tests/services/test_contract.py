@@ -95,7 +95,8 @@ def _check(operation: Any, mode: GenerationMode) -> None:
     @given(case=operation.as_strategy(generation_mode=mode))
     @settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
     def check(case):
-        exempt = label == "POST /v1/trajectories/mcap" or (
+        # an MCAP's content is beyond a schema: a schema-valid upload may be no MCAP at all
+        exempt = label in ("POST /v1/trajectories/mcap", "POST /v1/campaigns/{campaign_id}/score/mcap") or (
             mode is GenerationMode.POSITIVE
             and label == "POST /v1/campaigns"
             and breaks_a_documented_rule(case.body)

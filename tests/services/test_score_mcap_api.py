@@ -136,3 +136,9 @@ def test_deployable_monitor_and_its_card_download(client, scored_campaign) -> No
     assert card["iteration"] == 0 and card["inputs"][0]["shape"] == ["batch", 3]
     assert card["decision"]["alpha"] == mon.alpha
     assert client.get(f"/v1/campaigns/{cid}/monitor?form=pdf", headers=auth(READ)).status_code == 422
+
+
+def test_unknown_query_parameters_are_422_naming_them(client) -> None:
+    r = client.get("/v1/trajectories?limt=5", headers=auth(READ))
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "limt"]
+    assert client.get("/v1/trajectories?limit=5", headers=auth(READ)).status_code == 200
