@@ -41,8 +41,10 @@ def plot_scored(s: ScoredLog, path: Path, title: str = "") -> Path:
     ax.axhline(s.alpha, color="crimson", ls="--", lw=1, label=f"α = {s.alpha:.3g}")
     ax.set_ylim(-0.02, 1.02)
     ax.set_ylabel("V̂ = P(safe stop)")
-    ax.set_title(title or "PRISM stoppability along the log")
-    ax.legend(loc="lower left", fontsize=8, ncol=min(len(names) + 2, 7))
+    fig.suptitle(title or "PRISM stoppability along the log")
+    # above the plot: V̂ spans the whole height, a legend inside would cover it
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, ncol=min(len(names) + 2, 8),
+              frameon=False)  # fmt: skip
     strip.imshow(
         s.stoppable[None, :].astype(float),
         aspect="auto",
