@@ -1,0 +1,55 @@
+"""`prism export` and `prism bench onnx` on a block_brake monitor (figures printed, never asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from prism_core.cli import app
+from prism_core.deploy.export import card_paths
+from prism_core.monitor import MonitorConfig, train_monitor
+from prism_core.scenarios import get_scenario
+
+runner = CliRunner()
+
+
+def _monitor_file(tmp_path):
+    s = get_scenario("block_brake")
+    trajs = [s.nominal(seed) for seed in (0, 1, 8)]
+    x = np.concatenate([s.features(t.physics, t.controller) for t in trajs])
+    y = np.concatenate([s.true_stoppable(t.physics) for t in trajs])
+    mon = train_monitor(
+        x, y, feature_names=s.feature_names(), scenario=s.name, scenario_version=s.version,
+        config=MonitorConfig(max_epochs=5),
+    )  # fmt: skip
+    trajs[2].save(tmp_path / "t8.npz")
+    return mon.save(tmp_path / "m.pt")
+
+
+def test_export_writes_the_graph_and_its_card_and_checks_it(tmp_path) -> None:
+    pt = _monitor_file(tmp_path)
+    out = tmp_path / "deploy" / "m.onnx"
+    res = runner.invoke(
+        app, ["export", str(pt), "--out", str(out), "--check", str(tmp_path / "t8.npz"), "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    rep = json.loads(res.stdout)
+    assert out.is_file() and all(p.is_file() for p in card_paths(out))
+    (check,) = rep["checks"]
+    assert check["max_abs_diff"] <= 1e-5 and check["decisions_differ"] == 0 and check["states"] > 100
+    assert rep["inputs"] == 3 and rep["certified"] is False
+
+
+def test_bench_onnx_times_batch_one_in_a_process_without_torch(tmp_path) -> None:
+    pt = _monitor_file(tmp_path)
+    res = runner.invoke(app, ["bench", "onnx", str(pt), "--runs", "200", "--json"])
+    assert res.exit_code == 0, res.output
+    rep = json.loads(res.stdout)
+    assert rep["loaded"] == {"mujoco": False, "torch": False, "prism_core": False}
+    b = rep["batch1"]
+    assert b["runs"] == 200 and 0 < b["p01_us"] <= b["median_us"] <= b["p99_us"] and b["call_overhead_us"] > 0
+    assert rep["nodes"] > 5
+    bad = runner.invoke(app, ["bench", "onnx", str(tmp_path / "nope.onnx")])
+    assert bad.exit_code == 2 and "file not found" in bad.output
