@@ -4,28 +4,19 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
+from monitor_fixtures import block_brake_monitor
 from typer.testing import CliRunner
 
 from prism_core.cli import app
 from prism_core.deploy.export import card_paths
-from prism_core.monitor import MonitorConfig, train_monitor
 from prism_core.scenarios import get_scenario
 
 runner = CliRunner()
 
 
 def _monitor_file(tmp_path):
-    s = get_scenario("block_brake")
-    trajs = [s.nominal(seed) for seed in (0, 1, 8)]
-    x = np.concatenate([s.features(t.physics, t.controller) for t in trajs])
-    y = np.concatenate([s.true_stoppable(t.physics) for t in trajs])
-    mon = train_monitor(
-        x, y, feature_names=s.feature_names(), scenario=s.name, scenario_version=s.version,
-        config=MonitorConfig(max_epochs=5),
-    )  # fmt: skip
-    trajs[2].save(tmp_path / "t8.npz")
-    return mon.save(tmp_path / "m.pt")
+    get_scenario("block_brake").nominal(8).save(tmp_path / "t8.npz")
+    return block_brake_monitor((0, 1, 8), max_epochs=5).save(tmp_path / "m.pt")
 
 
 def test_export_writes_the_graph_and_its_card_and_checks_it(tmp_path) -> None:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from monitor_fixtures import block_brake_monitor
 from typer.testing import CliRunner
 
 from prism_core.cli import app
@@ -48,13 +49,7 @@ def block(tmp_path_factory):
     other seeds (among them the few others that do)."""
     s = get_scenario("block_brake")
     d = tmp_path_factory.mktemp("bb")
-    trajs = [s.nominal(seed) for seed in (*range(8), 12, 27, 28)]
-    x = np.concatenate([s.features(t.physics, t.controller) for t in trajs])
-    y = np.concatenate([s.true_stoppable(t.physics) for t in trajs])
-    mon = train_monitor(
-        x, y, feature_names=s.feature_names(), scenario=s.name, scenario_version=s.version,
-        config=MonitorConfig(max_epochs=40), alpha=0.5,
-    )  # fmt: skip
+    mon = block_brake_monitor((*range(8), 12, 27, 28), max_epochs=40)
     mon.save(d / "m.pt")
     logs = {}
     for enc in ("json", "ros2"):

@@ -10,12 +10,12 @@ import onnxruntime as ort
 import pytest
 from fastapi.testclient import TestClient
 from mcap.reader import make_reader
+from monitor_fixtures import block_brake_monitor
 from svc_helpers import READ, SMALL, auth, make_settings
 
 from prism_core.deploy.export import deployment
 from prism_core.logs import write_mcap
 from prism_core.logs.convert import import_log, trajectory_to_log
-from prism_core.monitor import MonitorConfig, train_monitor
 from prism_core.scenarios import get_scenario
 from prism_core.score.mcap_out import TOPIC_DECISION, TOPIC_SCORE
 from services.api.app import create_app
@@ -40,13 +40,7 @@ def client(settings):
 def scored_campaign(client, settings):
     """A block_brake campaign holding a monitor at iteration 0 (stored as the trainer stores it)."""
     s = get_scenario("block_brake")
-    trajs = [s.nominal(seed) for seed in (*range(8), 12, 27)]
-    x = np.concatenate([s.features(t.physics, t.controller) for t in trajs])
-    y = np.concatenate([s.true_stoppable(t.physics) for t in trajs])
-    mon = train_monitor(
-        x, y, feature_names=s.feature_names(), scenario=s.name, scenario_version=s.version,
-        config=MonitorConfig(max_epochs=30),
-    )  # fmt: skip
+    mon = block_brake_monitor((*range(8), 12, 27), max_epochs=30)
     cid = client.post(
         "/v1/campaigns", headers=auth(), json={"scenario": "block_brake", "config": SMALL}
     ).json()["id"]
