@@ -26,7 +26,6 @@ Progress = Callable[[str, int, int], None]
 #: the paper's G1 trajectories have ~7500 states; strides quoted in it are scaled by our length
 PAPER_TRAJECTORY_STATES = 7500
 
-
 def default_cache_dir() -> Path:
     return Path(os.environ.get("PRISM_CACHE", Path.home() / ".cache" / "prism" / "labels"))
 
