@@ -93,3 +93,31 @@ class McapCreated(TrajectoryCreated):
             ]
         }
     )
+
+
+class PhaseScoreOut(BaseModel):
+    samples: int
+    stoppable_share: float
+    min_v_hat: float
+
+
+class ScoredLogOut(BaseModel):
+    """``POST /v1/campaigns/{id}/score/mcap`` with ``output=json``: the series along the log."""
+
+    iteration: int
+    scenario: str
+    scenario_version: str
+    alpha: float
+    samples: int
+    duration_s: float
+    rate_hz: float
+    clock: str = Field(description="the clock of stamp_ns: stamp (the messages') or log_time")
+    stoppable_share: float
+    min_v_hat: float | None
+    phases: dict[str, PhaseScoreOut] = Field(description="per phase, in order of first occurrence")
+    notes: list[str]
+    stamp_ns: list[int] = Field(description="every sample's instant on the log's clock")
+    log_time_ns: list[int] = Field(description="the same instants on the recorder's timeline")
+    values: list[float] = Field(description="V̂ of every sample")
+    stoppable: list[bool]
+    phase: list[str]

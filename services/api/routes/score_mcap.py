@@ -21,6 +21,7 @@ from prism_core.logs.limits import MAX_RATE_HZ
 from prism_core.scenarios import get_scenario
 from services.api.deps import ReadKey, SessionDep
 from services.api.errors import responses
+from services.api.mcap_schemas import ScoredLogOut
 from services.api.routes.mcap import display_name, scene_from_form
 from services.api.routes.results import _monitor
 from services.api.schemas import MAX_ID
@@ -38,7 +39,7 @@ MCAP_MEDIA = "application/x-mcap"
     response_class=StreamingResponse,
     responses={
         200: {
-            "content": {MCAP_MEDIA: {}, "application/json": {}},
+            "content": {MCAP_MEDIA: {}, "application/json": {"schema": ScoredLogOut.model_json_schema()}},
             "description": "the scored log as MCAP (default), or the series as JSON (output=json)",
         },
         **responses(404, 409),
@@ -66,7 +67,7 @@ async def score_mcap(
     finally:
         await file.close()
     if output == "json":
-        return JSONResponse(result)
+        return JSONResponse(result.model_dump(mode="json"))
     body, headers = result
     return StreamingResponse(_chunks(body), media_type=MCAP_MEDIA, headers=headers)
 
@@ -90,15 +91,18 @@ def _score(
         src, mon, scenario, scene, rate_hz=rate_hz, alpha=alpha, name=f"the upload '{filename}'"
     )
     if output == "json":
-        return {
-            "iteration": row.iteration,
-            **scored.report(),
-            "stamp_ns": scored.stamp_ns.tolist(),
-            "log_time_ns": scored.log_time_ns.tolist(),
-            "values": scored.v_hat.tolist(),
-            "stoppable": scored.stoppable.tolist(),
-            "phase": scored.phase,
-        }
+        rep = scored.report()
+        return ScoredLogOut.model_validate(
+            {
+                **{k: rep[k] for k in ScoredLogOut.model_fields if k in rep},
+                "iteration": row.iteration,
+                "stamp_ns": scored.stamp_ns.tolist(),
+                "log_time_ns": scored.log_time_ns.tolist(),
+                "values": scored.v_hat.tolist(),
+                "stoppable": scored.stoppable.tolist(),
+                "phase": scored.phase,
+            }
+        )
     enc = encoding or default_encoding(scored)
     out = tempfile.TemporaryFile()  # noqa: SIM115 - streamed, then closed by _chunks
     try:
