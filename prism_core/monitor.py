@@ -102,7 +102,14 @@ class Monitor:
         """(members, N) V̂ of every ensemble member."""
         z = torch.as_tensor(self.standardizer(self._check(x)), dtype=torch.float32)
         with torch.no_grad():
-            return np.stack([torch.sigmoid(net(z)).squeeze(1).double().numpy() for net in self.nets])
+            out = np.stack([torch.sigmoid(net(z)).squeeze(1).double().numpy() for net in self.nets])
+        bad = ~np.isfinite(out).all(axis=0)
+        if bad.any():  # finite features far outside the training range overflow float32
+            raise InputError(
+                f"monitor output is not finite for {int(bad.sum())} of {bad.size} states "
+                f"(first: {int(np.argmax(bad))}): their features lie far outside the training range"
+            )
+        return out
 
     def predict_raw(self, x: np.ndarray) -> np.ndarray:
         """The ensemble's mean output before the calibration map."""

@@ -111,3 +111,12 @@ def test_load_rejects_a_foreign_file(tmp_path):
     p.write_bytes(b"not a monitor")
     with pytest.raises(InputError, match="not a PRISM monitor"):
         Monitor.load(p)
+
+
+def test_features_that_overflow_the_nets_are_an_input_error() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(40, 3))
+    mon = train_monitor(x, x[:, 0] > 0, feature_names=["a", "b", "c"], scenario="t", scenario_version="1",
+                        config=MonitorConfig(max_epochs=2))  # fmt: skip
+    with pytest.raises(InputError, match="not finite for 1 of 2 states"):
+        mon.predict(np.array([[0.0, 0.0, 0.0], [1e300, -1e300, 1e300]]))
