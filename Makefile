@@ -8,7 +8,7 @@ OUT ?= prism-report
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 PIP_LOCKED := $(BIN)/pip install --no-input --require-hashes --no-deps
 
-.PHONY: demo test test-fast lock bench install
+.PHONY: demo test test-fast lock lock-add bench install
 
 LOCKS := requirements-torch.lock requirements.lock requirements-dev.lock
 
@@ -43,6 +43,10 @@ test-fast: $(BIN)/.installed
 # re-resolve every dependency to its newest allowed version with hashes; review and commit the diff
 lock:
 	PYTHON=$(PYTHON) TORCH_INDEX=$(TORCH_INDEX) scripts/lock
+
+# add what pyproject.toml gained to the locks, keeping every existing pin (no upgrade)
+lock-add:
+	KEEP_PINS=1 PYTHON=$(PYTHON) TORCH_INDEX=$(TORCH_INDEX) scripts/lock
 
 bench: $(BIN)/.installed
 	$(BIN)/prism bench rollouts

@@ -18,7 +18,7 @@ import numpy as np
 from prism_core.errors import InputError
 from prism_core.labels import Label
 from prism_core.randomization import DRDraw, DRRanges
-from prism_core.rollout import EngineStats, RolloutEngine
+from prism_core.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.scenarios.base import Scenario
 from prism_core.trajectory import Trajectory
 
@@ -56,7 +56,7 @@ def trajectory_key(traj: Trajectory) -> str:
     return f"{traj.scenario}/sha256={digest}"
 
 
-def _check_inputs(scenario: Scenario, physics: np.ndarray, controller: np.ndarray,
+def check_inputs(scenario: Scenario, physics: np.ndarray, controller: np.ndarray,
                   draws: Sequence[DRDraw], refs: Sequence[StateRef] | None) -> None:
     nstate = mujoco.mj_stateSize(scenario.model(), scenario.state_spec)
     if physics.ndim != 2 or physics.shape[1] != nstate:
@@ -104,7 +104,7 @@ def label_states(
     controller = np.asarray(controller, dtype=np.float64)
     if controller.ndim == 1 and physics.ndim == 2 and controller.shape[0] == physics.shape[0] == 0:
         controller = controller.reshape(0, 0)
-    _check_inputs(scenario, physics, controller, draws, refs)
+    check_inputs(scenario, physics, controller, draws, refs)
     tm = float(scenario.t_max if t_max is None else t_max)
     if not (tm > 0 and math.isfinite(tm)):
         raise InputError(f"t_max must be a positive number of seconds, got {t_max}")
@@ -112,27 +112,29 @@ def label_states(
     outcomes = engine.run(physics, controller, draws, tm, progress)
     if stats is not None:
         stats.__dict__.update(engine.stats.__dict__)
-    labels = []
-    for i, (o, d) in enumerate(zip(outcomes, draws, strict=True)):
-        ref = refs[i] if refs is not None else StateRef(None, i, None)
-        labels.append(
-            Label(
-                scenario=scenario.name,
-                scenario_version=scenario.version,
-                state_index=ref.state_index,
-                dr_seed=d.seed,
-                dr_factors=d.factors(),
-                safe=o.reason.safe,
-                reason=o.reason,
-                decision_time=o.decision_time,
-                steps=o.steps,
-                contact=o.contact,
-                margins=o.margins,
-                trajectory=ref.trajectory,
-                phase=ref.phase,
-            )
-        )
-    return labels
+    return [
+        outcome_label(scenario, o, d, refs[i] if refs is not None else StateRef(None, i, None))
+        for i, (o, d) in enumerate(zip(outcomes, draws, strict=True))
+    ]
+
+
+def outcome_label(scenario: Scenario, o: Outcome, d: DRDraw, ref: StateRef) -> Label:
+    """The label of one engine outcome (shared by the labeler and the video replay)."""
+    return Label(
+        scenario=scenario.name,
+        scenario_version=scenario.version,
+        state_index=ref.state_index,
+        dr_seed=d.seed,
+        dr_factors=d.factors(),
+        safe=o.reason.safe,
+        reason=o.reason,
+        decision_time=o.decision_time,
+        steps=o.steps,
+        contact=o.contact,
+        margins=o.margins,
+        trajectory=ref.trajectory,
+        phase=ref.phase,
+    )
 
 
 def trajectory_requests(

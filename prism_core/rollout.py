@@ -47,6 +47,8 @@ class Outcome:
     #: (periods, nu) controls applied, when the engine records them (bench replays)
     controls: np.ndarray | None = None
     simulated: int = 0  # substeps simulated for this rollout (whole periods)
+    #: (periods, nstate) simulator state after each control period, when recorded (video replays)
+    states: np.ndarray | None = None
 
 
 @dataclass
@@ -111,7 +113,7 @@ class RolloutEngine:
     """Runs the scenario's fallback from many trigger states; see the module docstring."""
 
     def __init__(self, scenario: Scenario, *, slots: int | None = None, nthread: int | None = None,
-                 groups: int = 1, record_controls: bool = False) -> None:
+                 groups: int = 1, record_controls: bool = False, record_states: bool = False) -> None:
         if groups not in (1, 2):
             raise ValueError("groups must be 1 or 2")
         self.scenario = scenario
@@ -123,6 +125,8 @@ class RolloutEngine:
         self.groups = groups
         self.record_controls = record_controls
         self._controls: dict[int, list[np.ndarray]] = {}
+        self.record_states = record_states
+        self._states: dict[int, list[np.ndarray]] = {}
         self.plan = scenario.dr_plan()
         self.stats = EngineStats()
         self.warnings: list[str] = []  # MuJoCo warnings of the last run (unstable rollouts)
@@ -135,6 +139,7 @@ class RolloutEngine:
             return []
         self.warnings = []
         self._controls = {}
+        self._states = {}
         ctl = self.scenario.fallback()
         judge = self.scenario.judge()
         # default: an eighth of the job, 16..256; the partly filled batches at the end of a run
@@ -245,6 +250,10 @@ class RolloutEngine:
             bad |= np.isin(ids, g.failed)
         # a simulation whose warning counters rose stopped stepping (MuJoCo's instability guard)
         bad |= g.batch.warning[ids, :, 1].sum(axis=1) > 0
+        if self.record_states:
+            after = g.state[ids]  # a copy: the rows as the period left them
+            for r, item in enumerate(g.item[ids].tolist()):
+                self._states.setdefault(item, []).append(after[r])
         for b in rec.values():
             b[bad] = 0  # rows of failed sims hold garbage; keep the judge's arithmetic clean
         t = (before[:, None] + np.arange(1, dec + 1)[None, :]) * h
@@ -299,8 +308,9 @@ class RolloutEngine:
                 margins |= offence.severity
             item = int(g.item[slot])
             ctls = np.array(self._controls.pop(item)) if self.record_controls else None
+            states = np.array(self._states.pop(item)) if self.record_states else None
             ctx.results[item] = Outcome(why, when, steps, margins, offence.pair if offence else None, ctls,
-                                        int(g.steps[slot]))
+                                        int(g.steps[slot]), states)
             st.steps_to_decision += steps
             g.item[slot] = -1
         st.rollouts += len(done)

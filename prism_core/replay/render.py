@@ -1,0 +1,235 @@
+"""Frames of a recorded rollout: a camera that follows the robot, the offence highlighted, a caption.
+
+Rendering is offscreen (``mujoco.Renderer``; set ``MUJOCO_GL=egl`` or ``osmesa`` on a machine
+without a display). The first offending contact is drawn from the decision on: both geoms of the
+pair recoloured and a marker where they meet (for a joint limit: the joint's body and its anchor).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from prism_core.errors import InputError
+from prism_core.replay.record import Recording
+from prism_core.scenarios.base import Scenario
+
+ROBOT_HIT = (1.0, 0.12, 0.12, 1.0)  # the robot-side geom of the offence
+SCENE_HIT = (1.0, 0.65, 0.0, 1.0)  # what it hit
+MARKER = (1.0, 0.95, 0.1, 0.9)
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    width: int = 320
+    height: int = 240
+    fps: float = 25.0
+    distance: float = 3.0  # camera distance to the robot, m
+    azimuth: float = 135.0
+    elevation: float = -18.0
+    #: stop the clip this long after the decision (a run-on to a fall can last seconds); None: all
+    tail: float | None = 1.5
+
+    def __post_init__(self) -> None:
+        if not (16 <= self.width <= 1920 and 16 <= self.height <= 1080):
+            raise InputError(f"frame size must be within 16x16..1920x1080, got {self.width}x{self.height}")
+        if not (0 < self.fps <= 60):
+            raise InputError(f"fps must be in (0, 60], got {self.fps}")
+
+
+@dataclass(frozen=True)
+class Frame:
+    image: np.ndarray  # (H, W, 3) uint8
+    time: float  # seconds since the trigger
+
+
+def frame_times(rec: Recording, opts: RenderOptions) -> list[int]:
+    """Indexes of the recorded states to draw: the trigger, then one per 1/fps, ending at the clip's end."""
+    n = len(rec.states)
+    end = (n - 1) * rec.period
+    if opts.tail is not None:
+        end = min(end, rec.label.decision_time + opts.tail)
+    step = 1.0 / opts.fps
+    idx, t = [], 0.0
+    while t <= end + 1e-9:
+        idx.append(min(n - 1, int(round(t / rec.period))))
+        t += step
+    last = min(n - 1, int(round(end / rec.period)))
+    if idx[-1] != last:
+        idx.append(last)
+    return idx
+
+
+def strip_times(rec: Recording, opts: RenderOptions, count: int) -> list[int]:
+    """``count`` states for a still strip: evenly over the clip, the decision's state among them."""
+    clip = frame_times(rec, opts)
+    first, last = clip[0], clip[-1]
+    decision = min(len(rec.states) - 1, math.ceil(rec.label.decision_time / rec.period - 1e-9))
+    picks = {int(round(x)) for x in np.linspace(first, last, max(2, count - 1))}
+    picks.add(min(decision, last))
+    return sorted(picks)[: max(count, 2) + 1]
+
+
+class ReplayRenderer:
+    """Draws the states of a Recording of one scenario (one GL context, reused for every frame)."""
+
+    def __init__(self, scenario: Scenario, opts: RenderOptions | None = None) -> None:
+        self.opts = opts or RenderOptions()
+        self.scenario = scenario
+        base = scenario.model()
+        self.model = copy.copy(base)  # its colours are edited per clip; the scenario's stay untouched
+        self.model.vis.global_.offwidth = max(int(self.model.vis.global_.offwidth), self.opts.width)
+        self.model.vis.global_.offheight = max(int(self.model.vis.global_.offheight), self.opts.height)
+        self.data = mujoco.MjData(self.model)
+        try:
+            self.renderer = mujoco.Renderer(self.model, self.opts.height, self.opts.width)
+        except Exception as exc:  # no GL backend: say how to get one
+            raise InputError(
+                f"offscreen rendering is unavailable ({exc}); set MUJOCO_GL=egl (or osmesa)"
+            ) from None
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.distance = self.opts.distance
+        self.camera.azimuth = self.opts.azimuth
+        self.camera.elevation = self.opts.elevation
+        self.track = _tracked_body(self.model)
+        self._rgba = self.model.geom_rgba.copy()
+        self._matid = self.model.geom_matid.copy()
+        self.font = _font(max(9, self.opts.height // 22))
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def __enter__(self) -> ReplayRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def frames(self, rec: Recording, idx: list[int] | None = None,
+               progress: Callable[[int, int], None] | None = None) -> Iterator[Frame]:
+        """Annotated frames of the recorded states ``idx`` (default: one per 1/fps of the clip);
+        ``progress(done, total)`` after each."""
+        idx = frame_times(rec, self.opts) if idx is None else idx
+        hit = _Offence.of(self.model, rec.label.contact)
+        spec = self.scenario.state_spec
+        for k, i in enumerate(idx):
+            t = i * rec.period
+            mujoco.mj_setState(self.model, self.data, rec.states[i], spec)
+            mujoco.mj_forward(self.model, self.data)
+            decided = t >= rec.label.decision_time - 1e-9
+            self._paint(hit if decided else None)
+            self._aim()
+            self.renderer.update_scene(self.data, self.camera)
+            if decided and hit is not None:
+                hit.mark(self.model, self.data, self.renderer.scene)
+            image = self.renderer.render()
+            yield Frame(_caption(image, rec, t, decided, self.font), t)
+            if progress is not None:
+                progress(k + 1, len(idx))
+
+    def _aim(self) -> None:
+        # follow the robot's root in the plane at a fixed height: the view does not bob with the gait
+        x, y, z = self.data.xpos[self.track]
+        self.camera.lookat[:] = (x, y, min(max(z, 0.3), 1.0))
+
+    def _paint(self, hit: _Offence | None) -> None:
+        self.model.geom_rgba[:] = self._rgba
+        self.model.geom_matid[:] = self._matid
+        if hit is None:
+            return
+        for gids, rgba in ((hit.robot, ROBOT_HIT), (hit.scene, SCENE_HIT)):
+            for g in gids:
+                self.model.geom_rgba[g] = rgba
+                self.model.geom_matid[g] = -1  # a material's colour would win over geom_rgba
+
+
+def _tracked_body(model: mujoco.MjModel) -> int:
+    """The robot's root: the body of the first free joint (else the first body)."""
+    for j in range(model.njnt):
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            return int(model.jnt_bodyid[j])
+    return 1 if model.nbody > 1 else 0
+
+
+@dataclass(frozen=True)
+class _Offence:
+    """The geoms to recolour and how to place the marker, from a label's ``contact`` pair."""
+
+    robot: tuple[int, ...]
+    scene: tuple[int, ...]
+    joint: int = -1
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, pair: tuple[str, str] | None) -> _Offence | None:
+        if not pair:
+            return None
+        a, b = pair
+        if b == "range":  # a joint limit: the moving body of that joint
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, a)
+            if j < 0:
+                return None
+            body = int(model.jnt_bodyid[j])
+            geoms = tuple(int(g) for g in np.flatnonzero(model.geom_bodyid == body))
+            return cls(geoms, (), j)
+        ga = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, a)
+        gb = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, b)
+        if ga < 0 and gb < 0:
+            return None
+        return cls((ga,) if ga >= 0 else (), (gb,) if gb >= 0 else ())
+
+    def where(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray | None:
+        if self.joint >= 0:
+            return np.array(data.xanchor[self.joint])
+        if self.robot and self.scene:
+            fromto = np.zeros(6)
+            mujoco.mj_geomDistance(model, data, self.robot[0], self.scene[0], 0.5, fromto)
+            return 0.5 * (fromto[:3] + fromto[3:])
+        g = (self.robot or self.scene)[0]
+        return np.array(data.geom_xpos[g])
+
+    def mark(self, model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScene) -> None:
+        pos = self.where(model, data)
+        if pos is None or scene.ngeom >= scene.maxgeom:
+            return
+        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                            np.array([0.045, 0, 0]), pos, np.eye(3).ravel(), np.array(MARKER, dtype=np.float32))
+        scene.ngeom += 1
+
+
+def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1 has one bitmap size
+        return ImageFont.load_default()
+
+
+def caption_lines(rec: Recording, t: float) -> list[str]:
+    lab = rec.label
+    why = str(lab.reason)
+    if lab.contact:
+        why += ": " + (f"{lab.contact[0]} past its range" if lab.contact[1] == "range"
+                       else f"{lab.contact[0]} / {lab.contact[1]}")
+    if lab.fell_after:
+        why += ", then fell"
+    v = "n/a" if rec.v_hat is None or math.isnan(rec.v_hat) else f"{rec.v_hat:.2f}"
+    return [why, f"t {t:4.2f} s   decided {lab.decision_time:.2f} s   V\u0302 {v}   phase {lab.phase or '-'}"]
+
+
+def _caption(image: np.ndarray, rec: Recording, t: float, decided: bool,
+             font: ImageFont.ImageFont | ImageFont.FreeTypeFont) -> np.ndarray:
+    img = Image.fromarray(image)
+    draw = ImageDraw.Draw(img, "RGBA")
+    lines = caption_lines(rec, t)
+    line_h = int(getattr(font, "size", 11)) + 3
+    draw.rectangle([0, 0, img.width, line_h * len(lines) + 4], fill=(0, 0, 0, 150))
+    colour = (255, 90, 90) if decided and not rec.label.safe else (255, 255, 255)
+    for k, text in enumerate(lines):
+        draw.text((4, 2 + k * line_h), text, fill=colour if k == 0 else (255, 255, 255), font=font)
+    return np.asarray(img)
