@@ -90,6 +90,7 @@ class _Group:
         self.verdict_time = np.zeros(nslot)
         self.verdict_steps = np.zeros(nslot, dtype=np.int64)
         self.offence: list[Offence | None] = [None] * nslot
+        self.end_at = np.full(nslot, np.inf)  # the time a lingering rollout stops (see linger)
         template = mujoco.MjData(model)
         self.bufs = {
             f: np.empty((nslot, decimation, *np.shape(getattr(template, f))),
@@ -113,7 +114,8 @@ class RolloutEngine:
     """Runs the scenario's fallback from many trigger states; see the module docstring."""
 
     def __init__(self, scenario: Scenario, *, slots: int | None = None, nthread: int | None = None,
-                 groups: int = 1, record_controls: bool = False, record_states: bool = False) -> None:
+                 groups: int = 1, record_controls: bool = False, record_states: bool = False,
+                 linger: float = 0.0) -> None:
         if groups not in (1, 2):
             raise ValueError("groups must be 1 or 2")
         self.scenario = scenario
@@ -127,6 +129,9 @@ class RolloutEngine:
         self._controls: dict[int, list[np.ndarray]] = {}
         self.record_states = record_states
         self._states: dict[int, list[np.ndarray]] = {}
+        #: seconds a finished rollout keeps running for its recording only (a video shows what the
+        #: collision led to); its outcome is then not a label: margins run over the longer rollout
+        self.linger = float(linger)
         self.plan = scenario.dr_plan()
         self.stats = EngineStats()
         self.warnings: list[str] = []  # MuJoCo warnings of the last run (unstable rollouts)
@@ -290,6 +295,11 @@ class RolloutEngine:
         dtime[bad] = t[bad, -1]
         sub[bad] = dec - 1
         done = np.flatnonzero(decided | late | bad)
+        if self.linger > 0 and len(done):
+            slots = ids[done]
+            first = ~np.isfinite(g.end_at[slots])
+            g.end_at[slots[first]] = t[done[first], -1] + self.linger
+            done = done[bad[done] | (t[done, -1] >= g.end_at[slots] - 1e-9)]
         st.judge_time += time.perf_counter() - j0
         if not len(done):
             return
@@ -353,6 +363,7 @@ class RolloutEngine:
         if g.jmem.shape[1]:
             g.jmem[slots] = ctx.judge.begin(len(items))
         g.steps[slots] = 0
+        g.end_at[slots] = np.inf
         g.verdict[slots] = -1
         for s in slots.tolist():
             g.offence[s] = None

@@ -41,17 +41,28 @@ class Recording:
     v_hat: float | None = None
 
 
-def record(scenario: Scenario, req: ReplayRequest, *, t_max: float | None = None) -> Recording:
-    """Run the fallback from ``req`` once and return the label with its state history."""
+def record(scenario: Scenario, req: ReplayRequest, *, t_max: float | None = None,
+           linger: float = 1.0) -> Recording:
+    """Run the fallback from ``req`` and return its label with the state history, run on
+    ``linger`` seconds past the end (a video shows what the collision led to)."""
     physics = np.asarray(req.physics, dtype=np.float64)[None, :]
     controller = np.asarray(req.controller, dtype=np.float64)[None, :]
     check_inputs(scenario, physics, controller, [req.draw], [req.ref])
-    engine = RolloutEngine(scenario, slots=1, nthread=1, record_states=True)
     tm = float(scenario.t_max if t_max is None else t_max)
-    outcome = engine.run(physics, controller, [req.draw], tm)[0]
+    plain = RolloutEngine(scenario, slots=1, nthread=1, record_states=True)
+    outcome = plain.run(physics, controller, [req.draw], tm)[0]
     label = outcome_label(scenario, outcome, req.draw, req.ref)
-    assert outcome.states is not None
-    states = np.concatenate([physics, outcome.states])
+    states = outcome.states
+    if linger > 0:
+        # the same rollout run on past its end: its first periods must be the labeled ones, bit for bit
+        longer = RolloutEngine(scenario, slots=1, nthread=1, record_states=True, linger=linger)
+        more = longer.run(physics, controller, [req.draw], tm)[0].states
+        assert states is not None and more is not None
+        if not np.array_equal(more[: len(states)], states):
+            raise RuntimeError("the lingering replay left the labeled rollout (an engine bug)")
+        states = more
+    assert states is not None
+    states = np.concatenate([physics, states])
     period = float(scenario.model().opt.timestep) * int(scenario.control_decimation)
     return Recording(label, states, period, req.v_hat)
 

@@ -23,6 +23,7 @@ from prism_core.scenarios.base import Scenario
 ROBOT_HIT = (1.0, 0.12, 0.12, 1.0)  # the robot-side geom of the offence
 SCENE_HIT = (1.0, 0.65, 0.0, 1.0)  # what it hit
 MARKER = (1.0, 0.95, 0.1, 0.9)
+ROBOT = (0.72, 0.78, 0.88, 1.0)  # geoms left at MuJoCo's default grey: the robot's collision shapes
 
 
 @dataclass(frozen=True)
@@ -34,7 +35,7 @@ class RenderOptions:
     azimuth: float = 135.0
     elevation: float = -18.0
     #: stop the clip this long after the decision (a run-on to a fall can last seconds); None: all
-    tail: float | None = 1.5
+    tail: float | None = 1.0
 
     def __post_init__(self) -> None:
         if not (16 <= self.width <= 1920 and 16 <= self.height <= 1080):
@@ -87,6 +88,13 @@ class ReplayRenderer:
         self.model.vis.global_.offwidth = max(int(self.model.vis.global_.offwidth), self.opts.width)
         self.model.vis.global_.offheight = max(int(self.model.vis.global_.offheight), self.opts.height)
         self.data = mujoco.MjData(self.model)
+        # what the judge sees is what is drawn: every geom group, collision shapes included
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[:] = 1
+        default = np.all(np.isclose(self.model.geom_rgba, (0.5, 0.5, 0.5, 1.0)), axis=1)
+        self.model.geom_rgba[default & (self.model.geom_matid < 0)] = ROBOT
+        self.model.vis.headlight.ambient[:] = 0.45
+        self.model.vis.headlight.diffuse[:] = 0.65
         try:
             self.renderer = mujoco.Renderer(self.model, self.opts.height, self.opts.width)
         except Exception as exc:  # no GL backend: say how to get one
@@ -119,6 +127,7 @@ class ReplayRenderer:
         idx = frame_times(rec, self.opts) if idx is None else idx
         hit = _Offence.of(self.model, rec.label.contact)
         spec = self.scenario.state_spec
+        where: np.ndarray | None = None  # the marker stays where the offence first happened
         for k, i in enumerate(idx):
             t = i * rec.period
             mujoco.mj_setState(self.model, self.data, rec.states[i], spec)
@@ -126,9 +135,10 @@ class ReplayRenderer:
             decided = t >= rec.label.decision_time - 1e-9
             self._paint(hit if decided else None)
             self._aim()
-            self.renderer.update_scene(self.data, self.camera)
+            self.renderer.update_scene(self.data, self.camera, self.option)
             if decided and hit is not None:
-                hit.mark(self.model, self.data, self.renderer.scene)
+                where = hit.where(self.model, self.data) if where is None else where
+                _mark(self.renderer.scene, where)
             image = self.renderer.render()
             yield Frame(_caption(image, rec, t, decided, self.font), t)
             if progress is not None:
@@ -194,13 +204,12 @@ class _Offence:
         g = (self.robot or self.scene)[0]
         return np.array(data.geom_xpos[g])
 
-    def mark(self, model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScene) -> None:
-        pos = self.where(model, data)
-        if pos is None or scene.ngeom >= scene.maxgeom:
-            return
-        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
-                            np.array([0.045, 0, 0]), pos, np.eye(3).ravel(), np.array(MARKER, dtype=np.float32))
-        scene.ngeom += 1
+def _mark(scene: mujoco.MjvScene, pos: np.ndarray | None) -> None:
+    if pos is None or scene.ngeom >= scene.maxgeom:
+        return
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.045, 0, 0]),
+                        pos, np.eye(3).ravel(), np.array(MARKER, dtype=np.float32))
+    scene.ngeom += 1
 
 
 def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
@@ -219,7 +228,7 @@ def caption_lines(rec: Recording, t: float) -> list[str]:
     if lab.fell_after:
         why += ", then fell"
     v = "n/a" if rec.v_hat is None or math.isnan(rec.v_hat) else f"{rec.v_hat:.2f}"
-    return [why, f"t {t:4.2f} s   decided {lab.decision_time:.2f} s   V\u0302 {v}   phase {lab.phase or '-'}"]
+    return [why, f"t {t:4.2f} s   decided {lab.decision_time:.2f} s   V^ {v}   phase {lab.phase or '-'}"]
 
 
 def _caption(image: np.ndarray, rec: Recording, t: float, decided: bool,
