@@ -2,6 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
+# before mujoco is first imported (it picks its GL backend then): replays render offscreen, and a
+# headless Linux machine has EGL, not a display
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
 from prism_core.cli import app
 from prism_core.cli.plugins import import_present
 

@@ -9,4 +9,5 @@ import_present(
     "prism_core.cli.bench_cmd",
     "prism_core.cli.learn_cmd",
     "prism_core.cli.logs_cmd",
+    "prism_core.cli.replay_cmd",
 )

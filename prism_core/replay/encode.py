@@ -56,7 +56,6 @@ def _write_mp4(frames: Iterable[Frame], out: Path, fps: float) -> None:
     import imageio_ffmpeg
 
     writer = None
-    count = 0
     for f in frames:
         h, w = f.image.shape[:2]
         if writer is None:
@@ -70,7 +69,6 @@ def _write_mp4(frames: Iterable[Frame], out: Path, fps: float) -> None:
             )
             writer.send(None)
         writer.send(np.ascontiguousarray(f.image))
-        count += 1
     if writer is None:
         raise InputError("no frames to encode")
     writer.close()
@@ -80,7 +78,7 @@ def _write_gif(frames: Iterable[Frame], out: Path, fps: float) -> None:
     images = [Image.fromarray(f.image) for f in frames]
     if not images:
         raise InputError("no frames to encode")
-    images[0].save(out, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)),
+    images[0].save(out, save_all=True, append_images=images[1:], duration=round(1000 / fps),
                    loop=0, optimize=True)
 
 

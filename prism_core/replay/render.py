@@ -59,9 +59,9 @@ def frame_times(rec: Recording, opts: RenderOptions) -> list[int]:
     step = 1.0 / opts.fps
     idx, t = [], 0.0
     while t <= end + 1e-9:
-        idx.append(min(n - 1, int(round(t / rec.period))))
+        idx.append(min(n - 1, round(t / rec.period)))
         t += step
-    last = min(n - 1, int(round(end / rec.period)))
+    last = min(n - 1, round(end / rec.period))
     if idx[-1] != last:
         idx.append(last)
     return idx
@@ -72,7 +72,7 @@ def strip_times(rec: Recording, opts: RenderOptions, count: int) -> list[int]:
     clip = frame_times(rec, opts)
     first, last = clip[0], clip[-1]
     decision = min(len(rec.states) - 1, math.ceil(rec.label.decision_time / rec.period - 1e-9))
-    picks = {int(round(x)) for x in np.linspace(first, last, max(2, count - 1))}
+    picks = {round(float(x)) for x in np.linspace(first, last, max(2, count - 1))}
     picks.add(min(decision, last))
     return sorted(picks)[: max(count, 2) + 1]
 
