@@ -12,6 +12,7 @@ from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
 from services.api.routes import campaigns, health, mcap, results, trajectories
+from services.metrics.api import ApiMetrics, TimingMiddleware
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 
@@ -39,6 +40,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.sessions = session_factory(engine)
     app.state.redis = redis
     app.state.api_keys = resolve_keys(settings)
+    app.state.metrics = ApiMetrics(app.state.sessions, redis, [settings.queue_name])
     errors.install(app)
     for module in (mcap, trajectories, campaigns, results, health):
         app.include_router(module.router)
@@ -47,4 +49,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         max_bytes=settings.max_request_bytes,
         overrides={mcap.PATH: settings.max_upload_bytes},
     )
+    # added last, so outermost: a request's time includes the size check and the error handlers
+    app.add_middleware(TimingMiddleware, metrics=lambda: app.state.metrics)
     return app

@@ -242,6 +242,7 @@ def new_chunks(
             kind=kind,
             items=list(items[i : i + size]),
             status=ChunkStatus.QUEUED,
+            queued_at=utcnow(),  # label latency (worker metrics) runs from here
             attempts=0,
         )
         for i in range(0, len(items), size)

@@ -23,6 +23,11 @@ def worker_cmd(
         typer.Option(help="scenario to check and load first (repeatable); default: PRISM_SCENARIOS"),
     ] = None,
     burst: Annotated[bool, typer.Option(help="exit when the queue is empty")] = False,
+    metrics_port: Annotated[
+        int | None,
+        typer.Option(help="serve this worker's Prometheus metrics on this port (worker k of "
+                     "--processes N on PORT + k); default: none"),
+    ] = None,
 ) -> None:
     from services.assets_check import check_scenario_assets
     from services.settings import load_settings
@@ -35,7 +40,11 @@ def worker_cmd(
         argv = [sys.executable, "-m", "services.cli", "worker", *(f"--scenario={n}" for n in names)]
         if burst:
             argv.append("--burst")
-        children = [subprocess.Popen(argv, env=os.environ.copy()) for _ in range(processes)]
+
+        def port(k: int) -> list[str]:
+            return [] if metrics_port is None else [f"--metrics-port={metrics_port + k}"]
+
+        children = [subprocess.Popen(argv + port(k), env=os.environ.copy()) for k in range(processes)]
         try:
             codes = [c.wait() for c in children]
         except KeyboardInterrupt:
@@ -48,4 +57,8 @@ def worker_cmd(
 
     check_redis(settings)
     check_database(settings)
+    if metrics_port is not None:
+        from services.metrics.worker import worker_metrics
+
+        worker_metrics().serve(metrics_port)
     run_worker(settings, scenarios=names, burst=burst)

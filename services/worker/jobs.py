@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import os
 import socket
+import time
 import traceback
+from datetime import UTC
 from typing import Any
 
 from sqlalchemy import select
@@ -14,6 +16,7 @@ from prism_core.labeling import StateRef, label_states
 from prism_core.randomization import DRDraw, DRRanges
 from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
+from services.metrics.worker import worker_metrics
 from services.store.blobs import rows_from_bytes
 from services.store.campaign_store import sim_row_key
 from services.store.counters import chunk_moved, lock_chunk
@@ -53,10 +56,12 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
         chunk.attempts += 1
         chunk.started_at = utcnow()
         chunk.worker = f"{socket.gethostname()}:{os.getpid()}"
+    t0 = time.perf_counter()
     try:
         with lease(ctx.redis, chunk_id, ctx.settings.lease_ttl):
             run = _label if chunk.kind is ChunkKind.LABEL else _nominal
             added = run(chunk, campaign)
+            worker_metrics().chunk.labels(str(chunk.kind)).observe(time.perf_counter() - t0)
     except PrismError as exc:
         # the data itself is bad: retrying cannot help, so fail the chunk for good
         with ctx.sessions() as session, session.begin():
@@ -133,6 +138,11 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
             [(s, lab) for (s, _), lab in zip(pairs, labels, strict=True)],
         )
         mark_chunk(session, chunk.id, ChunkStatus.FINISHED)
+    queued = chunk.queued_at
+    if queued is not None and queued.tzinfo is None:  # SQLite gives back naive UTC times
+        queued = queued.replace(tzinfo=UTC)
+    latency = (utcnow() - queued).total_seconds() if queued is not None else None
+    worker_metrics().labeled(scenario.name, labels, added, latency)
     return added
 
 

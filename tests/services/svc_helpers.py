@@ -86,3 +86,22 @@ def truncate(url: str) -> None:
         names = ", ".join(t.name for t in Base.metadata.sorted_tables)
         conn.execute(text(f"TRUNCATE {names} RESTART IDENTITY CASCADE"))
     engine.dispose()
+
+
+def scrape(text: str) -> dict[str, dict[tuple[tuple[str, str], ...], float]]:
+    """A /metrics page read with prometheus_client's own parser: sample name -> labels -> value.
+
+    The parser refuses what Prometheus would refuse, so a page that parses here scrapes there.
+    """
+    from prometheus_client.parser import text_string_to_metric_families
+
+    out: dict[str, dict[tuple[tuple[str, str], ...], float]] = {}
+    for family in text_string_to_metric_families(text):
+        for s in family.samples:
+            out.setdefault(s.name, {})[tuple(sorted(s.labels.items()))] = s.value
+    return out
+
+
+def stored_labels(text: str) -> float:
+    """prism_labels_total summed over scenarios and outcomes."""
+    return sum(scrape(text).get("prism_labels_total", {}).values())

@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import pytest
 from fastapi.testclient import TestClient
-from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings, score_body, trajectory_body
+from svc_helpers import (
+    READ,
+    SMALL,
+    auth,
+    drive_in_process,
+    make_settings,
+    score_body,
+    scrape,
+    stored_labels,
+    trajectory_body,
+)
 
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
@@ -119,7 +129,15 @@ def test_campaign_runs_to_done_and_exposes_labels_monitor_and_score(client, sett
 
     assert client.post(f"/v1/campaigns/{cid}/cancel", headers=auth()).status_code == 409
     text = client.get("/metrics").text
-    assert f"prism_labels {detail['labels']}" in text and "prism_queue_depth 0" in text
+    page = scrape(text)
+    assert stored_labels(text) == detail["labels"]
+    safe = page["prism_labels_total"][(("outcome", "safe"), ("scenario", "block_brake"))]
+    assert safe == sum(x["safe"] for x in labels["items"])
+    assert page["prism_queue_depth"] == {(("queue", settings.queue_name),): 0.0}
+    # every request so far was timed under its route template, not its raw path
+    routes = {dict(k)["route"] for k in page["prism_http_request_duration_seconds_count"]}
+    assert "/v1/campaigns/{campaign_id}/labels" in routes
+    assert not any(seg.isdigit() for r in routes for seg in r.split("/")), routes
 
 
 def test_cancel_stops_a_campaign(client, settings):

@@ -12,7 +12,7 @@ import pytest
 from fastapi.testclient import TestClient
 from redis import Redis
 from sqlalchemy import case, func, select, update
-from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings
+from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings, stored_labels
 
 from services.api.app import create_app
 from services.queueing import queue
@@ -119,7 +119,7 @@ def test_counters_equal_the_tables_after_a_campaign_runs_to_the_end(env):
             assert (it["labels"], it["safe"]) == (want["labels"], want["safe_labels"])
             assert it["chunks"] == {s.value: want[f"chunks_{s.value}"] for s in ChunkStatus}
         text = c.get("/metrics").text
-        assert f"prism_labels {detail['labels']}" in text
+        assert stored_labels(text) == detail["labels"]
 
 
 def _label_chunks(settings, sessions, redis) -> list[ChunkRow]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import httpx
 import pytest
-from svc_helpers import READ, SMALL, WRITE, auth
+from svc_helpers import READ, SMALL, WRITE, auth, stored_labels
 from svc_procs import Proc, free_port, service_env, wait_until
 
 pytestmark = pytest.mark.services
@@ -45,7 +45,7 @@ def test_campaign_completes_through_real_processes(pg_empty, redis_url, tmp_path
             assert len(keys) == labels["total"] == detail["labels"] > 0
             assert http.get(f"/v1/campaigns/{cid}/monitor", headers=auth(READ)).status_code == 200
             metrics = http.get("/metrics").text
-            assert f"prism_labels {detail['labels']}" in metrics
+            assert stored_labels(metrics) == detail["labels"]
     finally:
         for p in procs:
             p.stop()

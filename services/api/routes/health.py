@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-from datetime import timedelta
-
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
-from sqlalchemy import func, select, text
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+from sqlalchemy import text
 
-from services.api.deps import RedisDep, SessionDep, SettingsDep
+from services.api.deps import RedisDep, SessionDep
 from services.api.schemas import Health
-from services.store.counters import CHUNK_COLUMN
-from services.store.models import CampaignCounterRow, CampaignRow, LabelRow, utcnow
 
 router = APIRouter(tags=["health"])
-RATE_WINDOW = 60.0  # seconds over which labels/s is averaged
 
 
 @router.get("/healthz", response_model=Health)
@@ -49,47 +45,8 @@ def readyz(session: SessionDep, redis: RedisDep) -> Response:
     response_class=PlainTextResponse,
     responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text exposition format"}},
 )
-def metrics(session: SessionDep, redis: RedisDep, settings: SettingsDep) -> PlainTextResponse:
-    lines: list[str] = []
-
-    def gauge(name: str, help_: str, samples: list[tuple[str, float]]) -> None:
-        lines.append(f"# HELP {name} {help_}")
-        lines.append(f"# TYPE {name} gauge")
-        lines.extend(f"{name}{labels} {value:g}" for labels, value in samples)
-
-    try:
-        depth = float(redis.llen(f"rq:queue:{settings.queue_name}"))
-    except Exception:  # Redis down: report NaN rather than fail the scrape
-        depth = float("nan")
-    gauge("prism_queue_depth", "jobs waiting in the RQ queue", [("", depth)])
-    # totals from the counters the writes keep: a scrape must not count every label and chunk
-    sums = session.execute(
-        select(
-            *(func.coalesce(func.sum(CampaignCounterRow.__table__.c[c]), 0) for c in CHUNK_COLUMN.values())
-        )
-    ).one()
-    by_status = {s.value: int(n) for s, n in zip(CHUNK_COLUMN, sums, strict=True) if n}
-    gauge(
-        "prism_chunks",
-        "labeling and nominal chunks by status",
-        [(f'{{status="{s}"}}', float(n)) for s, n in sorted(by_status.items())],
-    )
-    gauge("prism_chunks_failed", "chunks that failed for good", [("", float(by_status.get("failed", 0)))])
-    since = utcnow() - timedelta(seconds=RATE_WINDOW)
-    recent = (
-        session.scalar(select(func.count()).select_from(LabelRow).where(LabelRow.created_at >= since)) or 0
-    )
-    total = session.scalar(select(func.coalesce(func.sum(CampaignCounterRow.labels), 0))) or 0
-    gauge(
-        "prism_labels_per_second",
-        f"labels stored per second over the last {RATE_WINDOW:g} s",
-        [("", recent / RATE_WINDOW)],
-    )
-    gauge("prism_labels", "labels stored", [("", float(total))])
-    camps = dict(session.execute(select(CampaignRow.status, func.count()).group_by(CampaignRow.status)).all())
-    gauge(
-        "prism_campaigns",
-        "campaigns by status",
-        [(f'{{status="{s}"}}', float(n)) for s, n in sorted(camps.items())],
-    )
-    return PlainTextResponse("\n".join(lines) + "\n", media_type="text/plain; version=0.0.4")
+def metrics(request: Request) -> Response:
+    """HTTP durations, queue depth and the stored totals (see services.metrics); labeling workers
+    serve their own metrics (``prism worker --metrics-port``)."""
+    registry = request.app.state.metrics.registry
+    return Response(generate_latest(registry), media_type=CONTENT_TYPE_LATEST)
