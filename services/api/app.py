@@ -6,6 +6,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 from redis import Redis
 
 from services.api import errors
@@ -23,6 +24,9 @@ Every `/v1` route needs `Authorization: Bearer <API key>`; keys come from `PRISM
 """
 
 
+DOCS_ASSETS = "/static/docs"
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     engine = make_engine(settings.db_url)
@@ -34,7 +38,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine.dispose()
         redis.close()
 
-    app = FastAPI(title="PRISM coordinator", version="1", description=DESCRIPTION, lifespan=lifespan)
+    # Swagger UI and ReDoc from the fastapi-offline wheel: /docs works on a network without the internet
+    app: FastAPI = FastAPIOffline(
+        title="PRISM coordinator", version="1", description=DESCRIPTION, lifespan=lifespan,
+        static_url=DOCS_ASSETS,
+    )
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessions = session_factory(engine)
