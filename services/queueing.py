@@ -14,8 +14,25 @@ JOB_FUNC = "services.worker.jobs.run_chunk"
 LIVE = {JobStatus.QUEUED, JobStatus.STARTED, JobStatus.DEFERRED, JobStatus.SCHEDULED}
 
 
+REPLAY_FUNC = "services.worker.replay_job.render_replay"
+
+
 def queue(redis: Redis, settings: Settings) -> Queue:
     return Queue(settings.queue_name, connection=redis)
+
+
+def replay_queue(redis: Redis, settings: Settings) -> Queue:
+    """Replays wait in a queue of their own, which workers take first: someone is watching for it,
+    and one replay is a few seconds beside a campaign's minutes of chunks."""
+    return Queue(f"{settings.queue_name}-replay", connection=redis)
+
+
+def enqueue_replay(q: Queue, replay_id: int, settings: Settings) -> str:
+    job = q.enqueue_call(
+        REPLAY_FUNC, args=(replay_id,), timeout=settings.job_timeout, result_ttl=600, failure_ttl=3600,
+        job_id=f"replay-{replay_id}-{uuid.uuid4().hex[:8]}", description=f"prism replay {replay_id}",
+    )
+    return job.id
 
 
 def enqueue_chunk(q: Queue, chunk_id: int, settings: Settings, job_id: str | None = None) -> str:

@@ -54,7 +54,8 @@ def frame_times(rec: Recording, opts: RenderOptions) -> list[int]:
     """Indexes of the recorded states to draw: the trigger, then one per 1/fps, ending at the clip's end."""
     n = len(rec.states)
     end = (n - 1) * rec.period
-    if opts.tail is not None:
+    # a verdict the judge ran on past (a joint limit: did it fall?) is shown to the end of the run-on
+    if opts.tail is not None and rec.label.fell_after is None:
         end = min(end, rec.label.decision_time + opts.tail)
     step = 1.0 / opts.fps
     idx, t = [], 0.0
@@ -161,10 +162,12 @@ class ReplayRenderer:
 
 
 def _tracked_body(model: mujoco.MjModel) -> int:
-    """The robot's root: the body of the first free joint (else the first body)."""
+    """The robot's root: the body of the first free joint, else of the first joint (what moves)."""
     for j in range(model.njnt):
         if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
             return int(model.jnt_bodyid[j])
+    if model.njnt:
+        return int(model.jnt_bodyid[0])
     return 1 if model.nbody > 1 else 0
 
 

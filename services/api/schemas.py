@@ -158,3 +158,12 @@ class ScoreOut(BaseModel):
 class Health(BaseModel):
     status: str
     checks: dict[str, str] = Field(default_factory=dict)
+
+
+class ReplayStatusOut(BaseModel):
+    """A replay that is not ready (202) or could not be made (409): poll the same URL again."""
+
+    label_id: int
+    status: str  # queued | rendering | failed
+    detail: str | None = None
+    retry_after: float | None = None  # seconds until asking again is worth it

@@ -278,3 +278,32 @@ class LogImportRow(Base):
     options: Mapped[dict[str, Any]] = mapped_column(JSON)  # scenario, version, rate_hz, scene
     summary: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = _ts()
+
+
+class ReplayStatus(enum.StrEnum):
+    QUEUED = "queued"
+    RENDERING = "rendering"
+    DONE = "done"
+    FAILED = "failed"
+
+
+class ReplayRow(Base):
+    """The rendered video of one label's fallback rollout (GET …/labels/{id}/replay).
+
+    Rendered once by a worker job, then served from here: in the database rather than on a disk
+    so that every API replica serves it. One per label (the render settings are fixed).
+    """
+
+    __tablename__ = "replays"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    label_id: Mapped[int] = mapped_column(ForeignKey("labels.id"), unique=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"), index=True)
+    status: Mapped[str] = mapped_column(String(16))
+    content_type: Mapped[str | None] = mapped_column(String(32))
+    video: Mapped[bytes | None] = mapped_column(LargeBinary)
+    meta: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # frames, render time, what it showed
+    error: Mapped[str | None] = mapped_column(Text)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[datetime] = _ts()
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)

@@ -30,7 +30,7 @@ from redis.retry import Retry
 from rq import SimpleWorker
 from sqlalchemy import text
 
-from services.queueing import queue
+from services.queueing import queue, replay_queue
 from services.settings import Settings
 from services.worker.context import WorkerContext, configure, preload
 
@@ -136,7 +136,9 @@ def run_worker(settings: Settings, *, scenarios: list[str], burst: bool = False)
         redis = worker_redis(settings.redis_url)
         worker: AnnouncingWorker | None = None
         try:
-            worker = AnnouncingWorker([queue(redis, settings)], connection=redis)  # names itself in Redis
+            # replays first (someone waits for one), then chunks; it names itself in Redis
+            queues = [replay_queue(redis, settings), queue(redis, settings)]
+            worker = AnnouncingWorker(queues, connection=redis)
             worker.scenarios = tuple(scenarios)
             worker.work(burst=burst, logging_level="WARNING")
         except RedisError as exc:  # Redis still down when building, starting or tearing down a worker

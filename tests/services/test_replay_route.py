@@ -1,0 +1,64 @@
+"""GET /v1/campaigns/{id}/labels/{label_id}/replay: queued, rendered by a real worker process,
+then served (and cached) as a playable H.264 video; read scope; 404 for a label elsewhere."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import imageio_ffmpeg
+import pytest
+from fastapi.testclient import TestClient
+from svc_helpers import READ, SMALL, WRITE, auth, drive_in_process, make_settings
+from svc_procs import ROOT, service_env
+
+from services.api.app import create_app
+
+pytestmark = pytest.mark.services
+
+
+@pytest.fixture
+def settings(pg_empty, redis_url, tmp_path):
+    return make_settings(pg_empty, redis_url, tmp_path)
+
+
+def _render_queued(settings, tmp_path) -> None:
+    """One `prism worker --burst` as a user starts it: it takes the replay job and exits."""
+    env = service_env(settings.db_url, settings.redis_url, tmp_path, PRISM_QUEUE_NAME=settings.queue_name,
+                      MUJOCO_GL="egl")
+    done = subprocess.run([sys.executable, "-m", "services.cli", "worker", "--burst"], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_a_label_replay_is_queued_rendered_once_and_served(settings, tmp_path):
+    with TestClient(create_app(settings)) as c:
+        body = {"scenario": "block_brake", "seeds": list(range(8)), "config": SMALL}
+        cid = c.post("/v1/campaigns", headers=auth(WRITE), json=body).json()["id"]
+        drive_in_process(settings)
+        page = c.get(f"/v1/campaigns/{cid}/labels?safe=false&limit=5", headers=auth(READ)).json()
+        label = page["items"][0]
+        url = f"/v1/campaigns/{cid}/labels/{label['id']}/replay"
+
+        assert c.get(url).status_code == 401
+        first = c.get(url, headers=auth(READ))
+        assert first.status_code == 202 and first.json()["status"] == "queued", first.text
+        assert float(first.headers["retry-after"]) > 0
+        again = c.get(url, headers=auth(READ))  # a second viewer does not queue a second render
+        assert again.status_code == 202
+
+        _render_queued(settings, tmp_path)
+        video = c.get(url, headers=auth(READ))
+        assert video.status_code == 200 and video.headers["content-type"] == "video/mp4", video.text
+        assert video.content[4:8] == b"ftyp"  # an MP4 file
+        path = tmp_path / "got.mp4"
+        path.write_bytes(video.content)
+        frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(path))
+        assert frames > 5 and seconds > 0
+        cached = c.get(url, headers={**auth(READ), "If-None-Match": video.headers["etag"]})
+        assert cached.status_code == 304
+
+        other = c.post("/v1/campaigns", headers=auth(WRITE), json=body).json()["id"]
+        missing = c.get(f"/v1/campaigns/{other}/labels/{label['id']}/replay", headers=auth(READ))
+        assert missing.status_code == 404 and "no label" in missing.json()["detail"]
+        assert c.get(f"/v1/campaigns/{cid}/labels/0/replay", headers=auth(READ)).status_code == 422
