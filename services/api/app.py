@@ -12,7 +12,7 @@ from redis import Redis
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
-from services.api.routes import campaigns, health, mcap, replays, results, trajectories
+from services.api.routes import campaigns, figures, health, mcap, replays, results, trajectories, whoami
 from services.metrics.api import ApiMetrics, TimingMiddleware
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
@@ -50,7 +50,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.api_keys = resolve_keys(settings)
     app.state.metrics = ApiMetrics(app.state.sessions, redis, [settings.queue_name])
     errors.install(app)
-    for module in (mcap, trajectories, campaigns, results, replays, health):
+    for module in (mcap, trajectories, campaigns, results, figures, replays, whoami, health):
         app.include_router(module.router)
     app.add_middleware(
         BodyLimit,

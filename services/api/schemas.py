@@ -167,3 +167,31 @@ class ReplayStatusOut(BaseModel):
     status: str  # queued | rendering | failed
     detail: str | None = None
     retry_after: float | None = None  # seconds until asking again is worth it
+
+
+class FigureCurve(BaseModel):
+    trajectory: str
+    t: list[float]
+    v_hat: list[float] | None
+    phases: list[dict[str, Any]]
+    labels: list[dict[str, Any]]
+
+
+class FigureMap(BaseModel):
+    x_label: str
+    y_label: str
+    x: list[float]
+    y: list[float]
+    safe: list[bool]
+    v_hat: list[float | None]
+
+
+class FiguresOut(BaseModel):
+    """What the dashboard draws: labels by phase and reason, V̂ along the test trajectories with
+    their true labels (Fig. 3), and the labeled test states in the plane (Fig. 4)."""
+
+    alpha: float | None
+    monitor_iteration: int | None
+    by_phase_reason: list[dict[str, Any]]
+    curves: list[FigureCurve]
+    map: FigureMap

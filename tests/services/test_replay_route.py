@@ -62,3 +62,20 @@ def test_a_label_replay_is_queued_rendered_once_and_served(settings, tmp_path):
         missing = c.get(f"/v1/campaigns/{other}/labels/{label['id']}/replay", headers=auth(READ))
         assert missing.status_code == 404 and "no label" in missing.json()["detail"]
         assert c.get(f"/v1/campaigns/{cid}/labels/0/replay", headers=auth(READ)).status_code == 422
+
+
+def test_the_figures_route_gives_what_the_dashboard_draws(settings):
+    with TestClient(create_app(settings)) as c:
+        body = {"scenario": "block_brake", "seeds": list(range(8)), "config": SMALL}
+        cid = c.post("/v1/campaigns", headers=auth(WRITE), json=body).json()["id"]
+        empty = c.get(f"/v1/campaigns/{cid}/figures", headers=auth(READ)).json()
+        assert empty["curves"] == [] and empty["by_phase_reason"] == [] and empty["alpha"] is None
+        drive_in_process(settings)
+        detail = c.get(f"/v1/campaigns/{cid}", headers=auth(READ)).json()
+        fig = c.get(f"/v1/campaigns/{cid}/figures", headers=auth(READ)).json()
+    assert sum(x["count"] for x in fig["by_phase_reason"]) == detail["labels"]
+    assert fig["monitor_iteration"] == 1 and 0 < fig["alpha"] < 1
+    (curve,) = fig["curves"]  # SMALL has one test trajectory
+    assert len(curve["t"]) == len(curve["v_hat"]) > 10
+    assert all(0 <= v <= 1 for v in curve["v_hat"]) and curve["labels"]
+    assert len(fig["map"]["x"]) == len(fig["map"]["safe"]) == len(curve["labels"])
