@@ -33,7 +33,9 @@ def upgrade() -> None:
         sa.Column("attempts", sa.Integer(), nullable=False),
         sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
         sa.Column("updated_at", sa.DateTime(timezone=True), nullable=False),
-        sa.ForeignKeyConstraint(["campaign_id"], ["campaigns.id"], name=op.f("fk_replays_campaign_id_campaigns")),
+        sa.ForeignKeyConstraint(
+            ["campaign_id"], ["campaigns.id"], name=op.f("fk_replays_campaign_id_campaigns")
+        ),
         sa.ForeignKeyConstraint(["label_id"], ["labels.id"], name=op.f("fk_replays_label_id_labels")),
         sa.PrimaryKeyConstraint("id", name=op.f("pk_replays")),
         sa.UniqueConstraint("label_id", name=op.f("uq_replays_label_id")),

@@ -12,7 +12,17 @@ from redis import Redis
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
-from services.api.routes import campaigns, figures, health, mcap, replays, results, trajectories, whoami
+from services.api.routes import (
+    campaigns,
+    figures,
+    health,
+    mcap,
+    replays,
+    results,
+    trajectories,
+    ui,
+    whoami,
+)
 from services.metrics.api import ApiMetrics, TimingMiddleware
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
@@ -50,8 +60,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.api_keys = resolve_keys(settings)
     app.state.metrics = ApiMetrics(app.state.sessions, redis, [settings.queue_name])
     errors.install(app)
-    for module in (mcap, trajectories, campaigns, results, figures, replays, whoami, health):
+    for module in (mcap, trajectories, campaigns, results, figures, replays, whoami, health, ui):
         app.include_router(module.router)
+    ui.mount(app)
     app.add_middleware(
         BodyLimit,
         max_bytes=settings.max_request_bytes,
