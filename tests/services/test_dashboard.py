@@ -1,0 +1,168 @@
+"""The dashboard in a real browser (Playwright driving Debian's Chromium) against real processes:
+`prism api`, `prism trainer` and a `prism worker` on PostgreSQL and Redis.
+
+A screenshot of each page goes to test-artifacts/dashboard/ (kept out of git)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from svc_helpers import READ, WRITE, auth
+from svc_procs import ROOT, Proc, free_port, service_env, wait_until
+
+pytestmark = [pytest.mark.services, pytest.mark.browser, pytest.mark.slow]
+
+playwright_sync = pytest.importorskip("playwright.sync_api")
+expect = playwright_sync.expect
+CHROMIUM = os.environ.get("PRISM_CHROMIUM", "/usr/bin/chromium")
+SHOTS = ROOT / "test-artifacts" / "dashboard"
+# a block_brake campaign with unsafe labels, two iterations, done in well under a minute
+CONFIG = {"n0": 2, "n_i": 1, "iterations": 1, "n_val": 1, "n_test": 1, "monitor": {"max_epochs": 20}}
+WAIT_MS = 180_000  # the longest a page may take to show what the processes did (not a timing claim)
+
+
+class Stack:
+    def __init__(self, env: dict[str, str], tmp: Path) -> None:
+        self.env, self.tmp = env, tmp
+        self.port = free_port()
+        self.base = f"http://127.0.0.1:{self.port}"
+        self.procs = [Proc(["api", "--host", "127.0.0.1", "--port", str(self.port)], env, tmp / "api.log")]
+        self.http = httpx.Client(base_url=self.base, timeout=10)
+        wait_until(self._ready, "the API to answer /readyz")
+
+    def _ready(self) -> bool:
+        try:
+            return self.http.get("/readyz").status_code == 200
+        except httpx.TransportError:
+            return False
+
+    def start_labeling(self) -> None:
+        self.procs += [Proc(["trainer"], self.env, self.tmp / "trainer.log"),
+                       Proc(["worker"], self.env, self.tmp / "worker.log")]
+
+    def campaign(self) -> int:
+        body = {"scenario": "block_brake", "seeds": list(range(8)), "config": CONFIG}
+        r = self.http.post("/v1/campaigns", headers=auth(WRITE), json=body)
+        assert r.status_code == 201, r.text
+        return int(r.json()["id"])
+
+    def status(self, cid: int) -> str:
+        return str(self.http.get(f"/v1/campaigns/{cid}", headers=auth(READ)).json()["status"])
+
+    def close(self) -> None:
+        self.http.close()
+        for p in self.procs:
+            p.stop()
+
+
+@pytest.fixture
+def stack(pg_empty, redis_url, tmp_path) -> Iterator[Stack]:
+    # the worker renders replays offscreen (the test session itself runs with MUJOCO_GL=disable)
+    s = Stack(service_env(pg_empty, redis_url, tmp_path, MUJOCO_GL="egl"), tmp_path)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"{CHROMIUM} is missing: run scripts/ensure-chromium (make test does)")
+    with playwright_sync.sync_playwright() as pw:
+        # Debian's Chromium, never a downloaded build; no sandbox, since the tests run as root
+        args = ["--no-sandbox", "--autoplay-policy=no-user-gesture-required"]
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=args)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture
+def page(browser, stack):
+    context = browser.new_context(base_url=stack.base, viewport={"width": 1280, "height": 900})
+    pg = context.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda exc: errors.append(str(exc)))
+    yield pg
+    context.close()
+    assert not errors, errors  # no uncaught exception in the page's scripts
+
+
+def shot(page, name: str) -> None:
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / f"{name}.png"), full_page=True)
+
+
+def log_in(page, key: str) -> None:
+    page.goto("/ui/")
+    expect(page.locator("#login")).to_be_visible()
+    page.fill("#key", key)
+    page.click("#login-button")
+
+
+def test_a_campaign_page_follows_its_campaign_and_plays_a_label_replay(stack, page):
+    cid = stack.campaign()
+    page.goto("/ui/")
+    expect(page.locator("#login")).to_be_visible()
+    shot(page, "0-key")
+    log_in(page, WRITE)
+    row = page.locator(f"#campaigns tr[data-id='{cid}']")
+    expect(row.locator(".status")).to_have_text("active")
+    shot(page, "1-campaigns")
+    row.click()
+    expect(page.locator("#status")).to_have_text("active")
+    expect(page.locator("#cancel")).to_be_enabled()  # a write key may cancel
+
+    stack.start_labeling()  # from here on the page only polls: it is never reloaded
+    expect(page.locator("#status")).to_have_text("done", timeout=WAIT_MS)
+    expect(page.locator("#table1 tbody tr")).to_have_count(2)  # iterations 0 and 1, as they arrived
+    expect(page.locator("#refine-curve svg")).to_have_count(1)
+    expect(page.locator("#by-phase-table")).to_be_visible()
+    expect(page.locator("#fig3 svg polyline")).to_have_count(1)
+    expect(page.locator("#fig4-canvas")).to_be_visible()
+    expect(page.locator("#cancel")).to_be_disabled()  # nothing to cancel once done
+
+    unsafe = page.locator("tr.label-row", has=page.locator("td.unsafe")).first
+    unsafe.click()
+    video = page.locator("video#replay")
+    expect(video).to_be_attached(timeout=WAIT_MS)  # rendered by the worker meanwhile
+    page.wait_for_function("() => { const v = document.querySelector('video#replay');"
+                           " return v && v.readyState >= 1 && v.duration > 0; }", timeout=WAIT_MS)
+    page.wait_for_function("() => document.querySelector('video#replay').currentTime > 0", timeout=WAIT_MS)
+    duration = page.evaluate("document.querySelector('video#replay').duration")
+    assert duration > 0
+    expect(page.locator("#replay-status")).to_have_text("rendered")
+    shot(page, "2-campaign")
+
+
+def test_a_read_key_cannot_cancel_a_campaign_from_the_page(stack, page):
+    cid = stack.campaign()  # no trainer runs: it stays active
+    log_in(page, READ)
+    page.goto(f"/ui/#/campaigns/{cid}")
+    expect(page.locator("#status")).to_have_text("active")
+    expect(page.locator("#cancel")).to_be_disabled()
+    page.evaluate(f"prism.cancel({cid})")  # what the button would do, asked for anyway
+    expect(page.locator("#message")).to_contain_text("lacks the 'write' scope")
+    assert stack.status(cid) == "active"
+    shot(page, "3-read-key")
+
+
+def test_no_page_works_without_a_key(stack, page):
+    cid = stack.campaign()
+    for url in ("/ui/", f"/ui/#/campaigns/{cid}"):
+        page.goto(url)
+        expect(page.locator("#login")).to_be_visible()
+        expect(page.locator("#campaigns")).to_have_count(0)
+        expect(page.locator("#status")).to_have_count(0)
+    # a key the server does not know is refused, and nothing is shown either
+    log_in(page, "not-a-key")
+    expect(page.locator("#login-error")).to_have_text("unknown API key")
+    page.goto(f"/ui/#/campaigns/{cid}")
+    expect(page.locator("#login")).to_be_visible()
+    expect(page.locator("#status")).to_have_count(0)
