@@ -28,9 +28,10 @@ install: $(BIN)/.installed
 demo: $(BIN)/.installed
 	$(BIN)/prism demo --out $(OUT)
 
-# the whole suite: lint, then every test (services started if needed)
+# the whole suite: lint, then every test (services started, Chromium installed if needed)
 test: $(BIN)/.installed
 	scripts/ensure-services
+	scripts/ensure-chromium
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
