@@ -79,8 +79,8 @@ def replay_cmd(
         results = _replay_mistakes(sc, trajs, labels, mon, mistakes, out_path, frames, count, opts)
     else:
         req = _request(sc, trajs, labels, line, state_index, dr_seed, dr, dr_range, mon)
-        target, strip = _target(out_path, frames, count)
-        results = [_run(sc, req, target, strip, opts)]
+        target, strip = replay_target(out_path, frames, count)
+        results = [run_replay(sc, req, target, strip, opts)]
     summaries = [r.summary() for r in results]
     if json:
         print_json(summaries[0] if len(summaries) == 1 and not mistakes else summaries)
@@ -91,7 +91,7 @@ def replay_cmd(
                   f"({s['s_per_frame']:.2f} s/frame) -> {s['out']} ({s['bytes'] / 1024:.0f} KiB)")
 
 
-def _target(out_path: Path | None, frames: Path | None, count: int) -> tuple[Path, int]:
+def replay_target(out_path: Path | None, frames: Path | None, count: int) -> tuple[Path, int]:
     if (out_path is None) == (frames is None):
         raise InputError("give one of --out VIDEO.mp4 or --frames STRIP.png")
     if frames is not None:
@@ -140,7 +140,9 @@ def _request(sc: Scenario, trajs: list[Trajectory], labels: Path | None, line: i
     return ReplayRequest(req.physics, req.controller, req.draw, req.ref, req.expected, float(v))
 
 
-def _run(sc: Scenario, req: ReplayRequest, target: Path, strip: int, opts: RenderOptions) -> ReplayResult:
+def run_replay(sc: Scenario, req: ReplayRequest, target: Path, strip: int,
+               opts: RenderOptions) -> ReplayResult:
+    """One replay with rich progress bars (the rollout, then the frames)."""
     with stage_progress() as update:
         return replay(sc, req, target, strip=strip, opts=opts, progress=update)
 
@@ -163,5 +165,5 @@ def _replay_mistakes(sc: Scenario, trajs: list[Trajectory], labels: Path | None,
         req = ReplayRequest(r.physics, r.controller, r.draw, r.ref, r.expected, m.v_hat)
         stem = f"{rank:02d}-{m.kind}-{found[m.index].reason}-state{found[m.index].state_index}"
         target = out_dir / (stem + (".png" if frames is not None else ".mp4"))
-        results.append(_run(sc, req, target, count if frames is not None else 0, opts))
+        results.append(run_replay(sc, req, target, count if frames is not None else 0, opts))
     return results

@@ -133,3 +133,45 @@ def demo_cmd(
         markup=False,
         highlight=False,
     )
+
+
+@campaign_app.command(
+    "replay",
+    epilog=examples(
+        "prism campaign replay --db prism-report/prism.db --label 17 --out label17.mp4",
+        "prism campaign replay --db postgresql://host/prism --label 17 --frames label17.png",
+    ),
+)
+@friendly_errors
+def replay_cmd(
+    db: str = typer.Option(..., "--db", help="SQLite file (or SQLAlchemy URL) the campaign is stored in."),
+    label: int = typer.Option(..., "--label", help="The label's id (as GET …/labels lists it)."),
+    out_path: Path | None = typer.Option(None, "--out", help="Video to write (.mp4, or .gif)."),
+    frames: Path | None = typer.Option(None, "--frames", help="Write a PNG strip of stills instead."),
+    count: int = typer.Option(6, "--count", help="Stills in a --frames strip."),
+    size: str = typer.Option("320x240", "--size", help="Frame size WIDTHxHEIGHT."),
+    fps: float = typer.Option(25.0, "--fps", help="Frames per second of simulated time."),
+    tail: float = typer.Option(1.0, "--tail", help="Seconds shown after the decision."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
+) -> None:
+    """Replay a campaign's stored label (same state, same DR draw, checked against the label), with
+    V̂ of the campaign's latest monitor in the caption; like `prism replay`."""
+    from prism_core.cli.replay_cmd import render_options, replay_target, run_replay
+    from prism_core.scenarios import get_scenario
+    from services.embedded.runner import db_url
+    from services.replay_source import stored_label_request
+    from services.store.db import make_engine, session_factory
+
+    target, strip = replay_target(out_path, frames, count)
+    opts = render_options(size, fps, tail)
+    engine = make_engine(db_url(db))
+    try:
+        with session_factory(engine)() as session:
+            name, req = stored_label_request(session, label)
+    finally:
+        engine.dispose()
+    s = run_replay(get_scenario(name), req, target, strip, opts).summary()
+    if as_json:
+        print_json(s)
+        return
+    out.print(f"{s['reason']} at {s['decision_time']:.3f} s reproduced; {s['frames']} frames -> {s['out']}")

@@ -3,6 +3,7 @@ then served (and cached) as a playable H.264 video; read scope; 404 for a label 
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -13,6 +14,8 @@ from svc_helpers import READ, SMALL, WRITE, auth, drive_in_process, make_setting
 from svc_procs import ROOT, service_env
 
 from services.api.app import create_app
+from services.store.db import make_engine, session_factory
+from services.store.replays import replay_of
 
 pytestmark = pytest.mark.services
 
@@ -29,6 +32,16 @@ def _render_queued(settings, tmp_path) -> None:
     done = subprocess.run([sys.executable, "-m", "services.cli", "worker", "--burst"], env=env, cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def video_meta(settings, label_id: int) -> dict:
+    engine = make_engine(settings.db_url)
+    with session_factory(engine)() as session:
+        row = replay_of(session, label_id)
+        assert row is not None
+        meta = dict(row.meta)
+    engine.dispose()
+    return meta
 
 
 def test_a_label_replay_is_queued_rendered_once_and_served(settings, tmp_path):
@@ -57,6 +70,18 @@ def test_a_label_replay_is_queued_rendered_once_and_served(settings, tmp_path):
         assert frames > 5 and seconds > 0
         cached = c.get(url, headers={**auth(READ), "If-None-Match": video.headers["etag"]})
         assert cached.status_code == 304
+
+        # the same stored label from the command line, straight from the database
+        strip = tmp_path / "strip.png"
+        env = service_env(settings.db_url, settings.redis_url, tmp_path, MUJOCO_GL="egl")
+        argv = ["campaign", "replay", "--db", settings.db_url, "--label", str(label["id"]),
+                "--frames", str(strip), "--json"]
+        cli = subprocess.run([sys.executable, "-m", "services.cli", *argv],
+                             env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert cli.returncode == 0, cli.stderr
+        summary = json.loads(cli.stdout)
+        assert summary["reason"] == label["reason"] and summary["decision_time"] == label["decision_time"]
+        assert summary["v_hat"] == video_meta(settings, label["id"])["v_hat"] and strip.stat().st_size > 0
 
         other = c.post("/v1/campaigns", headers=auth(WRITE), json=body).json()["id"]
         missing = c.get(f"/v1/campaigns/{other}/labels/{label['id']}/replay", headers=auth(READ))

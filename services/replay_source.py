@@ -1,0 +1,60 @@
+"""A stored label (SQL) as a replay request: its trigger state, its own DR factors, the label to
+reproduce, and V̂ from the campaign's latest monitor (ONNX, so no torch on the worker's path)."""
+
+from __future__ import annotations
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from prism_core.errors import InputError
+from prism_core.labeling import StateRef
+from prism_core.labels import Label, Reason
+from prism_core.randomization import DRDraw
+from prism_core.replay.record import ReplayRequest
+from prism_core.replay.score import onnx_v_hat
+from prism_core.scenarios import get_scenario
+from services.store.blobs import rows_from_bytes
+from services.store.models import (
+    CampaignRow,
+    LabelRow,
+    MonitorRow,
+    ScenarioRow,
+    TrajectoryRow,
+    TriggerStateRow,
+)
+
+
+def stored_label_request(session: Session, label_id: int) -> tuple[str, ReplayRequest]:
+    """The stored label as a replay request, with V̂ from the campaign's latest monitor (if any)."""
+    lab = session.get(LabelRow, label_id)
+    if lab is None:
+        raise InputError(f"no label {label_id} in this database")
+    campaign_id = lab.campaign_id
+    state = session.get(TriggerStateRow, lab.state_id)
+    assert state is not None  # a label's state is never deleted (foreign key)
+    traj_key = session.scalar(select(TrajectoryRow.key).where(TrajectoryRow.id == state.trajectory_id))
+    sc_row = session.scalar(
+        select(ScenarioRow).join(CampaignRow, CampaignRow.scenario_id == ScenarioRow.id)
+        .where(CampaignRow.id == campaign_id)
+    )
+    assert sc_row is not None
+    physics = rows_from_bytes([state.physics])[0]
+    controller = rows_from_bytes([state.controller]).reshape(1, -1)[0]
+    ref = StateRef(traj_key, state.state_index, state.phase)
+    expected = Label(
+        scenario=sc_row.name, scenario_version=sc_row.version, state_index=state.state_index,
+        dr_seed=lab.dr_seed, dr_factors=dict(lab.dr_factors), safe=lab.safe, reason=Reason(lab.reason),
+        decision_time=lab.decision_time, steps=lab.steps,
+        contact=tuple(lab.contact) if lab.contact else None, margins=dict(lab.margins),
+        trajectory=traj_key, phase=state.phase,
+    )
+    onnx = session.scalar(
+        select(MonitorRow.onnx).where(MonitorRow.campaign_id == campaign_id)
+        .order_by(MonitorRow.iteration.desc()).limit(1)
+    )
+    v_hat = None
+    if onnx is not None:
+        scenario = get_scenario(sc_row.name)
+        v_hat = float(onnx_v_hat(onnx, scenario.features(physics[None], controller[None]))[0])
+    draw = DRDraw(seed=lab.dr_seed, **lab.dr_factors)
+    return sc_row.name, ReplayRequest(physics, controller, draw, ref, expected, v_hat)
