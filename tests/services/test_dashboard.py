@@ -10,14 +10,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
+import playwright.sync_api as playwright_sync
 import pytest
 from svc_helpers import READ, WRITE, auth
 from svc_procs import ROOT, Proc, free_port, service_env, wait_until
 
 pytestmark = [pytest.mark.services, pytest.mark.browser, pytest.mark.slow]
-
-playwright_sync = pytest.importorskip("playwright.sync_api")
 expect = playwright_sync.expect
+
 CHROMIUM = os.environ.get("PRISM_CHROMIUM", "/usr/bin/chromium")
 SHOTS = ROOT / "test-artifacts" / "dashboard"
 # a block_brake campaign with unsafe labels, two iterations, done in well under a minute
