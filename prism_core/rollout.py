@@ -47,6 +47,8 @@ class Outcome:
     #: (periods, nu) controls applied, when the engine records them (bench replays)
     controls: np.ndarray | None = None
     simulated: int = 0  # substeps simulated for this rollout (whole periods)
+    #: (periods, nstate) simulator state after each control period, when recorded (video replays)
+    states: np.ndarray | None = None
 
 
 @dataclass
@@ -88,6 +90,7 @@ class _Group:
         self.verdict_time = np.zeros(nslot)
         self.verdict_steps = np.zeros(nslot, dtype=np.int64)
         self.offence: list[Offence | None] = [None] * nslot
+        self.end_at = np.full(nslot, np.inf)  # the time a lingering rollout stops (see linger)
         template = mujoco.MjData(model)
         self.bufs = {
             f: np.empty((nslot, decimation, *np.shape(getattr(template, f))),
@@ -111,7 +114,8 @@ class RolloutEngine:
     """Runs the scenario's fallback from many trigger states; see the module docstring."""
 
     def __init__(self, scenario: Scenario, *, slots: int | None = None, nthread: int | None = None,
-                 groups: int = 1, record_controls: bool = False) -> None:
+                 groups: int = 1, record_controls: bool = False, record_states: bool = False,
+                 linger: float = 0.0) -> None:
         if groups not in (1, 2):
             raise ValueError("groups must be 1 or 2")
         self.scenario = scenario
@@ -123,6 +127,11 @@ class RolloutEngine:
         self.groups = groups
         self.record_controls = record_controls
         self._controls: dict[int, list[np.ndarray]] = {}
+        self.record_states = record_states
+        self._states: dict[int, list[np.ndarray]] = {}
+        #: seconds a finished rollout keeps running for its recording only (a video shows what the
+        #: collision led to); its outcome is then not a label: margins run over the longer rollout
+        self.linger = float(linger)
         self.plan = scenario.dr_plan()
         self.stats = EngineStats()
         self.warnings: list[str] = []  # MuJoCo warnings of the last run (unstable rollouts)
@@ -135,6 +144,7 @@ class RolloutEngine:
             return []
         self.warnings = []
         self._controls = {}
+        self._states = {}
         ctl = self.scenario.fallback()
         judge = self.scenario.judge()
         # default: an eighth of the job, 16..256; the partly filled batches at the end of a run
@@ -245,6 +255,10 @@ class RolloutEngine:
             bad |= np.isin(ids, g.failed)
         # a simulation whose warning counters rose stopped stepping (MuJoCo's instability guard)
         bad |= g.batch.warning[ids, :, 1].sum(axis=1) > 0
+        if self.record_states:
+            after = g.state[ids]  # a copy: the rows as the period left them
+            for r, item in enumerate(g.item[ids].tolist()):
+                self._states.setdefault(item, []).append(after[r])
         for b in rec.values():
             b[bad] = 0  # rows of failed sims hold garbage; keep the judge's arithmetic clean
         t = (before[:, None] + np.arange(1, dec + 1)[None, :]) * h
@@ -281,6 +295,11 @@ class RolloutEngine:
         dtime[bad] = t[bad, -1]
         sub[bad] = dec - 1
         done = np.flatnonzero(decided | late | bad)
+        if self.linger > 0 and len(done):
+            slots = ids[done]
+            first = ~np.isfinite(g.end_at[slots])
+            g.end_at[slots[first]] = t[done[first], -1] + self.linger
+            done = done[bad[done] | (t[done, -1] >= g.end_at[slots] - 1e-9)]
         st.judge_time += time.perf_counter() - j0
         if not len(done):
             return
@@ -299,8 +318,9 @@ class RolloutEngine:
                 margins |= offence.severity
             item = int(g.item[slot])
             ctls = np.array(self._controls.pop(item)) if self.record_controls else None
+            states = np.array(self._states.pop(item)) if self.record_states else None
             ctx.results[item] = Outcome(why, when, steps, margins, offence.pair if offence else None, ctls,
-                                        int(g.steps[slot]))
+                                        int(g.steps[slot]), states)
             st.steps_to_decision += steps
             g.item[slot] = -1
         st.rollouts += len(done)
@@ -343,6 +363,7 @@ class RolloutEngine:
         if g.jmem.shape[1]:
             g.jmem[slots] = ctx.judge.begin(len(items))
         g.steps[slots] = 0
+        g.end_at[slots] = np.inf
         g.verdict[slots] = -1
         for s in slots.tolist():
             g.offence[s] = None

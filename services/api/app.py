@@ -6,12 +6,24 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 from redis import Redis
 
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
-from services.api.routes import campaigns, health, mcap, results, trajectories
+from services.api.routes import (
+    campaigns,
+    figures,
+    health,
+    mcap,
+    replays,
+    results,
+    trajectories,
+    ui,
+    whoami,
+)
+from services.metrics.api import ApiMetrics, TimingMiddleware
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 
@@ -20,6 +32,9 @@ DESCRIPTION = """The PRISM coordinator: stores trajectories and labels, runs lab
 Every `/v1` route needs `Authorization: Bearer <API key>`; keys come from `PRISM_API_KEYS`
 (`key:read` or `key:write`); a fresh local start without keys generates one into the data dir.
 """
+
+
+DOCS_ASSETS = "/static/docs"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -33,18 +48,26 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine.dispose()
         redis.close()
 
-    app = FastAPI(title="PRISM coordinator", version="1", description=DESCRIPTION, lifespan=lifespan)
+    # Swagger UI and ReDoc from the fastapi-offline wheel: /docs works on a network without the internet
+    app: FastAPI = FastAPIOffline(
+        title="PRISM coordinator", version="1", description=DESCRIPTION, lifespan=lifespan,
+        static_url=DOCS_ASSETS,
+    )
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessions = session_factory(engine)
     app.state.redis = redis
     app.state.api_keys = resolve_keys(settings)
+    app.state.metrics = ApiMetrics(app.state.sessions, redis, [settings.queue_name])
     errors.install(app)
-    for module in (mcap, trajectories, campaigns, results, health):
+    for module in (mcap, trajectories, campaigns, results, figures, replays, whoami, health, ui):
         app.include_router(module.router)
+    ui.mount(app)
     app.add_middleware(
         BodyLimit,
         max_bytes=settings.max_request_bytes,
         overrides={mcap.PATH: settings.max_upload_bytes},
     )
+    # added last, so outermost: a request's time includes the size check and the error handlers
+    app.add_middleware(TimingMiddleware, metrics=lambda: app.state.metrics)
     return app
