@@ -10,4 +10,5 @@ import_present(
     "prism_core.cli.learn_cmd",
     "prism_core.cli.logs_cmd",
     "prism_core.cli.deploy_cmd",
+    "prism_core.cli.replay_cmd",
 )

@@ -6,13 +6,26 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
+from fastapi_offline import FastAPIOffline
 from redis import Redis
 
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
 from services.api.query import reject_unknown_query
-from services.api.routes import campaigns, health, mcap, results, score_mcap, trajectories
+from services.api.routes import (
+    campaigns,
+    figures,
+    health,
+    mcap,
+    replays,
+    results,
+    score_mcap,
+    trajectories,
+    ui,
+    whoami,
+)
+from services.metrics.api import ApiMetrics, TimingMiddleware
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 
@@ -21,6 +34,9 @@ DESCRIPTION = """The PRISM coordinator: stores trajectories and labels, runs lab
 Every `/v1` route needs `Authorization: Bearer <API key>`; keys come from `PRISM_API_KEYS`
 (`key:read` or `key:write`); a fresh local start without keys generates one into the data dir.
 """
+
+
+DOCS_ASSETS = "/static/docs"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -34,24 +50,26 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine.dispose()
         redis.close()
 
-    app = FastAPI(
-        title="PRISM coordinator",
-        version="1",
-        description=DESCRIPTION,
-        lifespan=lifespan,
-        dependencies=[Depends(reject_unknown_query)],
+    # Swagger UI and ReDoc from the fastapi-offline wheel: /docs works on a network without the internet
+    app: FastAPI = FastAPIOffline(
+        title="PRISM coordinator", version="1", description=DESCRIPTION, lifespan=lifespan,
+        static_url=DOCS_ASSETS, dependencies=[Depends(reject_unknown_query)],
     )
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessions = session_factory(engine)
     app.state.redis = redis
     app.state.api_keys = resolve_keys(settings)
+    app.state.metrics = ApiMetrics(app.state.sessions, redis, [settings.queue_name])
     errors.install(app)
-    for module in (mcap, trajectories, campaigns, results, score_mcap, health):
+    for module in (mcap, trajectories, campaigns, results, score_mcap, figures, replays, whoami, health, ui):
         app.include_router(module.router)
+    ui.mount(app)
     app.add_middleware(
         BodyLimit,
         max_bytes=settings.max_request_bytes,
         overrides={mcap.PATH: settings.max_upload_bytes, score_mcap.PATH_PATTERN: settings.max_upload_bytes},
     )
+    # added last, so outermost: a request's time includes the size check and the error handlers
+    app.add_middleware(TimingMiddleware, metrics=lambda: app.state.metrics)
     return app

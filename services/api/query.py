@@ -2,7 +2,7 @@
 
 FastAPI ignores a query parameter a route does not declare, so ``?limt=5`` would silently answer
 the default page; the OpenAPI schema states each route's parameters, and the contract test holds
-the API to it. Applied to every route as an app-wide dependency.
+the API to it. An app-wide dependency, checking the ``/v1`` routes.
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ def _names(dep: Dependant) -> set[str]:
 
 async def reject_unknown_query(request: Request) -> None:
     route = request.scope.get("route")
-    if not isinstance(route, APIRoute) or not request.query_params:
-        return
+    if not isinstance(route, APIRoute) or not request.query_params or not request.url.path.startswith("/v1/"):
+        return  # the /v1 API only: the dashboard's pages are not held to the OpenAPI schema
     unknown = [k for k in request.query_params if k not in _declared(route)]
     if unknown:
         raise RequestValidationError(
