@@ -81,8 +81,9 @@ def train_on(
         config=cfg.monitor.config(seed=seed),
         alpha=cfg.alpha,
     )
-    xt, yt = planner.xy(store, test)
-    return mon, evaluate(mon.predict(xt), yt, cfg.alpha), int(y.size), float((~y).mean())
+    xt, yt, gt = planner.xyg(store, test)
+    m = evaluate(mon.predict(xt), yt, cfg.alpha, groups=gt)
+    return mon, m, int(y.size), float((~y).mean())
 
 
 def uniform_baseline(

@@ -301,8 +301,16 @@ class IterationResult(BaseModel):
     unsafe_acc: float | None = None
     false_safe_rate: float | None = None
     auroc: float | None = None
+    #: intervals: trajectory-clustered bootstrap over the test trajectories (``ci_method``)
     safe_acc_ci: tuple[float, float] | None = None
     unsafe_acc_ci: tuple[float, float] | None = None
+    false_safe_ci: tuple[float, float] | None = None
+    auroc_ci: tuple[float, float] | None = None
+    ci_method: str | None = None
+    #: the same monitor on the validation set: what any choice of iteration may look at
+    val_safe_acc: float | None = None
+    val_unsafe_acc: float | None = None
+    val_auroc: float | None = None
     #: why a metric is missing or weak, e.g. a test set without unsafe labels (never silent nulls)
     warnings: list[str] = Field(default_factory=list)
     #: prism version, git commit, library and scenario versions that computed the row
@@ -461,6 +469,13 @@ class CampaignPlanner:
         Labels the config excludes (``excluded``) are dropped, unless ``keep_excluded``; every
         trainer, metric and experiment reads labels through here, so both runtimes drop the same.
         """
+        x, y, _ = self.xyg(store, keys, keep_excluded=keep_excluded)
+        return x, y
+
+    def xyg(
+        self, store: CampaignStore, keys: Sequence[LabelKey], *, keep_excluded: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``xy`` plus each kept label's trajectory key (the cluster of trajectory-level intervals)."""
         labels = store.get_labels(keys)
         missing = [k for k in keys if k not in labels]
         if missing:
@@ -468,10 +483,12 @@ class CampaignPlanner:
         if not keep_excluded:
             keys = [k for k in keys if not self.excluded(labels[k])]
         if not keys:
-            return np.zeros((0, len(self.scenario.feature_names()))), np.zeros(0, dtype=bool)
+            empty = np.zeros(0, dtype=object)
+            return np.zeros((0, len(self.scenario.feature_names()))), np.zeros(0, dtype=bool), empty
         x = np.stack([self.features(store, k.trajectory)[k.state_index] for k in keys])
         y = np.array([labels[k].safe for k in keys], dtype=bool)
-        return x, y
+        g = np.array([k.trajectory for k in keys], dtype=object)
+        return x, y, g
 
     # -- iteration k's new requests -----------------------------------------------------------
 

@@ -100,14 +100,18 @@ def execute_train(
         "n_test": len(test_req),
         "provenance": provenance(planner.scenario),
     }
-    _, y_val = planner.xy(store, val_req)
+    x_val, y_val = planner.xy(store, val_req)
     warnings = class_warnings("validation", y_val) + class_warnings("training", y)
+    if y_val.size:
+        mv = evaluate(monitor.predict(x_val), y_val, cfg.alpha)
+        row |= {"val_safe_acc": mv.safe_acc, "val_unsafe_acc": mv.unsafe_acc, "val_auroc": mv.auroc}
     if not test_req:
         warnings.append("no test set (n_test = 0): no accuracy is reported")
     if test_req:
-        xt, yt = planner.xy(store, test_req)
+        xt, yt, gt = planner.xyg(store, test_req)
         warnings += class_warnings("test", yt)
-        m = evaluate(monitor.predict(xt), yt, cfg.alpha)
+        # test states come in trajectories: intervals resample trajectories, not states
+        m = evaluate(monitor.predict(xt), yt, cfg.alpha, groups=gt)
         row |= {
             "test_unsafe_ratio": m.unsafe_ratio,
             "safe_acc": m.safe_acc,
@@ -116,6 +120,9 @@ def execute_train(
             "auroc": m.auroc,
             "safe_acc_ci": m.safe_acc_ci,
             "unsafe_acc_ci": m.unsafe_acc_ci,
+            "false_safe_ci": m.false_safe_ci,
+            "auroc_ci": m.auroc_ci,
+            "ci_method": m.ci_method,
         }
     result = IterationResult(**row, warnings=warnings)
     if fresh:  # monitor first, row second: a row always has its monitor stored

@@ -5,7 +5,9 @@ Conventions (y True = safe, V̂ ≥ α = predicted safe):
 - False-safe rate = P(predicted safe | truly unsafe) = 1 − Unsafe accuracy: the dangerous error.
 - Unsafe ratio = fraction of labels that are unsafe.
 - AUROC of V̂ for separating safe from unsafe (Mann-Whitney, ties count one half).
-Intervals are Wilson score intervals (two-sided, level ``conf``).
+Intervals: with ``groups`` (each state's trajectory) they are trajectory-clustered bootstrap
+intervals (prism_core.stats), the default everywhere states are labeled along trajectories; without
+groups, Wilson score intervals, valid only where states are independent. ``ci_method`` says which.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from prism_core.errors import InputError
+from prism_core.stats import cluster_codes, clustered_auroc, clustered_ratio
 
 
 def wilson(k: int, n: int, conf: float = 0.95) -> tuple[float, float]:
@@ -74,11 +77,16 @@ class Metrics:
     safe_acc_ci: tuple[float, float]
     unsafe_acc_ci: tuple[float, float]
     false_safe_ci: tuple[float, float]
+    #: "trajectory-bootstrap" (clusters = trajectories) or "wilson" (states independent)
+    ci_method: str = "wilson"
+    #: AUROC's interval (trajectory bootstrap); None without groups
+    auroc_ci: tuple[float, float] | None = None
+    n_groups: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        for k in ("safe_acc_ci", "unsafe_acc_ci", "false_safe_ci"):
-            d[k] = list(d[k])
+        for k in ("safe_acc_ci", "unsafe_acc_ci", "false_safe_ci", "auroc_ci"):
+            d[k] = None if d[k] is None else list(d[k])
         return d
 
 
@@ -86,8 +94,18 @@ def _ratio(k: int, n: int) -> float:
     return k / n if n else math.nan
 
 
-def evaluate(v_hat: np.ndarray, y: np.ndarray, alpha: float = 0.5, conf: float = 0.95) -> Metrics:
-    """Metrics of scores V̂ against labels y (True = safe) at threshold α."""
+def evaluate(
+    v_hat: np.ndarray,
+    y: np.ndarray,
+    alpha: float = 0.5,
+    conf: float = 0.95,
+    groups: Sequence[Any] | np.ndarray | None = None,
+    seed: int = 0,
+) -> Metrics:
+    """Metrics of scores V̂ against labels y (True = safe) at threshold α.
+
+    ``groups`` (one trajectory key per state) switches every interval to the trajectory-clustered
+    bootstrap; without it the intervals are Wilson (states independent)."""
     v = np.asarray(v_hat, dtype=np.float64)
     y = np.asarray(y, dtype=bool)
     if v.shape != y.shape or v.ndim != 1:
@@ -97,6 +115,16 @@ def evaluate(v_hat: np.ndarray, y: np.ndarray, alpha: float = 0.5, conf: float =
     tp_safe = int((pred_safe & y).sum())
     tp_unsafe = int((~pred_safe & ~y).sum())
     false_safe = n_unsafe - tp_unsafe
+    cis: dict[str, Any] = {
+        "safe_acc_ci": wilson(tp_safe, n_safe, conf),
+        "unsafe_acc_ci": wilson(tp_unsafe, n_unsafe, conf),
+        "false_safe_ci": wilson(false_safe, n_unsafe, conf),
+    }
+    if groups is not None:
+        g = np.asarray(groups)
+        if g.shape != y.shape:
+            raise InputError(f"groups must have one trajectory key per state, got {g.shape} for {y.shape}")
+        cis = _clustered_cis(v, y, pred_safe, g, conf, seed)
     return Metrics(
         alpha=float(alpha),
         n=int(y.size),
@@ -108,15 +136,38 @@ def evaluate(v_hat: np.ndarray, y: np.ndarray, alpha: float = 0.5, conf: float =
         false_safe_rate=_ratio(false_safe, n_unsafe),
         accuracy=_ratio(tp_safe + tp_unsafe, y.size),
         auroc=auroc(v, y),
-        safe_acc_ci=wilson(tp_safe, n_safe, conf),
-        unsafe_acc_ci=wilson(tp_unsafe, n_unsafe, conf),
-        false_safe_ci=wilson(false_safe, n_unsafe, conf),
+        **cis,
     )
 
 
-def alpha_sweep(v_hat: np.ndarray, y: np.ndarray, alphas: Sequence[float]) -> list[Metrics]:
-    """Metrics at each α (Table IV)."""
-    return [evaluate(v_hat, y, a) for a in alphas]
+def _clustered_cis(
+    v: np.ndarray, y: np.ndarray, pred_safe: np.ndarray, g: np.ndarray, conf: float, seed: int
+) -> dict[str, Any]:
+    safe, unsafe = y.astype(float), (~y).astype(float)
+    # one seed for the three ratios: their replicates resample the same trajectories
+    kw = {"conf": conf, "seed": seed}
+    s = clustered_ratio((pred_safe & y).astype(float), safe, g, **kw)
+    u = clustered_ratio((~pred_safe & ~y).astype(float), unsafe, g, **kw)
+    f = clustered_ratio((pred_safe & ~y).astype(float), unsafe, g, **kw)
+    a = clustered_auroc(v, y, g, **kw)
+    return {
+        "safe_acc_ci": (s.lo, s.hi),
+        "unsafe_acc_ci": (u.lo, u.hi),
+        "false_safe_ci": (f.lo, f.hi),
+        "auroc_ci": (a.lo, a.hi),
+        "ci_method": "trajectory-bootstrap",
+        "n_groups": cluster_codes(g)[1],
+    }
+
+
+def alpha_sweep(
+    v_hat: np.ndarray,
+    y: np.ndarray,
+    alphas: Sequence[float],
+    groups: Sequence[Any] | np.ndarray | None = None,
+) -> list[Metrics]:
+    """Metrics at each α (Table IV); trajectory-clustered intervals when ``groups`` is given."""
+    return [evaluate(v_hat, y, a, groups=groups) for a in alphas]
 
 
 def pct(x: float, digits: int = 1) -> str:

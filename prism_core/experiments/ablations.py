@@ -61,8 +61,8 @@ def dr(
         ranges = DRRanges().to_dict() | {k: list(v) for k, v in change.items()}
         sess = base.with_config(CampaignConfig.from_dict(config.to_dict() | {"dr": ranges}))
         t = sess.test_requests()
-        x, y = sess.planner.xy(sess.store, t)
-        m = evaluate(mon.predict(x), y, config.alpha)
+        x, y, g = sess.planner.xyg(sess.store, t)
+        m = evaluate(mon.predict(x), y, config.alpha, groups=g)
         rows.append([("Default" if not change else i - 1), name, m.n, pct(m.unsafe_ratio), *acc_cells(m)])
         data_rows.append({"perturbation": name, "ranges": ranges, "metrics": m.to_dict()})
     md = (
@@ -169,9 +169,9 @@ def alpha(
     sel = sess.uniform(keys, s, "training")
     test = sess.test_requests()
     mon, _, n, _ = train_on(sess.planner, sess.store, sel, test, seed=config.seed, balanced=True)
-    x, y = sess.planner.xy(sess.store, test)
+    x, y, g = sess.planner.xyg(sess.store, test)
     v = mon.predict(x)
-    sweep = alpha_sweep(v, y, alphas)
+    sweep = alpha_sweep(v, y, alphas, groups=g)
     rows = [[f"{m.alpha:.2f}", *acc_cells(m)] for m in sweep]
     md = (
         f"# Table IV — decision threshold α ({config.scenario})\n\n"

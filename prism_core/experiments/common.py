@@ -26,6 +26,7 @@ Progress = Callable[[str, int, int], None]
 #: the paper's G1 trajectories have ~7500 states; strides quoted in it are scaled by our length
 PAPER_TRAJECTORY_STATES = 7500
 
+
 def default_cache_dir() -> Path:
     return Path(os.environ.get("PRISM_CACHE", Path.home() / ".cache" / "prism" / "labels"))
 
@@ -136,13 +137,30 @@ def write_report(
     return paths
 
 
+def ci_cell(value: float | None, ci: Sequence[float] | None) -> str:
+    """A percentage with its interval, e.g. '91.2 [84.0, 96.1]'."""
+    v = nan_if_none(value)
+    if ci is None:
+        return pct(v)
+    return f"{pct(v)} [{pct(nan_if_none(ci[0]))}, {pct(nan_if_none(ci[1]))}]"
+
+
+def auroc_cell(value: float | None, ci: Sequence[float] | None = None) -> str:
+    if value is None or math.isnan(value):
+        return "—"
+    if ci is None or ci[0] is None or math.isnan(ci[0]):
+        return f"{value:.3f}"
+    return f"{value:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
 def acc_cells(m: Any) -> list[str]:
-    """Safe / Unsafe accuracy (%) with Wilson intervals, false-safe rate, AUROC."""
+    """Safe / Unsafe accuracy, false-safe rate (%) and AUROC, each with its 95 % interval
+    (trajectory-clustered bootstrap when the metrics were computed with groups)."""
     return [
-        f"{pct(m.safe_acc)} [{pct(m.safe_acc_ci[0])}, {pct(m.safe_acc_ci[1])}]",
-        f"{pct(m.unsafe_acc)} [{pct(m.unsafe_acc_ci[0])}, {pct(m.unsafe_acc_ci[1])}]",
-        pct(m.false_safe_rate),
-        "—" if m.auroc is None or math.isnan(m.auroc) else f"{m.auroc:.3f}",
+        ci_cell(m.safe_acc, m.safe_acc_ci),
+        ci_cell(m.unsafe_acc, m.unsafe_acc_ci),
+        ci_cell(m.false_safe_rate, m.false_safe_ci),
+        auroc_cell(m.auroc, m.auroc_ci),
     ]
 
 
@@ -155,8 +173,8 @@ TABLE_I_HEADER = [
     "Num. Traj.",
     "Safe acc % [95% CI]",
     "Unsafe acc % [95% CI]",
-    "False-safe %",
-    "AUROC",
+    "False-safe % [95% CI]",
+    "AUROC [95% CI]",
 ]
 
 
@@ -167,18 +185,16 @@ def nan_if_none(x: float | None) -> float:
 
 def iteration_row(name: str, r: Any) -> list[Any]:
     """A Table I row of one PRISM iteration (an IterationResult)."""
-    ci_s = r.safe_acc_ci or (float("nan"),) * 2
-    ci_u = r.unsafe_acc_ci or (float("nan"),) * 2
     return [
         name,
         r.iteration,
         r.n_labels,
         pct(r.unsafe_ratio),
         r.n_trajectories,
-        f"{pct(nan_if_none(r.safe_acc))} [{pct(ci_s[0])}, {pct(ci_s[1])}]",
-        f"{pct(nan_if_none(r.unsafe_acc))} [{pct(ci_u[0])}, {pct(ci_u[1])}]",
-        pct(nan_if_none(r.false_safe_rate)),
-        "—" if r.auroc is None else f"{r.auroc:.3f}",
+        ci_cell(r.safe_acc, r.safe_acc_ci),
+        ci_cell(r.unsafe_acc, r.unsafe_acc_ci),
+        ci_cell(r.false_safe_rate, r.false_safe_ci),
+        auroc_cell(r.auroc, r.auroc_ci),
     ]
 
 
