@@ -56,13 +56,8 @@ def trajectory_key(traj: Trajectory) -> str:
     return f"{traj.scenario}/sha256={digest}"
 
 
-def _check_inputs(
-    scenario: Scenario,
-    physics: np.ndarray,
-    controller: np.ndarray,
-    draws: Sequence[DRDraw],
-    refs: Sequence[StateRef] | None,
-) -> None:
+def _check_inputs(scenario: Scenario, physics: np.ndarray, controller: np.ndarray,
+                  draws: Sequence[DRDraw], refs: Sequence[StateRef] | None) -> None:
     nstate = mujoco.mj_stateSize(scenario.model(), scenario.state_spec)
     if physics.ndim != 2 or physics.shape[1] != nstate:
         raise InputError(
@@ -196,15 +191,8 @@ def label_trajectory(
         traj, stride=stride, indices=indices, dr=dr, seed=seed, repeats=repeats
     )
     return label_states(
-        scenario,
-        traj.physics[rows],
-        traj.controller[rows],
-        draws,
-        t_max=t_max,
-        refs=refs,
-        progress=progress,
-        nthread=nthread,
-        slots=slots,
+        scenario, traj.physics[rows], traj.controller[rows], draws,
+        t_max=t_max, refs=refs, progress=progress, nthread=nthread, slots=slots,
     )
 
 

@@ -71,17 +71,8 @@ class EngineStats:
 class _Group:
     """One Batch of slots and everything the engine keeps per slot."""
 
-    def __init__(
-        self,
-        model: mujoco.MjModel,
-        nslot: int,
-        nthread: int,
-        plan: DRPlan,
-        record: Sequence[str],
-        decimation: int,
-        cdim: int,
-        jdim: int,
-    ) -> None:
+    def __init__(self, model: mujoco.MjModel, nslot: int, nthread: int, plan: DRPlan,
+                 record: Sequence[str], decimation: int, cdim: int, jdim: int) -> None:
         self.batch = Batch(model, nslot, nthread)
         self.dr = BatchDR(plan, self.batch)
         self.state = self.batch.state
@@ -99,10 +90,8 @@ class _Group:
         self.offence: list[Offence | None] = [None] * nslot
         template = mujoco.MjData(model)
         self.bufs = {
-            f: np.empty(
-                (nslot, decimation, *np.shape(getattr(template, f))),
-                dtype=np.asarray(getattr(template, f)).dtype,
-            )
+            f: np.empty((nslot, decimation, *np.shape(getattr(template, f))),
+                        dtype=np.asarray(getattr(template, f)).dtype)
             for f in record
         }
         self.record = tuple(record)
@@ -121,15 +110,8 @@ class _Group:
 class RolloutEngine:
     """Runs the scenario's fallback from many trigger states; see the module docstring."""
 
-    def __init__(
-        self,
-        scenario: Scenario,
-        *,
-        slots: int | None = None,
-        nthread: int | None = None,
-        groups: int = 1,
-        record_controls: bool = False,
-    ) -> None:
+    def __init__(self, scenario: Scenario, *, slots: int | None = None, nthread: int | None = None,
+                 groups: int = 1, record_controls: bool = False) -> None:
         if groups not in (1, 2):
             raise ValueError("groups must be 1 or 2")
         self.scenario = scenario
@@ -145,14 +127,8 @@ class RolloutEngine:
         self.stats = EngineStats()
         self.warnings: list[str] = []  # MuJoCo warnings of the last run (unstable rollouts)
 
-    def run(
-        self,
-        physics: np.ndarray,
-        controller_state: np.ndarray,
-        draws: Sequence[DRDraw],
-        t_max: float,
-        progress: Callable[[int], None] | None = None,
-    ) -> list[Outcome]:
+    def run(self, physics: np.ndarray, controller_state: np.ndarray, draws: Sequence[DRDraw],
+            t_max: float, progress: Callable[[int], None] | None = None) -> list[Outcome]:
         n = physics.shape[0]
         results: list[Outcome | None] = [None] * n
         if n == 0:
@@ -165,23 +141,12 @@ class RolloutEngine:
         # (the tail) then stay a small part of it, and a call still has enough sims per thread
         want = self.slots if self.slots else min(256, max(16, n // 8))
         nslot_total = max(self.groups, min(want, n))
-        sizes = [
-            nslot_total // self.groups + (1 if g < nslot_total % self.groups else 0)
-            for g in range(self.groups)
-        ]
+        sizes = [nslot_total // self.groups + (1 if g < nslot_total % self.groups else 0)
+                 for g in range(self.groups)]
         groups = [
-            _Group(
-                self.model,
-                s,
-                self.nthread,
-                self.plan,
-                judge.record,
-                self.decimation,
-                ctl.memory_dim,
-                judge.memory_dim,
-            )
-            for s in sizes
-            if s > 0
+            _Group(self.model, s, self.nthread, self.plan, judge.record, self.decimation,
+                   ctl.memory_dim, judge.memory_dim)
+            for s in sizes if s > 0
         ]
         st = self.stats = EngineStats(nthread=self.nthread, slots=nslot_total, groups=len(groups))
         pending: Iterator[int] = iter(range(n))
@@ -334,18 +299,16 @@ class RolloutEngine:
                 margins |= offence.severity
             item = int(g.item[slot])
             ctls = np.array(self._controls.pop(item)) if self.record_controls else None
-            ctx.results[item] = Outcome(
-                why, when, steps, margins, offence.pair if offence else None, ctls, int(g.steps[slot])
-            )
+            ctx.results[item] = Outcome(why, when, steps, margins, offence.pair if offence else None, ctls,
+                                        int(g.steps[slot]))
             st.steps_to_decision += steps
             g.item[slot] = -1
         st.rollouts += len(done)
         if ctx.progress is not None:
             ctx.progress(len(done))
 
-    def _replay(
-        self, g: _Group, row: int, slot: int, sub: int, judge: OutcomeJudge, reason: Reason
-    ) -> Offence | None:
+    def _replay(self, g: _Group, row: int, slot: int, sub: int, judge: OutcomeJudge,
+                reason: Reason) -> Offence | None:
         """Re-run the deciding period of one rollout on a scratch MjData (bit-identical) and ask
         the judge what offended; only for the reasons the judge explains."""
         if reason not in judge.explained:

@@ -15,16 +15,8 @@ def test_bench_rollouts_json_has_the_figures():
     res = runner.invoke(app, ["bench", "rollouts", "--scenario", "block_brake", "--states", "40", "--json"])
     assert res.exit_code == 0, res.output
     r = json.loads(res.stdout)
-    for key in (
-        "bare_steps_per_s",
-        "labeling_steps_per_s",
-        "rollouts_per_s",
-        "steps_per_rollout",
-        "controller_time_share",
-        "peak_rss_mb",
-        "efficiency_ratio",
-        "shares",
-    ):
+    for key in ("bare_steps_per_s", "labeling_steps_per_s", "rollouts_per_s", "steps_per_rollout",
+                "controller_time_share", "peak_rss_mb", "efficiency_ratio", "shares"):
         assert key in r, key
     assert r["states"] == 40
     assert r["efficiency_ratio"] > 0

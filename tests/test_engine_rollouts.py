@@ -101,9 +101,7 @@ def test_refs_are_copied_into_labels(sc):
     refs = [StateRef("traj-a", 17, "cruise"), StateRef("traj-b", 3, "decelerate")]
     labels = label_states(sc, phys, np.zeros((2, 1)), [DRDraw(seed=5), DRDraw(seed=6)], refs=refs)
     assert [(x.trajectory, x.state_index, x.phase, x.dr_seed) for x in labels] == [
-        ("traj-a", 17, "cruise", 5),
-        ("traj-b", 3, "decelerate", 6),
-    ]
+        ("traj-a", 17, "cruise", 5), ("traj-b", 3, "decelerate", 6)]
 
 
 def test_bad_inputs_are_input_errors(sc):

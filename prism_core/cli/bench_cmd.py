@@ -48,23 +48,13 @@ def rollouts_cmd(
         for t in trajs:
             sc.check_trajectory(t)
     with console.status(f"benchmarking {scenario} rollouts ..."):
-        r = run_bench(
-            sc,
-            states=states,
-            slots=slots,
-            nthread=nthread,
-            groups=groups,
-            dr=dr,
-            rounds=rounds,
-            trajectories=trajs,
-        )
+        r = run_bench(sc, states=states, slots=slots, nthread=nthread, groups=groups, dr=dr,
+                      rounds=rounds, trajectories=trajs)
     if json:
         print_json(r)
         return
-    t = Table(
-        title=f"prism bench rollouts: {r['scenario']} ({r['states']} rollouts, {r['slots']} slots, "
-        f"{r['nthread']} threads, groups {r['groups']})"
-    )
+    t = Table(title=f"prism bench rollouts: {r['scenario']} ({r['states']} rollouts, {r['slots']} slots, "
+                    f"{r['nthread']} threads, groups {r['groups']})")
     t.add_column("figure")
     t.add_column("value", justify="right")
     rows = [

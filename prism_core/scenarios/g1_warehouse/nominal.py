@@ -136,20 +136,13 @@ def run_day(
     while True:
         scripts: list[WarehouseScript] = []
 
-        def script(
-            _p: SceneParams,
-            data: mujoco.MjData,
-            day: WarehouseDay = day,
-            made: list[WarehouseScript] = scripts,
-        ) -> WarehouseScript:
+        def script(_p: SceneParams, data: mujoco.MjData, day: WarehouseDay = day,
+                   made: list[WarehouseScript] = scripts) -> WarehouseScript:
             made.append(WarehouseScript(day, data))
             return made[-1]
 
         run = run_nominal(
-            model,
-            controller,
-            day.task,
-            state_spec,
+            model, controller, day.task, state_spec,
             script=script,
             setup=lambda m, d, day=day: lay_patches(m, d, day),
             arm_load=load,
