@@ -9,7 +9,7 @@ PRISM's final number of labels.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +65,7 @@ def train_on(
     *,
     seed: int,
     balanced: bool = False,
+    train: Callable[..., Monitor] = train_monitor,
 ) -> tuple[Monitor, Metrics, int, float]:
     """Train on the labels of ``selection`` (optionally class-balanced), evaluate on ``test``."""
     cfg = planner.cfg
@@ -72,7 +73,7 @@ def train_on(
     if balanced:
         pick = class_balanced(y, seed)
         x, y = x[pick], y[pick]
-    mon = train_monitor(
+    mon = train(
         x,
         y,
         feature_names=list(planner.scenario.feature_names()),
@@ -93,13 +94,14 @@ def uniform_baseline(
     n_traj: int,
     stride: int,
     name: str,
+    train: Callable[..., Monitor] = train_monitor,
 ) -> BaselineResult:
     keys = planner.cfg.roles().train[:n_traj]
     ensure_trajectories(store, executor, keys)
     sel = uniform_requests(planner, store, keys, stride)
     ensure_labels(store, executor, sel, f"baseline {name}")
     _, test, _ = planner.base_requests(store)
-    mon, m, n, ratio = train_on(planner, store, sel, test, seed=planner.cfg.seed + 10_000)
+    mon, m, n, ratio = train_on(planner, store, sel, test, seed=planner.cfg.seed + 10_000, train=train)
     return BaselineResult(name, len(keys), n, ratio, m, mon)
 
 

@@ -66,17 +66,22 @@ class LocalExecutor:
         )
 
 
+Trainer = Callable[..., Monitor]
+
+
 def execute_train(
-    planner: CampaignPlanner, store: CampaignStore, action: Train
+    planner: CampaignPlanner, store: CampaignStore, action: Train, train: Trainer = train_monitor
 ) -> tuple[Monitor, IterationResult]:
-    """Train (or reuse the stored) monitor of ``action.iteration``, evaluate it, store monitor + row."""
+    """Train (or reuse the stored) monitor of ``action.iteration``, evaluate it, store monitor + row.
+
+    ``train`` is ``train_monitor`` or a drop-in with the same result (experiments' monitor cache)."""
     cfg = planner.cfg
     k = action.iteration
     x, y = planner.xy(store, action.selection)
     monitor = store.get_monitor(k)
     fresh = monitor is None
     if monitor is None:  # else: a restart found it stored without its row; reuse it
-        monitor = train_monitor(
+        monitor = train(
             x,
             y,
             feature_names=list(planner.scenario.feature_names()),
@@ -152,6 +157,7 @@ def drive(
     chunk: int = 256,
     progress: Progress | None = None,
     max_actions: int | None = None,
+    train: Trainer = train_monitor,
 ) -> Done | None:
     """Run the campaign to the end (or for ``max_actions`` actions, to simulate an interruption).
 
@@ -170,7 +176,7 @@ def drive(
         elif isinstance(action, NeedLabels):
             label_requests(store, executor, action, chunk, progress)
         elif isinstance(action, Train):
-            execute_train(planner, store, action)
+            execute_train(planner, store, action, train)
             if progress:
                 progress("iterations", action.iteration + 1, planner.cfg.iterations + 1)
         done_actions += 1

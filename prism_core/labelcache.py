@@ -15,13 +15,13 @@ from __future__ import annotations
 import hashlib
 import json
 import sqlite3
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from prism_core.campaign import LabelKey
-from prism_core.campaign_run import Executor
+from prism_core.campaign_run import Executor, nominals
 from prism_core.labels import Label
 from prism_core.provenance import physics_tag
 from prism_core.randomization import DRRanges
@@ -120,6 +120,19 @@ class CachedExecutor:
         traj = self.inner.nominal(seed)
         traj.save(path)
         return traj
+
+    def nominal_many(self, seeds: Sequence[int]) -> Iterator[tuple[int, Trajectory]]:
+        """Cached runs first, then the missing ones, in parallel where the inner executor can."""
+        missing = []
+        for seed in seeds:
+            path = self.cache.trajectory_path(f"sim-{seed}")
+            if path.is_file():
+                yield seed, Trajectory.load(path)
+            else:
+                missing.append(seed)
+        for seed, traj in nominals(self.inner, missing):
+            traj.save(self.cache.trajectory_path(f"sim-{seed}"))
+            yield seed, traj
 
     def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
         content = content_digest(trajectory)

@@ -17,6 +17,8 @@ from prism_core.campaign import CampaignConfig, CampaignPlanner, CampaignStore, 
 from prism_core.campaign_run import LocalExecutor
 from prism_core.labelcache import CachedExecutor, LabelCache
 from prism_core.metrics import pct
+from prism_core.monitor import train_monitor
+from prism_core.monitorcache import MonitorCache
 from prism_core.provenance import provenance, summary_line
 from prism_core.scenarios import get_scenario
 from prism_core.trajectory import Trajectory
@@ -49,11 +51,15 @@ class Session:
     def __post_init__(self) -> None:
         self.scenario = get_scenario(self.config.scenario)
         self.planner = CampaignPlanner(self.config, self.scenario)
+        # experiments never retrain a monitor on the same data (the analysis can be rerun cheaply);
+        # a session with its own executor and store (the demo) keeps its monitors in that store
+        self.train: Callable[..., Any] = train_monitor
         if self.executor is None:
             cache = LabelCache(
                 self.cache_dir, self.scenario.name, self.scenario.version, self.config.dr_ranges()
             )
             self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
+            self.train = MonitorCache(self.cache_dir / "monitors").train
 
     def trajectory(self, key: str) -> Trajectory:
         traj = self.store.get_trajectory(key)

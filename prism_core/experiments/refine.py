@@ -1,13 +1,38 @@
-"""Table I: PRISM iterations against full-buffer uniform training at matched volume and exposure."""
+"""Table I over repeated campaigns: PRISM against full-buffer uniform training at matched volume and
+matched exposure, the pre-registered headline, the calibrated V̂ and the risk at the button.
+
+``campaign_seeds`` = R independent campaigns (``streams.campaign_config``: distinct training
+streams, one shared validation and test set). Per campaign: PRISM's iterations, the matched-volume
+and full-exposure uniform baselines, optional label-free acquisitions. The report's tables give
+the mean ± sd over campaigns and a 95 % interval of the mean that resamples campaigns and test
+trajectories jointly (``evidence``); campaign 0's own Table I follows with trajectory-clustered
+intervals.
+"""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from prism_core.baselines import matched_volume_trajectories, uniform_baseline
+import numpy as np
+
+from prism_core.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
 from prism_core.campaign import CampaignConfig, IterationResult
 from prism_core.campaign_run import drive
+from prism_core.errors import InputError
+from prism_core.experiments.button import (
+    RISK_HEADER,
+    RiskPair,
+    calibrate_final,
+    calibration_section,
+    final_risk,
+    pair_labels,
+    reliability_figure,
+    risk_rows,
+    risk_section,
+)
 from prism_core.experiments.common import (
     TABLE_I_HEADER,
     Session,
@@ -15,17 +40,100 @@ from prism_core.experiments.common import (
     baseline_row,
     iteration_row,
     markdown_table,
-    nan_if_none,
     write_report,
 )
+from prism_core.experiments.evidence import (
+    CampaignMonitors,
+    Evaluated,
+    headline,
+    scored,
+    summarize,
+)
 from prism_core.experiments.figures import most_unsafe, safety_score_figure, spatial_map_figure
+from prism_core.experiments.streams import MAX_CAMPAIGNS, campaign_config
 from prism_core.metrics import pct
+from prism_core.stats import N_BOOT
+
+SessionFor = Callable[[int, CampaignConfig], Session]
 
 
 def run_prism(session: Session) -> list[IterationResult]:
-    done = drive(session.planner, session.store, session.executor, progress=session.progress)
+    done = drive(
+        session.planner, session.store, session.executor, progress=session.progress, train=session.train
+    )
     assert done is not None
     return done.rows
+
+
+def _evaluated(sess: Session, name: str, monitor: Any, n_labels: int, n_traj: int) -> Evaluated:
+    val, test, _ = sess.planner.base_requests(sess.store)
+    return Evaluated(
+        name,
+        n_labels,
+        n_traj,
+        scored(sess.planner, sess.store, monitor, val),
+        scored(sess.planner, sess.store, monitor, test),
+    )
+
+
+def _prism_evaluated(sess: Session, rows: list[IterationResult], tag: str) -> list[Evaluated]:
+    out = []
+    for r in rows:
+        mon = sess.store.get_monitor(r.iteration)
+        assert mon is not None  # drive stores a monitor with its row
+        out.append(_evaluated(sess, f"PRISM ({tag}) {r.iteration}", mon, r.n_labels, r.n_trajectories))
+    return out
+
+
+def _variant_config(config: CampaignConfig, acq: str) -> CampaignConfig:
+    d = config.to_dict() | {"acquisition": acq}
+    if acq == "ensemble":  # disagreement needs several members
+        d["monitor"] = d["monitor"] | {"members": max(3, config.monitor.members)}
+    return CampaignConfig.from_dict(d)
+
+
+def run_campaign(sess: Session, acquisitions: tuple[str, ...], n_compare: bool) -> dict[str, Any]:
+    """One campaign: PRISM, both baselines, variants; everything the analyses need."""
+    config = sess.config
+    rows = run_prism(sess)
+    final = rows[-1]
+    n_vol = matched_volume_trajectories(
+        sess.planner, sess.store, sess.executor, final.n_labels, config.init_stride
+    )
+    n_exp = final.n_trajectories
+    base_vol = uniform_baseline(
+        sess.planner, sess.store, sess.executor, n_vol, config.init_stride, f"{n_vol} Traj.", sess.train
+    )
+    base_exp = uniform_baseline(
+        sess.planner, sess.store, sess.executor, n_exp, config.init_stride, f"{n_exp} Traj.", sess.train
+    )
+    ev_vol = _evaluated(sess, "uniform, matched volume", base_vol.monitor, base_vol.n_labels, n_vol)
+    ev_exp = _evaluated(sess, "uniform, full exposure", base_exp.monitor, base_exp.n_labels, n_exp)
+    prism = _prism_evaluated(sess, rows, config.acquisition)
+    variants: dict[str, tuple[list[IterationResult], list[Evaluated]]] = {}
+    for acq in acquisitions if n_compare else ():
+        if acq == config.acquisition:
+            continue
+        vs = sess.with_config(_variant_config(config, acq))
+        v_rows = run_prism(vs)
+        variants[acq] = (v_rows, _prism_evaluated(vs, v_rows, acq))
+        sess.executor.computed_labels += vs.executor.computed_labels
+    pairs = []
+    test_lengths = {k: len(sess.trajectory(k)) for k in config.roles().test}
+    for k in range(len(rows) - 1):
+        mon = sess.store.get_monitor(k)
+        s, keys, lengths, kind = pair_labels(sess.planner, sess.store, mon, k + 1)
+        pairs.append(RiskPair(-1, k, prism[k].test, test_lengths, s, keys, lengths, kind))
+    return {
+        "rows": rows,
+        "base_vol": base_vol,
+        "base_exp": base_exp,
+        "monitors": CampaignMonitors(prism, ev_exp, ev_vol),
+        "variants": variants,
+        "pairs": pairs,
+        "test_lengths": test_lengths,
+        "calibrated": calibrate_final(prism[-1].val, prism[-1].test),
+    }
 
 
 def refine(
@@ -34,148 +142,399 @@ def refine(
     *,
     cache_dir: Path,
     acquisitions: tuple[str, ...] = ("loss",),
+    campaign_seeds: int = 1,
+    compare_campaigns: int | None = None,
     nthread: int | None = None,
     progress: Any = None,
     session: Session | None = None,
+    session_for: SessionFor | None = None,
+    n_boot: int = N_BOOT,
 ) -> dict[str, Any]:
-    """Run PRISM (and optional label-free variants) and both baselines; write refine.{json,md,png}.
+    """Run R campaigns (PRISM, label-free variants, both baselines) and write refine.{json,md,png}.
 
-    ``session`` replaces the default in-memory store + cached local executor (the embedded demo
-    passes its SQL store and worker processes).
+    ``session_for(r, config_r)`` builds campaign r's session (the embedded demo passes SQL stores
+    and worker processes); by default an in-memory store reading the on-disk label cache.
+    ``session`` (one campaign only) is the older way to pass campaign 0's session.
+    ``compare_campaigns``: how many campaigns also run the label-free variants (default all).
     """
-    main = session or Session(config, cache_dir, nthread, progress)
-    rows = run_prism(main)
-    final = rows[-1]
-    variants: dict[str, list[IterationResult]] = {}
-    for acq in acquisitions:
-        if acq == config.acquisition:
-            continue
-        d = config.to_dict() | {"acquisition": acq}
-        if acq == "ensemble":  # disagreement needs several members
-            d["monitor"] = d["monitor"] | {"members": max(3, config.monitor.members)}
-        variants[acq] = run_prism(main.with_config(CampaignConfig.from_dict(d)))
-    n_vol = matched_volume_trajectories(
-        main.planner, main.store, main.executor, final.n_labels, config.init_stride
+    started = time.monotonic()
+    if not 1 <= campaign_seeds <= MAX_CAMPAIGNS:
+        raise InputError(f"--campaign-seeds must be in [1, {MAX_CAMPAIGNS}], got {campaign_seeds}")
+    if session is not None and campaign_seeds > 1 and session_for is None:
+        raise InputError("one session cannot hold several campaigns: pass session_for")
+    if not config.roles().test or not config.roles().val:
+        raise InputError("repeated campaigns need validation and test trajectories (n_val, n_test >= 1)")
+    n_cmp = campaign_seeds if compare_campaigns is None else compare_campaigns
+
+    def make(r: int) -> Session:
+        cfg_r = campaign_config(config, r)
+        if session is not None and r == 0:
+            return session
+        if session_for is not None:
+            return session_for(r, cfg_r)
+        return Session(cfg_r, cache_dir, nthread, progress)
+
+    runs, sessions = [], []
+    for r in range(campaign_seeds):
+        sess = make(r)
+        run = run_campaign(sess, acquisitions, r < n_cmp)
+        for p in run["pairs"]:
+            p.campaign = r
+        runs.append(run)
+        sessions.append(sess)
+    data = _report(config, out, runs, sessions, acquisitions, n_cmp, n_boot)
+    data["wall_seconds"] = round(time.monotonic() - started, 1)
+    return data
+
+
+def _report(
+    config: CampaignConfig,
+    out: Path,
+    runs: list[dict[str, Any]],
+    sessions: list[Session],
+    acquisitions: tuple[str, ...],
+    n_cmp: int,
+    n_boot: int,
+) -> dict[str, Any]:
+    roles = config.roles()
+    first, main = runs[0], sessions[0]
+    rows = first["rows"]
+    n_camp = len(runs)
+    positions = [[*r["monitors"].prism, r["monitors"].base_vol, r["monitors"].base_exp] for r in runs]
+    summary = summarize(positions, roles.test, n_boot=n_boot, seed=config.seed)
+    head = headline([r["monitors"] for r in runs], roles.val, roles.test, n_boot=n_boot, seed=config.seed)
+    acq_names = [config.acquisition] + [a for a in acquisitions if a != config.acquisition]
+    acq = {}
+    if len(acq_names) > 1:
+        for a in acq_names:
+            ms = [
+                r["monitors"]
+                if a == config.acquisition
+                else CampaignMonitors(r["variants"][a][1], r["monitors"].base_exp, r["monitors"].base_vol)
+                for r in runs[:n_cmp]
+            ]
+            final_pos = [[m.prism[-1]] for m in ms]
+            acq[a] = {
+                "final": summarize(final_pos, roles.test, n_boot=n_boot, seed=config.seed)[0],
+                "headline": headline(ms, roles.val, roles.test, n_boot=n_boot, seed=config.seed),
+            }
+    cal = calibration_section([r["calibrated"] for r in runs], seed=config.seed)
+    risk = (
+        risk_section([p for r in runs for p in r["pairs"]], config.alpha, seed=config.seed)
+        if rows[1:]
+        else None
     )
-    n_exp = final.n_trajectories
-    base_vol = uniform_baseline(
-        main.planner, main.store, main.executor, n_vol, config.init_stride, f"{n_vol} Traj."
+    final_r = final_risk(
+        [r["monitors"].prism[-1].test for r in runs], first["test_lengths"], config.alpha, seed=config.seed
     )
-    base_exp = uniform_baseline(
-        main.planner, main.store, main.executor, n_exp, config.init_stride, f"{n_exp} Traj."
-    )
-    # headline: first PRISM iteration whose Unsafe accuracy reaches the matched-exposure baseline's
-    match = next(
-        (r for r in rows if r.unsafe_acc is not None and r.unsafe_acc >= base_exp.metrics.unsafe_acc), None
-    )
-    lo = base_exp.metrics.unsafe_acc_ci[0]  # statistically indistinguishable from the baseline
-    close = next((r for r in rows if r.unsafe_acc is not None and r.unsafe_acc >= lo), None)
-    headline = {
-        "baseline_unsafe_acc_ci": list(base_exp.metrics.unsafe_acc_ci),
-        "prism_labels_within_ci": None if close is None else close.n_labels,
-        "fraction_within_ci": None if close is None else close.n_labels / base_exp.n_labels,
-        "baseline": base_exp.name,
-        "baseline_unsafe_acc": base_exp.metrics.unsafe_acc,
-        "baseline_labels": base_exp.n_labels,
-        "prism_iteration": None if match is None else match.iteration,
-        "prism_labels": None if match is None else match.n_labels,
-        "fraction_of_baseline_labels": None if match is None else match.n_labels / base_exp.n_labels,
-        "final_prism_labels_fraction": final.n_labels / base_exp.n_labels,
-    }
-    table = []
-    for name, rs in [(f"PRISM ({config.acquisition})", rows)] + [
-        (f"PRISM ({a})", v) for a, v in variants.items()
-    ]:
-        for r in rs:
-            table.append(iteration_row(name, r))
-    for b in _distinct(base_vol, base_exp):
+    # campaign 0's own Table I (as the single-campaign report always had)
+    table = [iteration_row(f"PRISM ({config.acquisition})", r) for r in rows]
+    for a, (v_rows, _) in first["variants"].items():
+        table += [iteration_row(f"PRISM ({a})", r) for r in v_rows]
+    for b in _distinct(first["base_vol"], first["base_exp"]):
         table.append(baseline_row(b))
-    n_test = final.n_test
-    md = (
-        f"# Table I — progressive refinement ({config.scenario})\n\n"
-        f"Held-out test set: {config.n_test} trajectories never trained on, every {config.test_stride}th "
-        f"state ({n_test} labels). α = {config.alpha}. PRISM: N0 = {config.n0}, N_I = {config.n_i}, "
-        f"init stride {config.init_stride}, coarse {config.coarse_stride}, fine {config.fine_stride}, "
-        f"window ±{config.window}, δ = {config.delta}, β = {config.beta}. Baselines: uniform stride "
-        f"{config.init_stride} on the first trajectories of the same stream.\n\n"
-        + markdown_table(TABLE_I_HEADER, table)
-        + _headline_md(headline)
+    md = _markdown(config, n_camp, summary, head, acq, cal, risk, final_r, table, first, n_cmp)
+    figures = {"refine_curve": _curve_figure(summary, positions, config, n_camp)}
+    figures["reliability"] = reliability_figure(
+        cal, f"Reliability of the final monitors on the test set — {config.scenario}, {n_camp} campaign(s)"
     )
-    fig = _curve_figure(rows, variants, _distinct(base_vol, base_exp), config)
-    figures = {"refine_curve": fig}
-    mon = main.store.get_monitor(final.iteration)
+    mon = main.store.get_monitor(rows[-1].iteration)
     assert mon is not None  # drive stored it with its row
-    test_keys = config.roles().test
-    if test_keys:
-        figures["fig3_safety_score"] = safety_score_figure(main, mon, most_unsafe(main, test_keys))
-        figures["fig4_spatial_map"] = spatial_map_figure(main, mon, test_keys)
+    if roles.test:
+        figures["fig3_safety_score"] = safety_score_figure(main, mon, most_unsafe(main, roles.test))
+        figures["fig4_spatial_map"] = spatial_map_figure(main, mon, roles.test)
+    risk_labels = risk.pop("labels") if risk else []
     data = {
         "config": config.to_dict(),
+        "campaign_seeds": n_camp,
+        "campaign_streams": [s.config.roles().train[:1] + s.config.roles().train[-1:] for s in sessions],
         "prism": [r.model_dump(mode="json") for r in rows],
-        "variants": {a: [r.model_dump(mode="json") for r in v] for a, v in variants.items()},
-        "baselines": [baseline_dict(b) for b in (base_vol, base_exp)],
-        "headline": headline,
-        "labels_computed": main.executor.computed_labels,
+        "variants": {a: [r.model_dump(mode="json") for r in v[0]] for a, v in first["variants"].items()},
+        "baselines": [baseline_dict(b) for b in (first["base_vol"], first["base_exp"])],
+        "campaigns": [
+            {
+                "prism": [r.model_dump(mode="json") for r in run["rows"]],
+                "baselines": [baseline_dict(b) for b in (run["base_vol"], run["base_exp"])],
+            }
+            for run in runs
+        ],
+        "summary": summary,
+        "headline": head,
+        "acquisitions": acq,
+        "calibration": cal,
+        "risk": risk,
+        "risk_final_monitors": final_r.to_dict(),
+        "labels_computed": sum(s.executor.computed_labels for s in sessions),
     }
     out = Path(out)
+    cm = first["calibrated"]
+    mon.calibration = cm.choice.map
+    mon.alpha = cm.alpha_calibrated  # α on the calibrated scale: the same decisions for a strict map
     mon.save(out / "refine_monitor.pt")
+    if risk_labels:
+        _write_csv(out / "risk_labels.csv", risk_labels)
     data["files"] = [str(p) for p in write_report(out, "refine", data, md, figures)]
     return data
 
 
-def _distinct(vol: Any, exp: Any) -> list[Any]:
+def _write_csv(path: Path, records: list[dict[str, Any]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = list(records[0])
+    lines = [",".join(cols)] + [",".join(str(r[c]) for c in cols) for r in records]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _distinct(vol: BaselineResult, exp: BaselineResult) -> list[BaselineResult]:
     """Both baselines, or one when matched volume and exposure need the same trajectories."""
     return [exp] if vol.n_trajectories == exp.n_trajectories else [vol, exp]
 
 
-def _headline_md(h: dict[str, Any]) -> str:
-    return _headline_exact(h) + _headline_ci(h)
+def _ms(e: dict[str, Any], digits: int = 1, scale: float = 100.0) -> str:
+    """mean ± sd [95 % CI of the mean] of a summary entry."""
+    m, sd, (lo, hi) = e["mean"], e["sd"], e["ci"]
+    if m is None or np.isnan(m):
+        return "—"
+    f = f"{{:.{digits}f}}"
+    sd_s = "" if sd is None or np.isnan(sd) else f" ± {f.format(scale * sd)}"
+    ci_s = "" if lo is None or np.isnan(lo) else f" [{f.format(scale * lo)}, {f.format(scale * hi)}]"
+    return f"{f.format(scale * m)}{sd_s}{ci_s}"
 
 
-def _headline_ci(h: dict[str, Any]) -> str:
-    lo, hi = h["baseline_unsafe_acc_ci"]
-    if h["prism_labels_within_ci"] is None:
-        return f"PRISM never entered the baseline's 95% interval [{pct(lo)}, {pct(hi)}]%.\n"
-    return (
-        f"PRISM is first inside the baseline's 95% interval [{pct(lo)}, {pct(hi)}]% with "
-        f"{h['prism_labels_within_ci']} labels = {100 * h['fraction_within_ci']:.0f}% of the baseline's.\n"
-    )
+SUMMARY_HEADER = [
+    "Sampling",
+    "Labels (mean ± sd)",
+    "Num. Traj.",
+    "Safe acc %",
+    "Unsafe acc %",
+    "False-safe %",
+    "AUROC",
+]
 
 
-def _headline_exact(h: dict[str, Any]) -> str:
-    if h["prism_labels"] is None:
-        return (
-            f"\n**Headline:** PRISM did not reach the {h['baseline']} baseline's Unsafe accuracy "
-            f"({pct(h['baseline_unsafe_acc'])}%) within the run; its final buffer is "
-            f"{100 * h['final_prism_labels_fraction']:.0f}% of the baseline's labels.\n"
+def _summary_rows(summary: list[dict[str, Any]]) -> list[list[str]]:
+    out = []
+    for e in summary:
+        n = e["n_labels"]
+        sd = "" if np.isnan(n["sd"]) else f" ± {n['sd']:.0f}"
+        out.append(
+            [
+                e["name"],
+                f"{n['mean']:.0f}{sd}",
+                e["n_trajectories"],
+                _ms(e["safe_acc"]),
+                _ms(e["unsafe_acc"]),
+                _ms(e["false_safe_rate"]),
+                _ms(e["auroc"], 3, 1.0),
+            ]
         )
+    return out
+
+
+def _ratio_text(h: dict[str, Any]) -> str:
+    lo, hi = h["ratio_ci"]
+    fmt = lambda x: "∞" if x is None or not np.isfinite(x) else f"{x:.2f}"  # noqa: E731
+    return f"{fmt(h['ratio'])} [{fmt(lo)}, {fmt(hi)}]"
+
+
+def _headline_md(head: dict[str, Any], n_camp: int) -> str:
+    u, a, eq = head["unsafe_acc"], head["auroc"], head["equal_labels"]
+    d = u["test_difference_at_chosen"]
+    lines = [
+        "\n## Headline (pre-registered)\n",
+        "Labels PRISM needs to reach the full-exposure uniform baseline, as a fraction of the "
+        "baseline's labels: in each campaign the first iteration whose **validation** metric reaches "
+        "the baseline's validation metric (the test set never chooses), Σ PRISM labels / Σ baseline "
+        f"labels over {n_camp} campaign(s), 95 % interval resampling campaigns and validation "
+        "trajectories jointly (∞: some resampled campaign never reaches it).\n",
+        f"- **Unsafe accuracy: ratio {_ratio_text(u)}**; reached in {u['campaigns_reaching']} of "
+        f"{n_camp} campaigns ({100 * u['share_of_replicates_reaching']:.0f}% of bootstrap replicates). "
+        "At the chosen iterations, test Unsafe accuracy PRISM − baseline: "
+        + (
+            "—"
+            if d["estimate"] is None or np.isnan(d["estimate"])
+            else f"{100 * d['estimate']:+.1f} points [{100 * d['ci'][0]:+.1f}, {100 * d['ci'][1]:+.1f}]"
+        )
+        + ".",
+        f"- **AUROC: ratio {_ratio_text(a)}**; reached in {a['campaigns_reaching']} of {n_camp} campaigns.",
+        f"- Equal labels (PRISM's final iteration, {eq['prism_labels']['mean']:.0f} labels, against the "
+        f"matched-volume baseline, {eq['baseline_labels']['mean']:.0f}): PRISM − uniform = "
+        + ", ".join(
+            f"{name} {_diff(eq[m], m)}"
+            for name, m in (("Unsafe", "unsafe_acc"), ("Safe", "safe_acc"), ("AUROC", "auroc"))
+        )
+        + " (paired on the same test states; 95 % interval over campaigns × test trajectories).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _diff(d: dict[str, Any], metric: str) -> str:
+    """A paired difference with its interval: points for accuracies, raw for AUROC."""
+    scale, digits, unit = (1.0, 3, "") if metric == "auroc" else (100.0, 1, " pt")
+    e, (lo, hi) = d["estimate"], d["ci"]
+    if e is None or np.isnan(e):
+        return "—"
+    return f"{scale * e:+.{digits}f}{unit} [{scale * lo:+.{digits}f}, {scale * hi:+.{digits}f}]"
+
+
+def _markdown(config, n_camp, summary, head, acq, cal, risk, final_r, table, first, n_cmp) -> str:
+    n_test = first["rows"][-1].n_test
+    parts = [
+        f"# Table I — progressive refinement ({config.scenario}), {n_camp} campaign(s)\n",
+        f"{n_camp} independent campaign(s): each its own stream of training trajectories, all on one "
+        f"shared validation set ({config.n_val} trajectories, every {config.val_stride}th state) and "
+        f"test set ({config.n_test} held-out trajectories, every {config.test_stride}th state, "
+        f"{n_test} labels). α = {config.alpha}. PRISM: N0 = {config.n0}, N_I = {config.n_i}, "
+        f"K = {config.iterations} iterations, init stride {config.init_stride}, coarse "
+        f"{config.coarse_stride}, fine {config.fine_stride}, window ±{config.window}, δ = {config.delta}, "
+        f"β = {config.beta}. Baselines: uniform stride {config.init_stride} on the first trajectories "
+        "of the same stream, at matched volume and at full exposure.\n",
+        "Cells: mean ± sd over campaigns [95 % interval of the mean: bootstrap over campaigns × test "
+        "trajectories].\n",
+        markdown_table(SUMMARY_HEADER, _summary_rows(summary)),
+        _headline_md(head, n_camp),
+    ]
+    if acq:
+        rows = []
+        for a, e in acq.items():
+            f = e["final"]
+            rows.append(
+                [
+                    a,
+                    f"{f['n_labels']['mean']:.0f}",
+                    _ms(f["safe_acc"]),
+                    _ms(f["unsafe_acc"]),
+                    _ms(f["auroc"], 3, 1.0),
+                    _ratio_text(e["headline"]["unsafe_acc"]),
+                ]
+            )
+        parts += [
+            f"\n## Acquisition (final iteration, {n_cmp} campaign(s))\n",
+            markdown_table(
+                [
+                    "acquisition",
+                    "labels",
+                    "Safe acc %",
+                    "Unsafe acc %",
+                    "AUROC",
+                    "labels-to-reach ratio (Unsafe)",
+                ],
+                rows,
+            ),
+        ]
+    parts.append(_calibration_md(cal))
+    if risk:
+        parts += [
+            "\n## Risk at the button\n",
+            "The stop pressed at a uniformly random instant of a nominal run. Monitors V̂_k "
+            f"(k < K, every campaign: {risk['n_pairs']} monitors) judged on the held-out uniform test "
+            "set, and on the labels PRISM drew at iteration k + 1 with V̂_k's proposal, weighted by "
+            "p_nom / q (q: the label's proposal density, in `risk_labels.csv`), self-normalized. "
+            f"α = {risk['alpha']} (raw scale). Intervals: bootstrap over runs (trajectories); "
+            "'any' is Wilson over runs at the stated labeling resolution.\n",
+            markdown_table(RISK_HEADER, risk_rows(risk)),
+            "\nIntervals of the uniform and weighted estimates overlap: "
+            + ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in risk["intervals_overlap"].items())
+            + ".\n",
+        ]
+    fr = final_r.to_dict()
+    parts.append(
+        "\nFinal monitors on the test set: P(unsafe | V̂ ≥ α) = "
+        f"{pct(fr['p_unsafe_given_pass']['estimate'], 2)}% [{pct(fr['p_unsafe_given_pass']['ci'][0], 2)}, "
+        f"{pct(fr['p_unsafe_given_pass']['ci'][1], 2)}], P(run has a false-safe instant) = "
+        f"{pct(fr['p_run_any_false_safe']['estimate'])}% [{pct(fr['p_run_any_false_safe']['ci'][0])}, "
+        f"{pct(fr['p_run_any_false_safe']['ci'][1])}] ({fr['n_runs']} campaign × test runs).\n"
+    )
+    parts += [
+        "\n## Campaign 0\n",
+        "Intervals: trajectory-clustered bootstrap over the test trajectories.\n\n",
+        markdown_table(TABLE_I_HEADER, table),
+    ]
+    return "\n".join(parts)
+
+
+def _calibration_md(cal: dict[str, Any]) -> str:
+    def ci(d: dict[str, Any], digits: int = 3) -> str:
+        return f"{d['estimate']:.{digits}f} [{d['ci'][0]:.{digits}f}, {d['ci'][1]:.{digits}f}]"
+
+    kinds = ", ".join(cal["kinds_chosen"])
+    hc = cal["high_confidence_false_safe"]
     return (
-        f"\n**Headline:** PRISM matches the {h['baseline']} baseline's Unsafe accuracy "
-        f"({pct(h['baseline_unsafe_acc'])}%) at iteration {h['prism_iteration']} with "
-        f"{h['prism_labels']} labels = {100 * h['fraction_of_baseline_labels']:.0f}% of the baseline's "
-        f"{h['baseline_labels']}.\n"
+        "\n## Calibrated V̂\n\n"
+        "V̂ is trained with class-weighted BCE, so raw V̂ is not P(safe stop | x). Per campaign a "
+        "calibration map of the final monitor (identity, temperature or isotonic) is chosen on the "
+        "validation set by cross-fitted ECE (folds = whole validation trajectories) and refitted on "
+        f"all of it; chosen: {kinds}. On the test set (pooled over campaigns, 95 % bootstrap over "
+        "campaign × test trajectories):\n\n"
+        + markdown_table(
+            ["", "ECE", "Brier", "unsafe states with V̂ ≥ 0.95"],
+            [
+                ["raw V̂", ci(cal["test_ece_raw"]), ci(cal["test_brier_raw"]), pct(hc["raw"])],
+                [
+                    "calibrated V̂",
+                    ci(cal["test_ece_calibrated"]),
+                    ci(cal["test_brier_calibrated"]),
+                    pct(hc["calibrated"]),
+                ],
+            ],
+        )
+        + f"\nThe decision threshold α = {cal['alpha_raw']} on the raw scale is α = "
+        f"{cal['alpha_calibrated']['mean']:.3f} on the calibrated scale (mean over campaigns; per "
+        f"campaign {', '.join(f'{a:.3f}' for a in cal['alpha_calibrated']['per_campaign'])}): a stop is "
+        "allowed when the calibrated P(safe stop) is at least that.\n"
     )
 
 
-def _curve_figure(rows, variants, baselines, config):
+def _curve_figure(summary, positions, config, n_camp):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    k = config.iterations + 1
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
-    for name, rs in [(config.acquisition, rows), *variants.items()]:
-        n = [r.n_labels for r in rs]
-        ax[0].plot(n, [nan_if_none(r.unsafe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
-        ax[1].plot(n, [nan_if_none(r.safe_acc) for r in rs], "o-", label=f"PRISM ({name})", ms=3)
-    for b, mk in zip(baselines, ("s", "D"), strict=False):
-        ax[0].plot([b.n_labels], [b.metrics.unsafe_acc], mk, ms=8, label=f"uniform {b.name}")
-        ax[1].plot([b.n_labels], [b.metrics.safe_acc], mk, ms=8, label=f"uniform {b.name}")
-    for a, t in zip(ax, ("Unsafe accuracy (test)", "Safe accuracy (test)"), strict=True):
+    for a, metric, title in (
+        (ax[0], "unsafe_acc", "Unsafe accuracy (test)"),
+        (ax[1], "safe_acc", "Safe accuracy (test)"),
+    ):
+        prism = summary[:k]
+        x = [e["n_labels"]["mean"] for e in prism]
+        m = [e[metric]["mean"] for e in prism]
+        lo = [e[metric]["ci"][0] for e in prism]
+        hi = [e[metric]["ci"][1] for e in prism]
+        for c in positions:  # each campaign faintly
+            a.plot(
+                [e.n_labels for e in c[:k]],
+                [_metric(e, metric) for e in c[:k]],
+                color="tab:blue",
+                alpha=0.2,
+                lw=0.8,
+            )
+        a.plot(x, m, "o-", color="tab:blue", ms=3, label=f"PRISM ({config.acquisition}), mean of {n_camp}")
+        a.fill_between(x, lo, hi, color="tab:blue", alpha=0.2, label="95% interval of the mean")
+        for e, mk, col in zip(summary[k:], ("s", "D"), ("tab:orange", "tab:green"), strict=False):
+            a.errorbar(
+                [e["n_labels"]["mean"]],
+                [e[metric]["mean"]],
+                yerr=[[e[metric]["mean"] - e[metric]["ci"][0]], [e[metric]["ci"][1] - e[metric]["mean"]]],
+                fmt=mk,
+                color=col,
+                ms=7,
+                capsize=3,
+                label=e["name"],
+            )
         a.set_xlabel("labels in the training buffer")
-        a.set_ylabel(t)
+        a.set_ylabel(title)
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=7)
-    ax[0].set_ylim(-0.02, 1.02)
-    fig.suptitle(f"PRISM vs uniform — {config.scenario}")
+    fig.suptitle(f"PRISM vs uniform — {config.scenario}, {n_camp} campaign(s)")
     return fig
+
+
+def _metric(e: Evaluated, metric: str) -> float:
+    from prism_core.experiments.evidence import metric_under
+
+    return float(
+        metric_under(e.test, e.test.codes(sorted(set(e.test.traj))), np.ones(len(set(e.test.traj))), metric)[
+            0
+        ]
+    )
