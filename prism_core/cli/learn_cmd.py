@@ -51,6 +51,7 @@ N_TRAIN = typer.Option(None, "--n-train", help="Training trajectories (default: 
     epilog=examples(
         "prism experiment refine --scenario g1_conveyor --out results/refine",
         "prism experiment refine --scenario block_brake --iterations 4 --out /tmp/refine --json",
+        "prism experiment refine --scenario g1_conveyor --campaign-seeds 5 --json --out results/g1",
     ),
 )
 @friendly_errors
@@ -62,22 +63,44 @@ def refine_cmd(
     n_i: int | None = typer.Option(None, "--n-i", help="New trajectories per iteration (paper 3)."),
     n_test: int | None = typer.Option(None, "--n-test", help="Held-out test trajectories."),
     compare: str = typer.Option("", "--compare", help="Also run label-free acquisitions: margin,ensemble."),
+    campaign_seeds: int = typer.Option(
+        1, "--campaign-seeds", help="Independent campaigns (own trajectory streams, one shared test set)."
+    ),
+    compare_campaigns: int | None = typer.Option(
+        None, "--compare-campaigns", help="How many of the campaigns also run --compare (default all)."
+    ),
+    test_stride: int | None = typer.Option(None, "--test-stride", help="Label every n-th test state."),
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
     json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
 ) -> None:
-    """Table I: PRISM iterations vs uniform at matched data volume and matched trajectory exposure."""
+    """Table I over repeated campaigns: PRISM vs uniform at matched volume and exposure, the
+    pre-registered headline, the calibrated V̂ and the risk at the button."""
     from prism_core.experiments.refine import refine
+    from prism_core.experiments.streams import MAX_CAMPAIGNS
 
     extra = tuple(a.strip() for a in compare.split(",") if a.strip())
     bad = [a for a in extra if a not in ("margin", "ensemble")]
     if bad:
         raise InputError(f"--compare takes margin and/or ensemble, got {bad[0]!r}")
-    cfg = _config(scenario, iterations=iterations, n0=n0, n_i=n_i, n_test=n_test, seed=seed)
+    if not 1 <= campaign_seeds <= MAX_CAMPAIGNS:
+        raise InputError(f"--campaign-seeds must be between 1 and {MAX_CAMPAIGNS}, got {campaign_seeds}")
+    if compare_campaigns is not None and not 0 <= compare_campaigns <= campaign_seeds:
+        raise InputError(f"--compare-campaigns must be between 0 and --campaign-seeds ({campaign_seeds})")
+    cfg = _config(
+        scenario, iterations=iterations, n0=n0, n_i=n_i, n_test=n_test, test_stride=test_stride, seed=seed
+    )
     with stage_progress() as p:
         data = refine(
-            cfg, out_dir, cache_dir=_cache(cache), acquisitions=("loss", *extra), nthread=nthread, progress=p
+            cfg,
+            out_dir,
+            cache_dir=_cache(cache),
+            acquisitions=("loss", *extra),
+            campaign_seeds=campaign_seeds,
+            compare_campaigns=compare_campaigns,
+            nthread=nthread,
+            progress=p,
         )
     print_json(data) if json else _show(out_dir / "refine.md")
 
