@@ -198,9 +198,8 @@ def headline(
         need_rep = np.where(k_rep >= 0, labels[np.arange(n_camp)[None, :], np.maximum(k_rep, 0)], np.inf)
         w = rv.campaigns
         with np.errstate(invalid="ignore"):
-            ratio_rep = (w * need_rep).sum(axis=1) / (
-                w @ base_labels
-            )  # inf if a drawn campaign never reaches
+            # inf if a drawn campaign never reaches it; an undrawn one counts nothing (0 · inf = 0 here)
+            ratio_rep = np.where(w > 0, w * need_rep, 0.0).sum(axis=1) / (w @ base_labels)
         lo, hi = _percentile_with_inf(ratio_rep)
         # the test set confirms (or not) at the iteration validation chose
         rt = Resampler(n_camp, test_keys, n_boot, seed + 1)

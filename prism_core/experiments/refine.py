@@ -264,7 +264,10 @@ def _report(
         "calibration": cal,
         "risk": risk,
         "risk_final_monitors": final_r.to_dict(),
-        "labels_computed": sum(s.executor.computed_labels for s in sessions),
+        # sessions may share one executor (the demo's): count each executor once
+        "labels_computed": sum(
+            e.computed_labels for e in {id(s.executor): s.executor for s in sessions}.values()
+        ),
     }
     out = Path(out)
     cm = first["calibrated"]

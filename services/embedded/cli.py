@@ -108,7 +108,10 @@ def demo_cmd(
     scenario: str = typer.Option(
         "g1_conveyor", "--scenario", help="Task to demo (g1_conveyor: ~5 min on two cores; g1_warehouse)."
     ),
-    iterations: int | None = typer.Option(None, "--iterations", help="Refinement iterations (default 9)."),
+    iterations: int | None = typer.Option(None, "--iterations", help="Refinement iterations (default 4)."),
+    campaign_seeds: int = typer.Option(
+        2, "--campaign-seeds", help="Independent campaigns on one shared test set (default 2)."
+    ),
     workers: int | None = typer.Option(None, "--workers", help="Local worker processes (default: cores)."),
     as_json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
 ) -> None:
@@ -120,7 +123,9 @@ def demo_cmd(
     started = time.monotonic()
     cfg = demo_config(scenario, iterations=iterations)
     with stage_progress() as progress:
-        data = run_demo(out_dir, config=cfg, workers=workers, progress=progress)
+        data = run_demo(
+            out_dir, config=cfg, campaign_seeds=campaign_seeds, workers=workers, progress=progress
+        )
     data["wall_seconds"] = round(time.monotonic() - started, 1)
     if as_json:
         print_json(data)
