@@ -105,6 +105,63 @@ def refine_cmd(
     print_json(data) if json else _show(out_dir / "refine.md")
 
 
+@experiment_app.command(
+    "regenerate",
+    epilog=examples(
+        "prism experiment regenerate --out docs/results --fresh-cache",
+        "prism experiment regenerate --out /tmp/results --scenarios g1_conveyor --steps refine",
+    ),
+)
+@friendly_errors
+def regenerate_cmd(
+    out_dir: Path = OUT,
+    scenarios: str = typer.Option("g1_conveyor,g1_warehouse", "--scenarios", help="Comma list of scenarios."),
+    steps: str = typer.Option("refine,dr,stride,alpha,real", "--steps", help="Comma list of experiments."),
+    campaign_seeds: int = typer.Option(5, "--campaign-seeds", help="Independent campaigns of Table I."),
+    iterations: int | None = typer.Option(
+        None, "--iterations", help="Refinement iterations (default: scenario's)."
+    ),
+    compare_campaigns: int = typer.Option(
+        2, "--compare-campaigns", help="Campaigns that also run margin, ensemble."
+    ),
+    fresh_cache: bool = typer.Option(
+        False, "--fresh-cache", help="Start from an empty label cache in OUT/.cache."
+    ),
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+) -> None:
+    """Regenerate docs/results/ for both G1 scenarios (Tables I-V, figures, calibration), timing each step."""
+    from prism_core.experiments.regenerate import regenerate
+    from prism_core.experiments.streams import MAX_CAMPAIGNS
+    from prism_core.scenarios import get_scenario
+
+    names = [s.strip() for s in scenarios.split(",") if s.strip()]
+    for n in names:
+        get_scenario(n)  # an unknown name fails here, listing the known ones
+    todo = [s.strip() for s in steps.split(",") if s.strip()]
+    bad = [s for s in todo if s not in ("refine", "dr", "stride", "alpha", "real")]
+    if bad:
+        raise InputError(f"--steps takes refine, dr, stride, alpha, real; got {bad[0]!r}")
+    if not 1 <= campaign_seeds <= MAX_CAMPAIGNS:
+        raise InputError(f"--campaign-seeds must be between 1 and {MAX_CAMPAIGNS}, got {campaign_seeds}")
+    where = out_dir / ".cache" if fresh_cache else _cache(cache)
+    if fresh_cache and where.exists():
+        raise InputError(f"--fresh-cache: {where} exists; remove it to start from an empty cache")
+    with stage_progress() as p:
+        rec = regenerate(
+            out_dir,
+            cache_dir=where,
+            scenarios=names,
+            campaign_seeds=campaign_seeds,
+            iterations=iterations,
+            compare_campaigns=compare_campaigns,
+            steps=todo,
+            nthread=nthread,
+            progress=p,
+        )
+    print_json(rec)
+
+
 @experiment_app.command("real")
 @friendly_errors
 def real_cmd(

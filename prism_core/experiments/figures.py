@@ -77,7 +77,7 @@ def safety_score_figure(session: Any, monitor: Monitor, key: str):
     ax.legend(uniq.values(), uniq.keys(), fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     ax.set_ylim(-0.08, 1.08)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("V̂ = P(safe stop)")
+    ax.set_ylabel("V̂ (raw score; calibrated: see reliability)")
     ax.set_title(f"Safety score along {key} ({traj.scenario})")
     return fig
 
