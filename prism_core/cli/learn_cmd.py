@@ -162,6 +162,26 @@ def regenerate_cmd(
     print_json(rec)
 
 
+@experiment_app.command("overconfidence")
+@friendly_errors
+def overconfidence_cmd(
+    scenario: str = SCENARIO,
+    out_dir: Path = OUT,
+    n_train: int | None = N_TRAIN,
+    seed: int = SEED,
+    cache: Path | None = CACHE,
+    nthread: int | None = NTHREAD,
+) -> None:
+    """Ensembles and weight decay against the default net: ECE before/after calibration, AUROC."""
+    from prism_core.experiments.overconfidence import overconfidence
+
+    cfg = _config(scenario, seed=seed)
+    overconfidence(
+        cfg, out_dir, cache_dir=_cache(cache), n_train=_n_train(scenario, n_train), nthread=nthread
+    )
+    _show(out_dir / "overconfidence.md")
+
+
 @experiment_app.command("real")
 @friendly_errors
 def real_cmd(

@@ -1,0 +1,113 @@
+"""What makes the monitor less overconfident: ensembles and weight decay against the default net.
+
+One training buffer (the full-exposure uniform buffer of the campaign's training stream, stride
+``init_stride``), several training recipes; each monitor is calibrated on the validation set
+(``choose_map``) and judged on the held-out test set: ECE before and after calibration, Brier,
+AUROC, Unsafe accuracy at α, and the share of unsafe test states scored ≥ 0.95 (the overconfidence
+that makes α nearly irrelevant). Intervals resample test trajectories.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from prism_core.campaign import CampaignConfig
+from prism_core.experiments.button import _clustered_score, _wbrier, weighted_ece
+from prism_core.experiments.common import Session, markdown_table, write_report
+from prism_core.metrics import evaluate, pct
+from prism_core.reliability import choose_map
+
+#: recipe name -> overrides of the campaign's monitor settings (MonitorConfig fields)
+RECIPES: dict[str, dict[str, Any]] = {
+    "default (1 net, weight decay 1e-4)": {},
+    "ensemble of 5": {"members": 5},
+    "weight decay 1e-3": {"weight_decay": 1e-3},
+    "weight decay 1e-2": {"weight_decay": 1e-2},
+}
+
+
+def overconfidence(
+    config: CampaignConfig, out: Path, *, cache_dir: Path, n_train: int, nthread: int | None = None
+) -> dict[str, Any]:
+    sess = Session(config, cache_dir, nthread)
+    keys = config.roles().train[:n_train]
+    sel = sess.uniform(keys, config.init_stride, "training")
+    val, test = sess.uniform(config.roles().val, config.val_stride, "validation"), sess.test_requests()
+    x, y = sess.planner.xy(sess.store, sel)
+    xv, yv, gv = sess.planner.xyg(sess.store, val)
+    xt, yt, gt = sess.planner.xyg(sess.store, test)
+    rows, data_rows = [], []
+    for name, change in RECIPES.items():
+        mcfg = replace(config.monitor.config(seed=config.seed), **change)
+        mon = sess.train(
+            x,
+            y,
+            feature_names=list(sess.scenario.feature_names()),
+            scenario=sess.scenario.name,
+            scenario_version=sess.scenario.version,
+            config=mcfg,
+            alpha=config.alpha,
+        )
+        raw_v, raw_t = mon.predict_raw(xv), mon.predict_raw(xt)
+        choice = choose_map(raw_v, yv, gv)
+        cal_t = choice.map.apply(raw_t)
+        m = evaluate(raw_t, yt, config.alpha, groups=gt)
+        e_raw = _clustered_score(weighted_ece, raw_t, yt, gt, config.seed)
+        e_cal = _clustered_score(weighted_ece, cal_t, yt, gt, config.seed)
+        b_cal = _clustered_score(_wbrier, cal_t, yt, gt, config.seed)
+        hi_raw = float(np.mean(raw_t[~yt] >= 0.95)) if (~yt).any() else float("nan")
+        hi_cal = float(np.mean(cal_t[~yt] >= 0.95)) if (~yt).any() else float("nan")
+        d = {
+            "recipe": name,
+            "monitor": {k: v for k, v in vars(mcfg).items() if k != "hidden"} | {"hidden": list(mcfg.hidden)},
+            "metrics": m.to_dict(),
+            "ece_raw": e_raw.to_dict(),
+            "ece_calibrated": e_cal.to_dict(),
+            "brier_calibrated": b_cal.to_dict(),
+            "calibration": choice.to_dict(),
+            "unsafe_scored_ge_095_raw": hi_raw,
+            "unsafe_scored_ge_095_calibrated": hi_cal,
+        }
+        data_rows.append(d)
+        rows.append(
+            [
+                name,
+                f"{e_raw.estimate:.3f} [{e_raw.lo:.3f}, {e_raw.hi:.3f}]",
+                f"{e_cal.estimate:.3f} [{e_cal.lo:.3f}, {e_cal.hi:.3f}] ({choice.map.kind})",
+                f"{b_cal.estimate:.3f}",
+                f"{m.auroc:.3f} [{m.auroc_ci[0]:.3f}, {m.auroc_ci[1]:.3f}]" if m.auroc_ci else "—",
+                f"{pct(m.unsafe_acc)} [{pct(m.unsafe_acc_ci[0])}, {pct(m.unsafe_acc_ci[1])}]",
+                f"{pct(hi_raw)} / {pct(hi_cal)}",
+            ]
+        )
+    md = (
+        f"# Overconfidence: training recipes ({config.scenario})\n\n"
+        f"One buffer: {n_train} training trajectories at stride {config.init_stride} ({y.size} labels). "
+        f"Calibration chosen on the validation set ({config.n_val} trajectories), everything judged "
+        f"on the {config.n_test} held-out test trajectories ({yt.size} labels); intervals resample "
+        "test trajectories.\n\n"
+        + markdown_table(
+            [
+                "recipe",
+                "ECE raw",
+                "ECE calibrated (map)",
+                "Brier calibrated",
+                "AUROC",
+                "Unsafe acc % at α",
+                "unsafe with V̂ ≥ 0.95: raw / calibrated %",
+            ],
+            rows,
+        )
+    )
+    data = {
+        "config": config.to_dict(),
+        "n_train_trajectories": n_train,
+        "n_train_labels": int(y.size),
+        "rows": data_rows,
+    }
+    data["files"] = [str(p) for p in write_report(Path(out), "overconfidence", data, md, {})]
+    return data
