@@ -123,3 +123,51 @@ def test_cli_train_calibrate_and_errors(tmp_path):
     assert res.exit_code == 2 and "bogus" in res.output
     res = runner.invoke(app, ["experiment", "alpha", "--scenario", "nope", "--out", str(tmp_path / "r")])
     assert res.exit_code == 2 and "unknown scenario" in res.output
+
+
+@pytest.mark.slow  # two whole (small) campaigns
+def test_refine_repeats_campaigns_on_one_shared_test_set(tmp_path):
+    cfg = scenario_config("block_brake", **SMALL)
+    data = refine(cfg, tmp_path / "r", cache_dir=tmp_path / "cache", campaign_seeds=2, n_boot=300)
+    assert data["campaign_seeds"] == 2 and len(data["campaigns"]) == 2
+    s0, s1 = data["campaign_streams"]
+    assert not set(s0) & set(s1)  # distinct training streams
+    n_tests = {c["prism"][-1]["n_test"] for c in data["campaigns"]}
+    assert len(n_tests) == 1  # one shared test set
+    for entry in data["summary"]:
+        assert len(entry["unsafe_acc"]["per_campaign"]) == 2
+        lo, hi = entry["safe_acc"]["ci"]
+        assert lo <= entry["safe_acc"]["mean"] <= hi
+    h = data["headline"]["unsafe_acc"]
+    assert data["headline"]["chosen_on"] == "validation"
+    assert len(h["per_campaign"]) == 2 and h["ratio"] > 0
+    row = data["prism"][-1]
+    assert row["ci_method"] == "trajectory-bootstrap" and row["auroc_ci"] is not None
+    assert 0 < data["calibration"]["alpha_calibrated"]["mean"] < 1
+    risk = data["risk"]
+    assert risk["n_pairs"] == 2 * cfg.iterations
+    csv = (tmp_path / "r" / "risk_labels.csv").read_text().splitlines()
+    assert csv[0].split(",")[:2] == ["campaign", "monitor_iteration"] and len(csv) > 1
+    assert all(float(line.split(",")[6]) > 0 for line in csv[1:])  # every label's proposal density
+    md = (tmp_path / "r" / "refine.md").read_text()
+    assert "Headline (pre-registered)" in md and "Risk at the button" in md
+    assert (tmp_path / "r" / "reliability.png").stat().st_size > 0
+    saved = Monitor.load(tmp_path / "r" / "refine_monitor.pt")
+    assert saved.alpha == pytest.approx(data["calibration"]["alpha_calibrated"]["per_campaign"][0])
+
+
+def test_cli_refine_rejects_a_bad_number_of_campaigns(tmp_path):
+    res = runner.invoke(
+        app,
+        [
+            "experiment",
+            "refine",
+            "--scenario",
+            "block_brake",
+            "--out",
+            str(tmp_path),
+            "--campaign-seeds",
+            "0",
+        ],
+    )
+    assert res.exit_code == 2 and "--campaign-seeds" in res.output
