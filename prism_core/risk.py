@@ -33,7 +33,7 @@ import numpy as np
 
 from prism_core.errors import InputError
 from prism_core.metrics import wilson
-from prism_core.stats import N_BOOT, Interval, clustered_ratio
+from prism_core.stats import N_BOOT, Interval, clustered_proportion, clustered_ratio
 
 
 def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndarray:
@@ -114,33 +114,39 @@ def button_risk(
     *,
     source: str,
     resolution: str = "",
+    clusters: np.ndarray | Sequence[Any] | None = None,
     n_boot: int = N_BOOT,
     seed: int = 0,
 ) -> ButtonRisk:
-    """Self-normalized estimates of the risk at the button, intervals clustered by run.
+    """Self-normalized estimates of the risk at the button, intervals clustered by trajectory.
 
-    ``runs``: each label's run (a pair (campaign, trajectory) when monitors are pooled: every run
-    is one independent draw); ``weights``: p_nom / q per label (see ``design_weights``), each run's
-    summing to the same total.
+    ``runs``: each label's run (one monitor on one trajectory); ``weights``: p_nom / q per label
+    (see ``design_weights``), each run's summing to the same total. ``clusters``: the independent
+    unit of each label (default: its run). Several monitors judged on one shared test trajectory
+    are several runs but one cluster: the bootstrap must resample the trajectory.
     """
     v = np.asarray(v_hat, dtype=np.float64)
     safe = np.asarray(y, dtype=bool)
     w = np.asarray(weights, dtype=np.float64)
     g = np.asarray(runs, dtype=object)
-    if not (v.shape == safe.shape == w.shape == g.shape) or v.ndim != 1:
-        raise InputError("scores, labels, runs and weights must be equal-length 1-D arrays")
+    c = g if clusters is None else np.asarray(clusters, dtype=object)
+    if not (v.shape == safe.shape == w.shape == g.shape == c.shape) or v.ndim != 1:
+        raise InputError("scores, labels, runs, clusters and weights must be equal-length 1-D arrays")
     if np.any(w < 0) or not np.isfinite(w).all():
         raise InputError("importance weights must be finite and >= 0")
     passed = v >= alpha
     fs = passed & ~safe
     kw = {"n_boot": n_boot, "seed": seed}
-    given = clustered_ratio(w * fs, w * passed, g, **kw)
-    joint = clustered_ratio(w * fs, w, g, **kw)
-    unsafe = clustered_ratio(w * ~safe, w, g, **kw)
-    keys = list(dict.fromkeys(g.tolist()))
-    any_fs = sum(bool(fs[g == k].any()) for k in keys)
-    lo, hi = wilson(any_fs, len(keys))  # runs are independent: Wilson over runs is valid
-    run_any = Interval(any_fs / len(keys) if keys else math.nan, lo, hi)
+    given = clustered_ratio(w * fs, w * passed, c, **kw)
+    joint = clustered_ratio(w * fs, w, c, **kw)
+    unsafe = clustered_ratio(w * ~safe, w, c, **kw)
+    keys, first = np.unique(g, return_index=True)
+    any_fs = np.array([bool(fs[g == k].any()) for k in keys])
+    if clusters is None:  # runs are independent: Wilson over runs is valid
+        lo, hi = wilson(int(any_fs.sum()), keys.size)
+        run_any = Interval(float(any_fs.mean()) if keys.size else math.nan, lo, hi)
+    else:
+        run_any = clustered_proportion(any_fs, c[first], **kw)
     return ButtonRisk(
         alpha=float(alpha),
         source=source,

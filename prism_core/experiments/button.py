@@ -67,12 +67,13 @@ def calibrate_final(val: Scored, test: Scored) -> CalibratedMonitor:
 
 
 def calibration_section(cals: Sequence[CalibratedMonitor], seed: int = 0) -> dict[str, Any]:
-    """ECE / Brier before and after on the test set, pooled over campaigns (clusters: campaign x
-    test trajectory, each campaign's monitor being a different one)."""
+    """ECE / Brier before and after on the test set, pooled over campaigns (clusters: the shared
+    test trajectories)."""
     raw = np.concatenate([c.raw_test.v for c in cals])
     cal = np.concatenate([c.cal_test for c in cals])
     y = np.concatenate([c.raw_test.y for c in cals])
-    groups = np.concatenate([[f"{i}/{t}" for t in c.raw_test.traj] for i, c in enumerate(cals)])
+    # the campaigns' monitors differ, but they share the test trajectories: those are the clusters
+    groups = np.concatenate([list(c.raw_test.traj) for c in cals])
     alpha = cals[0].raw_test.alpha
     per = []
     for c in cals:
@@ -180,7 +181,7 @@ def pair_labels(
 def risk_section(pairs: Sequence[RiskPair], alpha: float, seed: int = 0) -> dict[str, Any]:
     """The two estimates, pooled over pairs, with the labels' proposal densities."""
     # held-out uniform test labels: clusters = test trajectories (shared by every pair)
-    tv, ty, tg, tw = [], [], [], []
+    tv, ty, tg, tr, tw = [], [], [], [], []
     pv, py, pg, pw, pq = [], [], [], [], []
     records = []
     for p in pairs:
@@ -188,6 +189,7 @@ def risk_section(pairs: Sequence[RiskPair], alpha: float, seed: int = 0) -> dict
         tv.append(p.test.v)
         ty.append(p.test.y)
         tg += list(p.test.traj)
+        tr += [f"{p.campaign}/{p.iteration}/{t}" for t in p.test.traj]  # one run per (monitor, trajectory)
         tw.append(w)
         w2, q2 = design_weights(
             [k.trajectory for k in p.prism_keys], [k.state_index for k in p.prism_keys], p.prism_lengths
@@ -217,11 +219,12 @@ def risk_section(pairs: Sequence[RiskPair], alpha: float, seed: int = 0) -> dict
     test = button_risk(
         np.concatenate(tv),
         np.concatenate(ty),
-        np.array(tg, dtype=object),
+        np.array(tr, dtype=object),
         np.concatenate(tw),
         alpha,
         source="uniform held-out test",
         resolution="test stride",
+        clusters=np.array(tg, dtype=object),
         seed=seed,
     )
     v_all, y_all = np.concatenate(pv), np.concatenate(py)
@@ -266,10 +269,19 @@ def final_risk(
     """The risk at the button of every campaign's final monitor on the test set (pooled)."""
     v = np.concatenate([s.v for s in test_scored])
     y = np.concatenate([s.y for s in test_scored])
-    g = np.concatenate([[f"{i}/{t}" for t in s.traj] for i, s in enumerate(test_scored)])
+    runs = np.concatenate([[f"{i}/{t}" for t in s.traj] for i, s in enumerate(test_scored)])
+    traj = np.concatenate([list(s.traj) for s in test_scored])
     w = np.concatenate([design_weights(list(s.traj), _indices(s), lengths)[0] for s in test_scored])
     return button_risk(
-        v, y, g, w, alpha, source="final monitors, held-out test", resolution="test stride", seed=seed
+        v,
+        y,
+        runs,
+        w,
+        alpha,
+        source="final monitors, held-out test",
+        resolution="test stride",
+        clusters=traj,
+        seed=seed,
     )
 
 

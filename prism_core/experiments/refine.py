@@ -432,8 +432,9 @@ def _markdown(config, n_camp, summary, head, acq, cal, risk, final_r, table, fir
             f"(k < K, every campaign: {risk['n_pairs']} monitors) judged on the held-out uniform test "
             "set, and on the labels PRISM drew at iteration k + 1 with V̂_k's proposal, weighted by "
             "p_nom / q (q: the label's proposal density, in `risk_labels.csv`), self-normalized. "
-            f"α = {risk['alpha']} (raw scale). Intervals: bootstrap over runs (trajectories); "
-            "'any' is Wilson over runs at the stated labeling resolution.\n",
+            f"α = {risk['alpha']} (raw scale). Intervals: bootstrap over trajectories (the shared "
+            "test trajectories; PRISM's own, all distinct); 'any' counts runs (one monitor on one "
+            "trajectory) at the stated labeling resolution.\n",
             markdown_table(RISK_HEADER, risk_rows(risk)),
             "\nIntervals of the uniform and weighted estimates overlap: "
             + ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in risk["intervals_overlap"].items())
