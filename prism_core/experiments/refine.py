@@ -182,9 +182,7 @@ def refine(
             p.campaign = r
         runs.append(run)
         sessions.append(sess)
-    data = _report(config, out, runs, sessions, acquisitions, n_cmp, n_boot)
-    data["wall_seconds"] = round(time.monotonic() - started, 1)
-    return data
+    return _report(config, out, runs, sessions, acquisitions, n_cmp, n_boot, started)
 
 
 def _report(
@@ -195,6 +193,7 @@ def _report(
     acquisitions: tuple[str, ...],
     n_cmp: int,
     n_boot: int,
+    started: float,
 ) -> dict[str, Any]:
     roles = config.roles()
     first, main = runs[0], sessions[0]
@@ -276,6 +275,8 @@ def _report(
     mon.save(out / "refine_monitor.pt")
     if risk_labels:
         _write_csv(out / "risk_labels.csv", risk_labels)
+    # campaigns and analysis; labels and monitors served by the caches cost only their loading
+    data["wall_seconds"] = round(time.monotonic() - started, 1)
     data["files"] = [str(p) for p in write_report(out, "refine", data, md, figures)]
     return data
 
