@@ -1,4 +1,7 @@
-"""The stoppability monitor V̂(x) ∈ [0, 1] = P(safe | x): a small MLP on standardized features.
+"""The stoppability monitor V̂(x) ∈ [0, 1]: a small MLP on standardized features.
+
+The raw output is a class-weighted score (both classes weigh the same), not P(safe | x); it reads as
+that probability only through the calibration map fitted on validation data (``reliability``).
 
 Training minimises the class-weighted binary cross-entropy of eq. (4): every sample of class c
 weighs n / (2 n_c), so both classes carry the same total weight however rare unsafe states are.
