@@ -7,6 +7,7 @@ whatever produces trajectories and labels (local engine here, RQ workers in the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol
 
@@ -123,10 +124,10 @@ def execute_train(
             "unsafe_acc": m.unsafe_acc,
             "false_safe_rate": m.false_safe_rate,
             "auroc": m.auroc,
-            "safe_acc_ci": m.safe_acc_ci,
-            "unsafe_acc_ci": m.unsafe_acc_ci,
-            "false_safe_ci": m.false_safe_ci,
-            "auroc_ci": m.auroc_ci,
+            "safe_acc_ci": _interval(m.safe_acc_ci),
+            "unsafe_acc_ci": _interval(m.unsafe_acc_ci),
+            "false_safe_ci": _interval(m.false_safe_ci),
+            "auroc_ci": _interval(m.auroc_ci),
             "ci_method": m.ci_method,
         }
     result = IterationResult(**row, warnings=warnings)
@@ -135,6 +136,13 @@ def execute_train(
         store.put_monitor(k, monitor)
     store.put_iteration(result)
     return monitor, result
+
+
+def _interval(ci: tuple[float, float] | None) -> tuple[float, float] | None:
+    """An interval, or None where the metric is undefined (a class absent: its warning says so)."""
+    if ci is None or any(math.isnan(v) for v in ci):
+        return None
+    return ci
 
 
 def class_warnings(role: str, y: np.ndarray) -> list[str]:
