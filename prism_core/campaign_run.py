@@ -7,6 +7,7 @@ whatever produces trajectories and labels (local engine here, RQ workers in the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol
 
@@ -66,17 +67,22 @@ class LocalExecutor:
         )
 
 
+Trainer = Callable[..., Monitor]
+
+
 def execute_train(
-    planner: CampaignPlanner, store: CampaignStore, action: Train
+    planner: CampaignPlanner, store: CampaignStore, action: Train, train: Trainer = train_monitor
 ) -> tuple[Monitor, IterationResult]:
-    """Train (or reuse the stored) monitor of ``action.iteration``, evaluate it, store monitor + row."""
+    """Train (or reuse the stored) monitor of ``action.iteration``, evaluate it, store monitor + row.
+
+    ``train`` is ``train_monitor`` or a drop-in with the same result (experiments' monitor cache)."""
     cfg = planner.cfg
     k = action.iteration
     x, y = planner.xy(store, action.selection)
     monitor = store.get_monitor(k)
     fresh = monitor is None
     if monitor is None:  # else: a restart found it stored without its row; reuse it
-        monitor = train_monitor(
+        monitor = train(
             x,
             y,
             feature_names=list(planner.scenario.feature_names()),
@@ -100,22 +106,29 @@ def execute_train(
         "n_test": len(test_req),
         "provenance": provenance(planner.scenario),
     }
-    _, y_val = planner.xy(store, val_req)
+    x_val, y_val = planner.xy(store, val_req)
     warnings = class_warnings("validation", y_val) + class_warnings("training", y)
+    if y_val.size:
+        mv = evaluate(monitor.predict(x_val), y_val, cfg.alpha)
+        row |= {"val_safe_acc": mv.safe_acc, "val_unsafe_acc": mv.unsafe_acc, "val_auroc": mv.auroc}
     if not test_req:
         warnings.append("no test set (n_test = 0): no accuracy is reported")
     if test_req:
-        xt, yt = planner.xy(store, test_req)
+        xt, yt, gt = planner.xyg(store, test_req)
         warnings += class_warnings("test", yt)
-        m = evaluate(monitor.predict(xt), yt, cfg.alpha)
+        # test states come in trajectories: intervals resample trajectories, not states
+        m = evaluate(monitor.predict(xt), yt, cfg.alpha, groups=gt)
         row |= {
             "test_unsafe_ratio": m.unsafe_ratio,
             "safe_acc": m.safe_acc,
             "unsafe_acc": m.unsafe_acc,
             "false_safe_rate": m.false_safe_rate,
             "auroc": m.auroc,
-            "safe_acc_ci": m.safe_acc_ci,
-            "unsafe_acc_ci": m.unsafe_acc_ci,
+            "safe_acc_ci": _interval(m.safe_acc_ci),
+            "unsafe_acc_ci": _interval(m.unsafe_acc_ci),
+            "false_safe_ci": _interval(m.false_safe_ci),
+            "auroc_ci": _interval(m.auroc_ci),
+            "ci_method": m.ci_method,
         }
     result = IterationResult(**row, warnings=warnings)
     if fresh:  # monitor first, row second: a row always has its monitor stored
@@ -123,6 +136,13 @@ def execute_train(
         store.put_monitor(k, monitor)
     store.put_iteration(result)
     return monitor, result
+
+
+def _interval(ci: tuple[float, float] | None) -> tuple[float, float] | None:
+    """An interval, or None where the metric is undefined (a class absent: its warning says so)."""
+    if ci is None or any(math.isnan(v) for v in ci):
+        return None
+    return ci
 
 
 def class_warnings(role: str, y: np.ndarray) -> list[str]:
@@ -145,6 +165,7 @@ def drive(
     chunk: int = 256,
     progress: Progress | None = None,
     max_actions: int | None = None,
+    train: Trainer = train_monitor,
 ) -> Done | None:
     """Run the campaign to the end (or for ``max_actions`` actions, to simulate an interruption).
 
@@ -163,7 +184,7 @@ def drive(
         elif isinstance(action, NeedLabels):
             label_requests(store, executor, action, chunk, progress)
         elif isinstance(action, Train):
-            execute_train(planner, store, action)
+            execute_train(planner, store, action, train)
             if progress:
                 progress("iterations", action.iteration + 1, planner.cfg.iterations + 1)
         done_actions += 1
