@@ -7,6 +7,10 @@ ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_
     MUJOCO_GL=disable PRISM_DATA_DIR=/data
 # /assets belongs to prism so that a fresh named volume mounted there (docker copies the mount
 # point's owner into it) is writable by the `assets` init service
+# EGL and Mesa's software rasterizer: workers render label replays offscreen (MUJOCO_GL=egl in
+# the worker's compose environment); the other services keep MUJOCO_GL=disable
+RUN apt-get update && apt-get install -y --no-install-recommends libegl1 libgl1-mesa-dri \
+ && rm -rf /var/lib/apt/lists/*
 RUN useradd --create-home --uid 1000 prism && mkdir -p /data /assets && chown prism /data /assets
 WORKDIR /app
 

@@ -104,6 +104,10 @@ services:
   worker:
     # no container_name and no ports, so `--scale worker=N` can start N of them
     <<: *prism-service
+    # replays render offscreen: EGL on the image's Mesa (software GL, no GPU needed)
+    environment:
+      <<: *prism-env
+      MUJOCO_GL: egl
     command: ["prism", "worker"]
 
 volumes:

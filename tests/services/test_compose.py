@@ -91,6 +91,16 @@ def test_worker_can_be_scaled():
     assert "container_name" not in worker and "ports" not in worker
 
 
+def test_workers_can_render_replays_and_keep_the_shared_settings():
+    env = COMPOSE["services"]["worker"]["environment"]
+    assert env["MUJOCO_GL"] == "egl"
+    # overriding the environment must not drop the settings every service shares
+    assert env["PRISM_DATABASE_URL"] == COMPOSE["services"]["api"]["environment"]["PRISM_DATABASE_URL"]
+    assert "PRISM_ASSETS" in env and "PRISM_REDIS_URL" in env
+    runs = " ".join(i for i in _instructions() if i.startswith("RUN "))
+    assert "libegl1" in runs and "libgl1-mesa-dri" in runs
+
+
 def test_commands_exist_and_env_names_are_settings():
     runner = CliRunner()
     for name in PRISM:
