@@ -15,6 +15,7 @@ MCAP log time, in file order: choosing one clock and ordering by it is the reade
 from __future__ import annotations
 
 import json
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -232,7 +233,7 @@ def timing_cols(
 # ---------------------------------------------------------------- per-channel decoders
 
 
-class ChannelDecoder:
+class ChannelDecoder(ABC):
     """Decodes the messages of one channel batch by batch; ``count`` messages so far.
 
     With a ``grid``, a JSON channel is read lazily: once its first message is checked, a message
@@ -269,8 +270,9 @@ class ChannelDecoder:
         self._take(buf, refs)
         self.count += len(refs.starts)
 
+    @abstractmethod
     def _take(self, buf: bytes, refs: MessageRefs) -> None:
-        raise NotImplementedError
+        """Decode one batch of this channel's messages into the decoder's columns."""
 
     @property
     def lazy(self) -> bool:
