@@ -6,10 +6,10 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from prism_core.engine.labeling import StateRef
+from prism_core.engine.labels import Label, Reason
+from prism_core.engine.randomization import DRDraw
 from prism_core.errors import InputError
-from prism_core.labeling import StateRef
-from prism_core.labels import Label, Reason
-from prism_core.randomization import DRDraw
 from prism_core.replay.record import ReplayRequest
 from prism_core.replay.score import onnx_v_hat
 from prism_core.scenarios import get_scenario

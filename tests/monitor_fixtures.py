@@ -6,7 +6,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from prism_core.monitor import Monitor, MonitorConfig, train_monitor
+from prism_core.learning.monitor import Monitor, MonitorConfig, train_monitor
 from prism_core.scenarios import get_scenario
 
 

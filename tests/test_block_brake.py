@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prism_core.labeling import label_states, label_trajectory
-from prism_core.labels import Reason
-from prism_core.randomization import DRDraw, DRRanges
+from prism_core.engine.labeling import label_states, label_trajectory
+from prism_core.engine.labels import Reason
+from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.scenarios import get_scenario
 
 

@@ -6,7 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from prism_core.calibration import (
+from prism_core.engine.labeling import label_states
+from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.errors import InputError
+from prism_core.learning.calibration import (
     binom_cdf,
     calibrate,
     clopper_pearson_upper,
@@ -14,11 +17,8 @@ from prism_core.calibration import (
     hb_upper,
     min_unsafe_for,
 )
-from prism_core.errors import InputError
-from prism_core.labeling import label_states
-from prism_core.metrics import evaluate
-from prism_core.monitor import MonitorConfig, train_monitor
-from prism_core.randomization import DRDraw, DRRanges
+from prism_core.learning.metrics import evaluate
+from prism_core.learning.monitor import MonitorConfig, train_monitor
 from prism_core.scenarios import get_scenario
 
 

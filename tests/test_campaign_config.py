@@ -13,7 +13,7 @@ from prism_core.campaign import (
     MemoryStore,
     scenario_config,
 )
-from prism_core.campaign_run import LocalExecutor, drive
+from prism_core.campaign.run import LocalExecutor, drive
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 

@@ -15,7 +15,7 @@ from prism_core.campaign import (
     NeedTrajectories,
     Train,
 )
-from prism_core.campaign_run import LocalExecutor, drive
+from prism_core.campaign.run import LocalExecutor, drive
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 
@@ -188,7 +188,7 @@ def test_nominal_contacts_are_left_out_of_training_and_metrics_unless_kept(scena
     never opens a window on one."""
     from dataclasses import replace
 
-    from prism_core.labels import Reason
+    from prism_core.engine.labels import Reason
 
     cfg = CampaignConfig(**SMALL)
     store, _ = _run(cfg, scenario)

@@ -10,9 +10,9 @@ import pytest
 from typer.testing import CliRunner
 
 from prism_core.cli import app
-from prism_core.labels import Label
+from prism_core.engine.labels import Label
+from prism_core.engine.trajectory import Trajectory
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 
 runner = CliRunner()
 

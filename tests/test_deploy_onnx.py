@@ -22,8 +22,8 @@ import pytest
 from prism_core.deploy.card import CARD_KEY
 from prism_core.deploy.export import card_paths, deployment, export_deployable
 from prism_core.errors import InputError
-from prism_core.monitor import Monitor, MonitorConfig, train_monitor
-from prism_core.reliability import CalibrationMap
+from prism_core.learning.monitor import Monitor, MonitorConfig, train_monitor
+from prism_core.learning.reliability import CalibrationMap
 
 RUNNER = Path(__file__).resolve().parents[1] / "prism_core" / "deploy" / "run_onnx.py"
 N_STATES = 1000

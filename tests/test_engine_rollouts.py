@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from prism_core.dr_apply import DRPlan
-from prism_core.labeling import StateRef, label_states, stop_probability, wilson_interval
-from prism_core.labels import Reason
-from prism_core.randomization import DRDraw
-from prism_core.rollout import EngineStats
+from prism_core.engine.dr_apply import DRPlan
+from prism_core.engine.labeling import StateRef, label_states, stop_probability, wilson_interval
+from prism_core.engine.labels import Reason
+from prism_core.engine.randomization import DRDraw
+from prism_core.engine.rollout import EngineStats
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.block_brake import KV, BlockBrakeScenario
 

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from prism_core.campaign import scenario_config
 from prism_core.cli import app
 from prism_core.experiments.refine import refine
-from prism_core.monitor import Monitor
+from prism_core.learning.monitor import Monitor
 
 runner = CliRunner()
 SMALL = dict(iterations=1, n_test=6, n_val=2)

@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from prism_core.labels import REASONS, Reason
+from prism_core.engine.labels import REASONS, Reason
+from prism_core.engine.trajectory import Trajectory
 from prism_core.robots.g1 import constants as C
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.g1_conveyor.judge import DWELL, G1Judge
-from prism_core.trajectory import Trajectory
 
 pytestmark = pytest.mark.g1
 
@@ -306,8 +306,8 @@ def test_controller_rows_of_the_wrong_width_are_refused(sc, traj):
 
 
 def test_labels_name_the_offence_and_its_severity(sc):
-    from prism_core.labeling import label_states
-    from prism_core.randomization import DRDraw
+    from prism_core.engine.labeling import label_states
+    from prism_core.engine.randomization import DRDraw
 
     def hand_on_cart(m, d):  # the cart's top plate pressing 2 mm onto the right hand, from above
         for joint, q in (("right_shoulder_pitch_joint", -1.3), ("right_elbow_joint", 0.2)):  # arm forward

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from prism_core.campaign import LabelKey
-from prism_core.labelcache import CachedExecutor, LabelCache, content_digest
-from prism_core.randomization import DRRanges
+from prism_core.campaign.labelcache import CachedExecutor, LabelCache, content_digest
+from prism_core.engine.randomization import DRRanges
 from prism_core.scenarios import get_scenario
 
 
@@ -15,7 +15,7 @@ class _Counting:
 
     def __init__(self) -> None:
         from prism_core.campaign import CampaignConfig
-        from prism_core.campaign_run import LocalExecutor
+        from prism_core.campaign.run import LocalExecutor
 
         self.inner = LocalExecutor(get_scenario("block_brake"), CampaignConfig(scenario="block_brake"), 1)
         self.asked = 0
@@ -54,7 +54,7 @@ def test_labels_of_another_engine_version_are_not_served(tmp_path, monkeypatch):
     labels = _Counting().label(traj, "sim-2", reqs)
     cache.put_labels(content_digest(traj), list(zip(reqs, labels, strict=True)))
     assert len(cache.get_labels(content_digest(traj), reqs)) == 2
-    monkeypatch.setattr("prism_core.labelcache.physics_tag", lambda: "mujoco-0.0.0")
+    monkeypatch.setattr("prism_core.campaign.labelcache.physics_tag", lambda: "mujoco-0.0.0")
     other = LabelCache(tmp_path, sc.name, sc.version, DRRanges())
     assert other.get_labels(content_digest(traj), reqs) == {}
     assert other.trajectory_path("sim-2") != cache.trajectory_path("sim-2")

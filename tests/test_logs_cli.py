@@ -10,8 +10,8 @@ from logs_fixtures import make_log, mcap_bytes
 from typer.testing import CliRunner
 
 from prism_core.cli import app
+from prism_core.engine.trajectory import Trajectory
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 
 runner = CliRunner()
 

@@ -115,8 +115,8 @@ def test_cli_writes_logs_and_scenes(tmp_path) -> None:
 def test_uploaded_stand_in_log_is_labeled_like_a_simulated_trajectory() -> None:
     from logs_fixtures import mcap_bytes
 
-    from prism_core.labeling import label_trajectory
-    from prism_core.randomization import DRRanges
+    from prism_core.engine.labeling import label_trajectory
+    from prism_core.engine.randomization import DRRanges
 
     sc = get_scenario("block_brake")
     log, scene = shifted_log(sc, 11, DynamicsShift(joint_noise=0.0))

@@ -7,11 +7,11 @@ import io
 import numpy as np
 import pytest
 
+from prism_core.engine.state_layout import state_slices
+from prism_core.engine.trajectory import Trajectory
 from prism_core.logs import write_mcap
 from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import import_log, trajectory_to_log
-from prism_core.state_layout import state_slices
-from prism_core.trajectory import Trajectory
 
 pytestmark = pytest.mark.g1
 
@@ -91,7 +91,7 @@ def test_g1_scene_must_place_the_furniture(g1, run: Trajectory) -> None:
 
 
 def test_imported_log_labels_like_the_simulated_run(g1, run: Trajectory) -> None:
-    from prism_core.labeling import label_trajectory
+    from prism_core.engine.labeling import label_trajectory
 
     buf = io.BytesIO()
     write_mcap(trajectory_to_log(run, g1), buf, "ros2")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from prism_core.errors import InputError
-from prism_core.metrics import alpha_sweep, auroc, evaluate, wilson
+from prism_core.learning.metrics import alpha_sweep, auroc, evaluate, wilson
 
 
 def test_counts_on_a_hand_built_example():

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from prism_core.errors import InputError
-from prism_core.losses import bce, class_weights
-from prism_core.metrics import evaluate
-from prism_core.monitor import Monitor, MonitorConfig, train_monitor
+from prism_core.learning.losses import bce, class_weights
+from prism_core.learning.metrics import evaluate
+from prism_core.learning.monitor import Monitor, MonitorConfig, train_monitor
 
 NAMES = ["a", "b", "c"]
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from prism_core.errors import InputError
-from prism_core.monitor import Monitor, MonitorConfig, train_monitor
-from prism_core.reliability import CalibrationMap
+from prism_core.learning.monitor import Monitor, MonitorConfig, train_monitor
+from prism_core.learning.reliability import CalibrationMap
 
 TEMPERATURE = CalibrationMap(kind="temperature", temperature=2.5, bias=-0.3)
 ISOTONIC = CalibrationMap(kind="isotonic", knots_x=(0.05, 0.4, 0.6, 0.97), knots_y=(0.0, 0.2, 0.2, 0.9))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from prism_core.errors import InputError
-from prism_core.reliability import (
+from prism_core.learning.reliability import (
     brier,
     choose_map,
     ece,

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from prism_core.engine.labeling import StateRef, label_states, label_trajectory
+from prism_core.engine.labels import Label, Reason
+from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.errors import InputError
-from prism_core.labeling import StateRef, label_states, label_trajectory
-from prism_core.labels import Label, Reason
-from prism_core.randomization import DRDraw, DRRanges
 from prism_core.replay import encode
 from prism_core.replay.mistakes import confident_mistakes
 from prism_core.replay.record import ReplayRequest, check_reproduces, record
@@ -156,7 +156,7 @@ def test_prism_replay_mistakes_renders_the_most_confident_ones(bb, tmp_path):
               "--out", str(tmp_path / "mistakes"), "--json")
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout)
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
     m = Monitor.load(mon)
     v = m.predict(sc.features(traj.physics[[lab.state_index for lab in labels]],

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from prism_core.campaign import CampaignConfig, CampaignPlanner, MemoryStore
-from prism_core.campaign_run import LocalExecutor, drive
-from prism_core.risk import button_risk, design_weights, voronoi_cells
-from prism_core.sampling import WindowRule, uniform_indices, window_candidates
+from prism_core.campaign.run import LocalExecutor, drive
+from prism_core.learning.risk import button_risk, design_weights, voronoi_cells
+from prism_core.learning.sampling import WindowRule, uniform_indices, window_candidates
 from prism_core.scenarios import get_scenario
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from prism_core.errors import InputError
-from prism_core.sampling import (
+from prism_core.learning.sampling import (
     WindowRule,
     class_balanced,
     conformal_quantile,

@@ -15,10 +15,10 @@ from monitor_fixtures import block_brake_monitor
 from typer.testing import CliRunner
 
 from prism_core.cli import app
+from prism_core.learning.monitor import MonitorConfig, train_monitor
 from prism_core.logs import write_mcap
 from prism_core.logs.convert import import_log, trajectory_to_log
 from prism_core.logs.writer import DEFAULT_START_NS
-from prism_core.monitor import MonitorConfig, train_monitor
 from prism_core.scenarios import get_scenario
 from prism_core.score.mcap_out import TOPIC_DECISION, TOPIC_SCORE
 

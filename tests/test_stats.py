@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 
-from prism_core.metrics import auroc, evaluate, wilson
-from prism_core.stats import (
+from prism_core.learning.metrics import auroc, evaluate, wilson
+from prism_core.learning.stats import (
     bootstrap_mean,
     bootstrap_statistic,
     clustered_auroc,

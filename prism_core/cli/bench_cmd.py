@@ -7,10 +7,10 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from prism_core.bench import run_bench
 from prism_core.cli import app, console, examples, friendly_errors, out, print_json
+from prism_core.engine.bench import run_bench
+from prism_core.engine.trajectory import Trajectory
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 
 bench_app = typer.Typer(help="Benchmarks (figures only; nothing is asserted).")
 app.add_typer(bench_app, name="bench")

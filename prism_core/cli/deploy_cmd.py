@@ -17,7 +17,7 @@ from prism_core.errors import InputError
 
 
 def _load_monitor(path: Path):
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
     return Monitor.load(path)
 
@@ -51,7 +51,7 @@ def export_cmd(
 ) -> None:
     """Write the deployable ONNX (observation in; features, calibration, V̂ and decision inside)."""
     from prism_core.deploy.export import card_paths, check_deployable, export_deployable
-    from prism_core.trajectory import Trajectory
+    from prism_core.engine.trajectory import Trajectory
 
     mon = _load_monitor(monitor)
     scenario = _scenario_of(mon)

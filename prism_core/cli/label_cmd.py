@@ -12,13 +12,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from prism_core.cli import app, console, examples, friendly_errors, out, print_json
+from prism_core.engine.label_summary import summarize
+from prism_core.engine.labeling import label_states, trajectory_requests
+from prism_core.engine.randomization import DRRanges
+from prism_core.engine.rollout import EngineStats
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.label_summary import summarize
-from prism_core.labeling import label_states, trajectory_requests
-from prism_core.randomization import DRRanges
-from prism_core.rollout import EngineStats
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 
 
 @app.command(

@@ -342,8 +342,8 @@ def train_cmd(
     json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Label nominal seeds uniformly and train a monitor on them."""
-    from prism_core.monitor import MonitorConfig, train_monitor
-    from prism_core.sampling import class_balanced
+    from prism_core.learning.monitor import MonitorConfig, train_monitor
+    from prism_core.learning.sampling import class_balanced
 
     with stage_progress() as p:
         sess, x, y, _ = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
@@ -399,8 +399,8 @@ def calibrate_cmd(
     json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Choose α so the false-safe rate is <= ε with confidence 1 - δ; report bound and Safe accuracy."""
-    from prism_core.calibration import calibrate
-    from prism_core.monitor import Monitor
+    from prism_core.learning.calibration import calibrate
+    from prism_core.learning.monitor import Monitor
 
     mon = Monitor.load(monitor)
     if mon.scenario != scenario:

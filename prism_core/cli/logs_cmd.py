@@ -11,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from prism_core.cli import app, friendly_errors, out, print_json
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.logs import read_mcap, write_mcap
 from prism_core.logs.adapters import adapter_for
@@ -19,7 +20,6 @@ from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.model import LogSummary
 from prism_core.logs.writer import ENCODINGS
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 
 logs_app = typer.Typer(help="Robot logs as MCAP (JSON or ROS 2 CDR): export, inspect, import.")
 app.add_typer(logs_app, name="logs")

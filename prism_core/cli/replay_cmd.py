@@ -10,8 +10,9 @@ import typer
 from prism_core.cli import app, examples, friendly_errors, out, print_json
 from prism_core.cli.label_cmd import dr_ranges, trajectory_files
 from prism_core.cli.progress import stage_progress
+from prism_core.engine.labels import Label
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.labels import Label
 from prism_core.replay.mistakes import confident_mistakes
 from prism_core.replay.record import ReplayRequest
 from prism_core.replay.render import RenderOptions
@@ -19,7 +20,6 @@ from prism_core.replay.run import ReplayResult, replay
 from prism_core.replay.source import find_trajectory, from_index, from_label, read_labels
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.base import Scenario
-from prism_core.trajectory import Trajectory
 
 
 def parse_size(size: str) -> tuple[int, int]:
@@ -109,7 +109,7 @@ def replay_target(out_path: Path | None, frames: Path | None, count: int) -> tup
 def _load_monitor(path: Path | None):  # -> Monitor | None (torch is imported only when asked for)
     if path is None:
         return None
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
     return Monitor.load(path)
 

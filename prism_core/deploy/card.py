@@ -17,7 +17,7 @@ from prism_core.deploy.layout import ObservationLayout
 from prism_core.provenance import provenance
 
 if TYPE_CHECKING:
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
 CARD_FORMAT = "prism-model-card"
 CARD_VERSION = 1

@@ -23,7 +23,7 @@ from prism_core.deploy.ops import GraphBuilder, make_model, tensor
 from prism_core.errors import InputError
 
 if TYPE_CHECKING:
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
     from prism_core.scenarios.base import Scenario
 
 

@@ -15,10 +15,10 @@ import numpy as np
 from onnx import TensorProto
 
 from prism_core.deploy.ops import GraphBuilder
-from prism_core.reliability import LOGIT_EPS, CalibrationMap
+from prism_core.learning.reliability import LOGIT_EPS, CalibrationMap
 
 if TYPE_CHECKING:
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
 
 def monitor_head(g: GraphBuilder, mon: Monitor, features: str) -> str:

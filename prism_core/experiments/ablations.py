@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.baselines import train_on
 from prism_core.campaign import CampaignConfig
+from prism_core.campaign.baselines import train_on
+from prism_core.engine.randomization import DRRanges
 from prism_core.errors import InputError
 from prism_core.experiments.common import (
     Session,
@@ -26,8 +27,7 @@ from prism_core.experiments.common import (
     scaled_stride,
     write_report,
 )
-from prism_core.metrics import alpha_sweep, evaluate, pct
-from prism_core.randomization import DRRanges
+from prism_core.learning.metrics import alpha_sweep, evaluate, pct
 
 PERTURBATIONS: dict[str, dict[str, tuple[float, float]]] = {
     "None (default)": {},

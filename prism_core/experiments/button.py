@@ -1,13 +1,13 @@
 """Two sections of the refine report: the calibrated V̂ and the risk at the button.
 
 **Calibration.** For each campaign's final PRISM monitor a map (identity, temperature, isotonic)
-is chosen on the validation set by cross-fitted ECE (prism_core.reliability.choose_map) and applied
+is chosen on the validation set by cross-fitted ECE (prism_core.learning.reliability.choose_map) and applied
 to the test set; the report gives ECE and Brier before and after (pooled over campaigns, with a
 test-trajectory bootstrap interval) and the decision threshold α on the calibrated scale: V̂_raw ≥ α
 is the same decision as V̂_cal ≥ map(α) for a strictly increasing map (temperature); an isotonic
 map is flat in places, so there the calibrated decision is stated with its own test metrics.
 
-**Risk at the button** (prism_core.risk). Monitor V̂_k of campaign r is judged twice under the
+**Risk at the button** (prism_core.learning.risk). Monitor V̂_k of campaign r is judged twice under the
 nominal trigger distribution: on the uniformly labeled held-out test trajectories, and on the
 labels PRISM itself drew at iteration k + 1 with V̂_k's proposal (fresh trajectories, never trained
 on by V̂_k), importance-weighted. Pooled over every (r, k) with k < K, both estimate the same mean
@@ -26,10 +26,17 @@ import numpy as np
 
 from prism_core.campaign import CampaignStore, LabelKey
 from prism_core.experiments.evidence import Scored, scored
-from prism_core.metrics import evaluate
-from prism_core.reliability import N_BINS, CalibrationChoice, brier, choose_map, ece, reliability_bins
-from prism_core.risk import ButtonRisk, button_risk, design_weights, intervals_overlap
-from prism_core.stats import Interval, bootstrap_statistic, cluster_codes
+from prism_core.learning.metrics import evaluate
+from prism_core.learning.reliability import (
+    N_BINS,
+    CalibrationChoice,
+    brier,
+    choose_map,
+    ece,
+    reliability_bins,
+)
+from prism_core.learning.risk import ButtonRisk, button_risk, design_weights, intervals_overlap
+from prism_core.learning.stats import Interval, bootstrap_statistic, cluster_codes
 
 
 def weighted_ece(p: np.ndarray, y: np.ndarray, w: np.ndarray, n_bins: int = N_BINS) -> float:
@@ -294,7 +301,7 @@ def _indices(s: Scored) -> list[int]:
 
 def risk_rows(sec: dict[str, Any]) -> list[list[str]]:
     """Markdown rows: one per estimator."""
-    from prism_core.metrics import pct
+    from prism_core.learning.metrics import pct
 
     def cell(d: dict[str, Any]) -> str:
         lo, hi = d["ci"]

@@ -12,16 +12,16 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.baselines import ensure_labels, ensure_trajectories, uniform_requests
 from prism_core.campaign import CampaignConfig, CampaignPlanner, CampaignStore, LabelKey, MemoryStore
-from prism_core.campaign_run import LocalExecutor
-from prism_core.labelcache import CachedExecutor, LabelCache
-from prism_core.metrics import pct
-from prism_core.monitor import train_monitor
-from prism_core.monitorcache import MonitorCache
+from prism_core.campaign.baselines import ensure_labels, ensure_trajectories, uniform_requests
+from prism_core.campaign.labelcache import CachedExecutor, LabelCache
+from prism_core.campaign.run import LocalExecutor
+from prism_core.engine.trajectory import Trajectory
+from prism_core.experiments.monitorcache import MonitorCache
+from prism_core.learning.metrics import pct
+from prism_core.learning.monitor import train_monitor
 from prism_core.provenance import provenance, summary_line
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 
 Progress = Callable[[str, int, int], None]
 

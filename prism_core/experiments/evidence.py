@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.stats import N_BOOT, Interval, cluster_counts, percentile, weighted_auroc
+from prism_core.learning.stats import N_BOOT, Interval, cluster_counts, percentile, weighted_auroc
 
 METRICS = ("safe_acc", "unsafe_acc", "false_safe_rate", "auroc")
 HEADLINE_METRICS = ("unsafe_acc", "auroc")

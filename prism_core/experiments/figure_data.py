@@ -9,7 +9,7 @@ import numpy as np
 
 from prism_core.campaign import CampaignPlanner, CampaignStore
 from prism_core.experiments.figures import plane_coordinates
-from prism_core.monitor import Monitor
+from prism_core.learning.monitor import Monitor
 
 MAX_POINTS = 600  # per trajectory curve: enough for a plot, small enough for a page
 

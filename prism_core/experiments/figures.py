@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
 
-from prism_core.monitor import Monitor
+from prism_core.learning.monitor import Monitor
 
 _PHASE_COLOURS = plt.get_cmap("Pastel1").colors
 
@@ -23,7 +23,7 @@ def plane_coordinates(
     """Where a state is in the plane: the free base (x, y) of a floating robot, else 2 features."""
     model = scenario.model()
     if model.njnt and model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE:
-        from prism_core.state_layout import state_slices
+        from prism_core.engine.state_layout import state_slices
 
         q = state_slices(model, scenario.state_spec)["qpos"]
         return physics[:, q.start], physics[:, q.start + 1], "base x (m)", "base y (m)"

@@ -18,8 +18,8 @@ import numpy as np
 from prism_core.campaign import CampaignConfig
 from prism_core.experiments.button import _clustered_score, _wbrier, weighted_ece
 from prism_core.experiments.common import Session, markdown_table, write_report
-from prism_core.metrics import evaluate, pct
-from prism_core.reliability import choose_map
+from prism_core.learning.metrics import evaluate, pct
+from prism_core.learning.reliability import choose_map
 
 #: recipe name -> overrides of the campaign's monitor settings (MonitorConfig fields)
 RECIPES: dict[str, dict[str, Any]] = {

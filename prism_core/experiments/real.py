@@ -14,8 +14,9 @@ import hashlib
 from pathlib import Path
 from typing import Any
 
-from prism_core.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
 from prism_core.campaign import CampaignConfig, IterationResult
+from prism_core.campaign.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
+from prism_core.engine.trajectory import Trajectory
 from prism_core.experiments.common import (
     TABLE_I_HEADER,
     Progress,
@@ -28,12 +29,11 @@ from prism_core.experiments.common import (
     write_report,
 )
 from prism_core.experiments.refine import run_prism
+from prism_core.learning.metrics import pct
 from prism_core.logs.convert import import_log
 from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.writer import write_mcap
-from prism_core.metrics import pct
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 
 #: seeds of the stand-in robot's runs: far from the simulated seeds other experiments use
 REAL_SEED_START = 900_000

@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
 from prism_core.campaign import CampaignConfig, IterationResult
-from prism_core.campaign_run import drive
+from prism_core.campaign.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
+from prism_core.campaign.run import drive
 from prism_core.errors import InputError
 from prism_core.experiments.button import (
     RISK_HEADER,
@@ -51,8 +51,8 @@ from prism_core.experiments.evidence import (
 )
 from prism_core.experiments.figures import most_unsafe, safety_score_figure, spatial_map_figure
 from prism_core.experiments.streams import MAX_CAMPAIGNS, campaign_config
-from prism_core.metrics import pct
-from prism_core.stats import N_BOOT
+from prism_core.learning.metrics import pct
+from prism_core.learning.stats import N_BOOT
 
 SessionFor = Callable[[int, CampaignConfig], Session]
 

@@ -18,12 +18,12 @@ from typing import TYPE_CHECKING, Any, Protocol
 import mujoco
 import numpy as np
 
+from prism_core.engine.state_layout import state_slices
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.logs.errors import LogFormatError
 from prism_core.logs.model import PhaseMarker, RobotStates
 from prism_core.logs.resample import rotate, rotate_inverse
-from prism_core.state_layout import state_slices
-from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario

@@ -7,12 +7,12 @@ from typing import TYPE_CHECKING, Any
 
 import mujoco
 
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.logs.adapters import adapter_for, phase_markers
 from prism_core.logs.limits import max_samples
 from prism_core.logs.model import LogSummary, RobotLog
 from prism_core.logs.reader import DEFAULT_MAX_GAP, DEFAULT_MIN_DURATION, Source, check_rate, read_mcap
-from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario

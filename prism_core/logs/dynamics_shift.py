@@ -22,12 +22,12 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from prism_core.engine.randomization import DRDraw
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import trajectory_to_log
 from prism_core.logs.model import RobotLog
-from prism_core.randomization import DRDraw
-from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario

@@ -21,11 +21,11 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from prism_core.engine.state_layout import state_slices
+from prism_core.engine.trajectory import Trajectory
 from prism_core.logs.adapters import MujocoRobotAdapter
 from prism_core.logs.g1_scene import G1Scene, parse_scene
 from prism_core.logs.model import RobotStates
-from prism_core.state_layout import state_slices
-from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from prism_core.labels import Label, Reason
+from prism_core.engine.labels import Label, Reason
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 The engine is the labeler itself (one slot, one thread), so the replay is the rollout that made
 the label, not an imitation of it: a rollout depends only on its trigger row, DR draw and the
-model (see ``prism_core.rollout``). ``check_reproduces`` holds the result to the stored label.
+model (see ``prism_core.engine.rollout``). ``check_reproduces`` holds the result to the stored label.
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from prism_core.engine.labeling import StateRef, check_inputs, outcome_label
+from prism_core.engine.labels import Label
+from prism_core.engine.randomization import DRDraw
+from prism_core.engine.rollout import RolloutEngine
 from prism_core.errors import InputError
-from prism_core.labeling import StateRef, check_inputs, outcome_label
-from prism_core.labels import Label
-from prism_core.randomization import DRDraw
-from prism_core.rollout import RolloutEngine
 from prism_core.scenarios.base import Scenario
 
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from prism_core.engine.labeling import StateRef, trajectory_key
+from prism_core.engine.labels import Label
+from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.labeling import StateRef, trajectory_key
-from prism_core.labels import Label
-from prism_core.randomization import DRDraw, DRRanges
 from prism_core.replay.record import ReplayRequest
-from prism_core.trajectory import Trajectory
 
 
 def read_labels(path: Path) -> list[Label]:

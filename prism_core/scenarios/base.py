@@ -20,12 +20,12 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import mujoco
 import numpy as np
 
-from prism_core.labels import Reason
-from prism_core.trajectory import Trajectory
+from prism_core.engine.labels import Reason
+from prism_core.engine.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from prism_core.assets import AssetSet
-    from prism_core.dr_apply import DRPlan
+    from prism_core.engine.dr_apply import DRPlan
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -170,9 +170,9 @@ class Scenario(ABC):
     def dr_plan(self) -> DRPlan:
         """Which model elements each DR factor scales; the default reads them off the model.
 
-        Override to restrict or extend (see ``prism_core.dr_apply``).
+        Override to restrict or extend (see ``prism_core.engine.dr_apply``).
         """
-        from prism_core.dr_apply import DRPlan
+        from prism_core.engine.dr_apply import DRPlan
 
         return DRPlan.from_model(self.model())
 
@@ -220,6 +220,6 @@ class Scenario(ABC):
 
 
 def reason_code(reason: Reason) -> int:
-    from prism_core.labels import REASONS
+    from prism_core.engine.labels import REASONS
 
     return REASONS.index(reason)

@@ -29,7 +29,9 @@ from typing import Any, ClassVar
 import mujoco
 import numpy as np
 
-from prism_core.labels import Reason
+from prism_core.engine.labels import Reason
+from prism_core.engine.state_layout import state_slices
+from prism_core.engine.trajectory import Trajectory
 from prism_core.scenarios.base import (
     STATE_SPEC,
     FallbackController,
@@ -38,8 +40,6 @@ from prism_core.scenarios.base import (
     Verdict,
     reason_code,
 )
-from prism_core.state_layout import state_slices
-from prism_core.trajectory import Trajectory
 
 MASS = 1.0
 F_BRAKE = 2.0

@@ -11,7 +11,7 @@ from prism_core.score.plot import plot_scored
 from prism_core.score.run import ScoredLog, score_log
 
 if TYPE_CHECKING:
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
     from prism_core.scenarios.base import Scenario
 
 

@@ -11,9 +11,9 @@ import numpy as np
 from prism_core.errors import InputError
 
 if TYPE_CHECKING:
+    from prism_core.learning.monitor import Monitor
     from prism_core.logs.model import LogSummary
     from prism_core.logs.reader import Source
-    from prism_core.monitor import Monitor
     from prism_core.scenarios.base import Scenario
 
 

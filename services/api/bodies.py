@@ -17,9 +17,9 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 from pydantic.fields import FieldInfo
 
 from prism_core.campaign import CampaignConfig, MonitorSettings
-from prism_core.randomization import MAX_DR_FACTOR
+from prism_core.engine.randomization import MAX_DR_FACTOR
+from prism_core.engine.trajectory import MAX_PHASE_NAME
 from prism_core.scenarios import available, get_scenario
-from prism_core.trajectory import MAX_PHASE_NAME
 from services.api.schemas import Id, Seed
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]

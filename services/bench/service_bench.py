@@ -33,9 +33,9 @@ from rq import Worker
 from rq.worker import WorkerStatus
 
 from prism_core.campaign import LabelKey, dr_seed_for, draw_for, sim_key
+from prism_core.engine.labeling import label_states
+from prism_core.engine.randomization import DRDraw
 from prism_core.errors import PrismError
-from prism_core.labeling import label_states
-from prism_core.randomization import DRDraw
 from prism_core.scenarios import get_scenario
 from services.campaign_config import build_config
 from services.queueing import queue

@@ -58,7 +58,7 @@ def run_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the per-iteration rows as JSON."),
 ) -> None:
     """Run (or resume) a PRISM campaign on this machine; prints the per-iteration table."""
-    from prism_core.metrics import pct
+    from prism_core.learning.metrics import pct
     from services.embedded.runner import run_campaign
 
     cfg = _load_config(scenario, config_file, {"iterations": iterations, "n0": n0, "n_i": n_i, "seed": seed})

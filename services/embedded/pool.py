@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from prism_core.campaign import CampaignConfig, LabelKey, draw_for
-from prism_core.labels import Label
-from prism_core.trajectory import Trajectory
+from prism_core.engine.labels import Label
+from prism_core.engine.trajectory import Trajectory
 
 _SCENARIO: Any = None  # the worker process's scenario, built once by _init
 
@@ -46,7 +46,7 @@ def _nominal(seed: int) -> Trajectory:
 
 
 def _label(physics: np.ndarray, controller: np.ndarray, draws: list[Any], refs: list[Any]) -> list[Label]:
-    from prism_core.labeling import label_states
+    from prism_core.engine.labeling import label_states
 
     return label_states(_SCENARIO, physics, controller, draws, refs=refs, nthread=1)
 
@@ -88,7 +88,7 @@ class ProcessExecutor:
             yield futures[fut], fut.result()
 
     def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
-        from prism_core.labeling import StateRef
+        from prism_core.engine.labeling import StateRef
 
         idx = np.array([r.state_index for r in requests], dtype=np.int64)
         refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]

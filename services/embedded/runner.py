@@ -16,12 +16,12 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from prism_core.campaign import CampaignConfig, CampaignPlanner, Done, IterationResult, LabelKey
-from prism_core.campaign_run import Progress, drive
+from prism_core.campaign.run import Progress, drive
+from prism_core.engine.labels import Label
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.labels import Label
-from prism_core.monitor import Monitor
+from prism_core.learning.monitor import Monitor
 from prism_core.scenarios import get_scenario
-from prism_core.trajectory import Trajectory
 from services.embedded.pool import ProcessExecutor
 from services.store.campaign_store import SqlCampaignStore
 from services.store.db import make_engine, session_factory

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prism_core.trajectory import Trajectory
+from prism_core.engine.trajectory import Trajectory
 
 
 def trajectory_to_bytes(traj: Trajectory) -> bytes:

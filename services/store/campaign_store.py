@@ -15,8 +15,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from prism_core.campaign import SIM_PREFIX, IterationResult, LabelKey
-from prism_core.labels import Label, Reason
-from prism_core.trajectory import Trajectory
+from prism_core.engine.labels import Label, Reason
+from prism_core.engine.trajectory import Trajectory
 from services.store.blobs import trajectory_from_bytes
 from services.store.models import (
     CampaignRow,
@@ -32,7 +32,7 @@ from services.store.models import (
 from services.store.repo import add_trajectory, ensure_states, insert_labels, json_safe
 
 if TYPE_CHECKING:  # torch: imported where a monitor is read, never by workers that share this module
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
 
 def sim_row_key(campaign_id: int, seed: int) -> str:
@@ -149,7 +149,7 @@ class SqlCampaignStore:
     # -- monitors and iteration rows ---------------------------------------------------------
 
     def get_monitor(self, iteration: int) -> Monitor | None:
-        from prism_core.monitor import Monitor
+        from prism_core.learning.monitor import Monitor
 
         row = self._monitor_row(iteration)
         return Monitor.from_bytes(row.model) if row is not None else None

@@ -12,8 +12,8 @@ from sqlalchemy import select, text
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
-from prism_core.labels import Label
-from prism_core.trajectory import Trajectory
+from prism_core.engine.labels import Label
+from prism_core.engine.trajectory import Trajectory
 from services.store.blobs import content_key, row_to_bytes, trajectory_to_bytes
 from services.store.counters import bump, chunk_moved, lock_chunk, totals
 from services.store.models import (

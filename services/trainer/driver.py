@@ -22,7 +22,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from prism_core.campaign import CampaignPlanner, Done, NeedLabels, NeedTrajectories, Train
-from prism_core.campaign_run import execute_train
+from prism_core.campaign.run import execute_train
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config

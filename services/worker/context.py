@@ -43,7 +43,7 @@ def configure(settings: Settings) -> WorkerContext:
 
 def preload(names: list[str]) -> list[str]:
     """Import MuJoCo and build each scenario's model now, so no job pays for it."""
-    import prism_core.labeling  # noqa: F401  (mujoco, the rollout engine)
+    import prism_core.engine.labeling  # noqa: F401  (mujoco, the rollout engine)
 
     loaded = []
     for name in names:

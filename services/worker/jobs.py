@@ -11,9 +11,9 @@ from typing import Any
 
 from sqlalchemy import select
 
+from prism_core.engine.labeling import StateRef, label_states
+from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.errors import PrismError
-from prism_core.labeling import StateRef, label_states
-from prism_core.randomization import DRDraw, DRRanges
 from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
 from services.metrics.worker import worker_metrics

@@ -8,7 +8,7 @@ from typing import Any
 from redis import Redis
 from sqlalchemy import text
 
-from prism_core.trajectory import Trajectory
+from prism_core.engine.trajectory import Trajectory
 from services.queueing import queue
 from services.settings import Settings
 from services.store.db import make_engine, session_factory

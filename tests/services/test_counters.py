@@ -192,7 +192,7 @@ def test_counters_stay_exact_through_duplicates_retries_requeues_and_give_ups(en
     with sessions() as s:
         labels = s.execute(select(LabelRow.state_id, LabelRow.dr_seed).where(LabelRow.chunk_id == e.id)).all()
     assert labels
-    from prism_core.labels import Label, Reason
+    from prism_core.engine.labels import Label, Reason
 
     fake = [
         (

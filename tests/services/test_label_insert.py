@@ -9,7 +9,7 @@ import pytest
 from sqlalchemy import select
 from svc_helpers import make_settings
 
-from prism_core.labels import Label, Reason
+from prism_core.engine.labels import Label, Reason
 from services.bench.service_bench import _campaign, make_states
 from services.store.db import make_engine, session_factory
 from services.store.models import ChunkRow, LabelRow, TriggerStateRow

@@ -13,7 +13,7 @@ from sqlalchemy import func, select, update
 from svc_helpers import SMALL, auth, make_settings
 
 from prism_core.campaign import draw_for
-from prism_core.labeling import label_states
+from prism_core.engine.labeling import label_states
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
 from services.campaign_config import load_config

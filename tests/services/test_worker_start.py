@@ -18,7 +18,7 @@ def test_the_worker_path_never_imports_torch():
     code = (
         "import sys; import services.cli, services.worker.jobs, services.worker.runner; "
         "from services.worker.context import preload; preload(['block_brake']); "
-        "print(sorted(m for m in ('torch', 'prism_core.monitor') if m in sys.modules))"
+        "print(sorted(m for m in ('torch', 'prism_core.learning.monitor') if m in sys.modules))"
     )
     got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert got.stdout.strip() == "[]", got.stdout + got.stderr

@@ -31,6 +31,8 @@ import mujoco
 import numpy as np
 
 from prism_core.assets import G1_ASSETS, AssetSet
+from prism_core.engine.state_layout import state_slices
+from prism_core.engine.trajectory import Trajectory
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.control import G1Controller
 from prism_core.scenarios.base import Scenario
@@ -39,8 +41,6 @@ from prism_core.scenarios.g1_conveyor.features import FeatureMap
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
 from prism_core.scenarios.g1_conveyor.nominal import MAX_SECONDS, PHASES, run_nominal
 from prism_core.scenarios.g1_conveyor.scene import Kinematics, SceneParams, build_scene_spec, sample_scene
-from prism_core.state_layout import state_slices
-from prism_core.trajectory import Trajectory
 
 
 class G1ConveyorScenario(Scenario):

@@ -11,9 +11,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from prism_core.engine.state_layout import state_slices
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.policy import quat_rotate_inverse
-from prism_core.state_layout import state_slices
 
 PARKED_BEYOND = 20.0  # a place area farther than this from the robot is the unused one
 

@@ -51,6 +51,7 @@ from typing import Any, ClassVar
 
 import mujoco
 
+from prism_core.engine.trajectory import Trajectory
 from prism_core.robots.g1 import constants as C
 from prism_core.scenarios.g1_conveyor import G1ConveyorScenario
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
@@ -59,7 +60,6 @@ from prism_core.scenarios.g1_warehouse.day import WarehouseDay, sample_day
 from prism_core.scenarios.g1_warehouse.features import WarehouseFeatureMap
 from prism_core.scenarios.g1_warehouse.nominal import MAX_SECONDS, run_day
 from prism_core.scenarios.g1_warehouse.scene import GROUND, build_warehouse_spec
-from prism_core.trajectory import Trajectory
 
 
 class G1WarehouseScenario(G1ConveyorScenario):

@@ -15,6 +15,7 @@ from collections.abc import Iterator
 import mujoco
 import numpy as np
 
+from prism_core.engine.state_layout import state_slices
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.control import G1Controller
 from prism_core.scenarios.g1_conveyor.nominal import Script, Step, run_nominal, yaw_of
@@ -28,7 +29,6 @@ from prism_core.scenarios.g1_warehouse.day import (
     lay_patches,
     on_patch,
 )
-from prism_core.state_layout import state_slices
 
 AISLE_MARGIN = 0.5  # m around a patch where the robot already walks at aisle speed
 MAX_SECONDS = 90.0  # longer walks than the conveyor task's

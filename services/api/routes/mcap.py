@@ -23,12 +23,12 @@ from sqlalchemy import insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.logs.convert import check_options, check_scene, import_log, scenario_rate_hz
 from prism_core.logs.limits import MAX_RATE_HZ
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.base import Scenario
-from prism_core.trajectory import Trajectory
 from services.api.deps import SessionDep, WriteKey
 from services.api.errors import responses
 from services.api.mcap_schemas import LogSummaryOut, McapCreated

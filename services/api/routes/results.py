@@ -200,7 +200,7 @@ def get_monitor(
 def get_monitor_card(campaign_id: IdPath, session: SessionDep, iteration: IterQuery = None) -> dict[str, Any]:
     from prism_core.deploy.card import model_card
     from prism_core.deploy.export import deployment
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
     row = _monitor(session, campaign_id, iteration)
     mon = Monitor.from_bytes(row.model)
@@ -213,7 +213,7 @@ def get_monitor_card(campaign_id: IdPath, session: SessionDep, iteration: IterQu
 
 def _deployable(session: Session, campaign_id: int, row: MonitorRow) -> bytes:
     from prism_core.deploy.export import deployable_bytes
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
     camp = get_campaign(session, campaign_id)
     scenario = get_scenario(scenario_of(session, camp.scenario_id).name)
@@ -235,7 +235,7 @@ def score(
     body: Annotated[ScoreIn, Body(openapi_examples={"block_brake": {"value": score_example()}})],
     session: SessionDep,
 ) -> ScoreOut:
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
     camp = get_campaign(session, campaign_id)
     scenario = get_scenario(scenario_of(session, camp.scenario_id).name)

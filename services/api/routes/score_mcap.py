@@ -76,7 +76,7 @@ def _score(
     session, campaign_id: int, src: IO[bytes], filename: str, scene_text: str | None, rate_hz, alpha,
     iteration, encoding, output: str,
 ) -> Any:  # fmt: skip
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
     from prism_core.score.files import default_encoding
     from prism_core.score.mcap_out import write_scored_mcap
     from prism_core.score.run import score_log

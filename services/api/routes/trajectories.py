@@ -8,8 +8,8 @@ import numpy as np
 from fastapi import APIRouter, Body, Path, Response, status
 from sqlalchemy import func, select
 
+from prism_core.engine.trajectory import Trajectory
 from prism_core.scenarios.base import Scenario
-from prism_core.trajectory import Trajectory
 from services.api.bodies import TrajectoryIn, trajectory_example
 from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
 from services.api.errors import NotFound, responses

@@ -19,7 +19,7 @@ Trajectory roles, in source order (uploaded ids first, then simulated seeds): th
 are the fixed validation set, the next ``n_test`` the held-out test set, the rest the training
 stream: ``n0`` for iteration 0, then ``n_i`` per refinement iteration 1..``iterations``.
 Validation, test and the ``n0`` initial trajectories are labeled uniformly (``val_stride``,
-``test_stride``, ``init_stride``); refinement trajectories follow ``prism_core.sampling``.
+``test_stride``, ``init_stride``); refinement trajectories follow ``prism_core.learning.sampling``.
 Each chosen state is labeled ``repeats`` times, each with its own DR seed.
 """
 
@@ -34,12 +34,13 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, NamedTuple, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from prism_core.engine.labels import Label, Reason
+from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.labels import Label, Reason
-from prism_core.losses import bce
-from prism_core.monitor_config import MonitorConfig
-from prism_core.randomization import DRDraw, DRRanges
-from prism_core.sampling import (
+from prism_core.learning.losses import bce
+from prism_core.learning.monitor_config import MonitorConfig
+from prism_core.learning.sampling import (
     WindowRule,
     conformal_quantile,
     label_free_scores,
@@ -47,10 +48,9 @@ from prism_core.sampling import (
     uniform_indices,
     window_candidates,
 )
-from prism_core.trajectory import Trajectory
 
 if TYPE_CHECKING:  # the monitor (torch) is only handled here, never built: workers import this module
-    from prism_core.monitor import Monitor
+    from prism_core.learning.monitor import Monitor
 
 SIM_PREFIX = "sim-"
 
@@ -276,7 +276,7 @@ class LabelKey(NamedTuple):
 
 def dr_seed_for(campaign_seed: int, trajectory: str, state_index: int, repeat: int) -> int:
     """A DR seed that depends only on what it labels; stable across runs and machines."""
-    from prism_core.labeling import derive_dr_seed  # the engine's one definition of DR seeds
+    from prism_core.engine.labeling import derive_dr_seed  # the engine's one definition of DR seeds
 
     return derive_dr_seed("campaign", int(campaign_seed), trajectory, int(state_index), int(repeat))
 

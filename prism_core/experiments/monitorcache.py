@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from prism_core import losses, monitor, monitor_config
-from prism_core.monitor import Monitor, train_monitor
+from prism_core.learning import losses, monitor, monitor_config
+from prism_core.learning.monitor import Monitor, train_monitor
 from prism_core.provenance import library_versions
 
 

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.labeling import stop_probability
-from prism_core.labels import CONTACT_DEPTH, CONTACT_FORCE, LIMIT_EXCESS, Label, Reason
+from prism_core.engine.labeling import stop_probability
+from prism_core.engine.labels import CONTACT_DEPTH, CONTACT_FORCE, LIMIT_EXCESS, Label, Reason
 
 #: severity figures summarized per reason: margin -> the statistics shown
 SEVERITY: dict[str, tuple[str, ...]] = {

@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from prism_core.engine.labels import Label
+from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.labels import Label
-from prism_core.randomization import DRDraw, DRRanges
-from prism_core.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.scenarios.base import Scenario
-from prism_core.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -21,13 +21,13 @@ from typing import Any
 import numpy as np
 from mujoco.batch import Batch, SimulationError
 
-from prism_core.dr_apply import BatchDR
+from prism_core.engine.dr_apply import BatchDR
+from prism_core.engine.labeling import derive_dr_seed
+from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
+from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.labeling import derive_dr_seed
-from prism_core.randomization import DRDraw, DRRanges
-from prism_core.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.scenarios.base import Scenario
-from prism_core.trajectory import Trajectory
 
 
 def collect_states(sc: Scenario, n: int, trajectories: list[Trajectory] | None = None,

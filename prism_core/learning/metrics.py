@@ -6,7 +6,7 @@ Conventions (y True = safe, V̂ ≥ α = predicted safe):
 - Unsafe ratio = fraction of labels that are unsafe.
 - AUROC of V̂ for separating safe from unsafe (Mann-Whitney, ties count one half).
 Intervals: with ``groups`` (each state's trajectory) they are trajectory-clustered bootstrap
-intervals (prism_core.stats), the default everywhere states are labeled along trajectories; without
+intervals (prism_core.learning.stats), the default everywhere states are labeled along trajectories; without
 groups, Wilson score intervals, valid only where states are independent. ``ci_method`` says which.
 """
 
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from prism_core.errors import InputError
-from prism_core.stats import cluster_codes, clustered_auroc, clustered_ratio
+from prism_core.learning.stats import cluster_codes, clustered_auroc, clustered_ratio
 
 
 def wilson(k: int, n: int, conf: float = 0.95) -> tuple[float, float]:

@@ -31,9 +31,9 @@ import mujoco
 import numpy as np
 from mujoco.batch import Batch, SimulationError
 
-from prism_core.dr_apply import BatchDR, DRPlan
-from prism_core.labels import REASONS, Reason
-from prism_core.randomization import DRDraw
+from prism_core.engine.dr_apply import BatchDR, DRPlan
+from prism_core.engine.labels import REASONS, Reason
+from prism_core.engine.randomization import DRDraw
 from prism_core.scenarios.base import FallbackController, Offence, OutcomeJudge, Scenario
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from prism_core.randomization import FACTORS, DRDraw
+from prism_core.engine.randomization import FACTORS, DRDraw
 
 #: the model fields a plan may touch
 DR_FIELDS = ("dof_damping", "geom_friction", "actuator_gainprm", "actuator_biasprm")

@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 
 from prism_core.errors import InputError
-from prism_core.metrics import wilson
-from prism_core.stats import N_BOOT, Interval, clustered_proportion, clustered_ratio
+from prism_core.learning.metrics import wilson
+from prism_core.learning.stats import N_BOOT, Interval, clustered_proportion, clustered_ratio
 
 
 def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndarray:

@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from prism_core.campaign import LabelKey
-from prism_core.campaign_run import Executor, nominals
-from prism_core.labels import Label
+from prism_core.campaign.run import Executor, nominals
+from prism_core.engine.labels import Label
+from prism_core.engine.randomization import DRRanges
+from prism_core.engine.trajectory import Trajectory
 from prism_core.provenance import physics_tag
-from prism_core.randomization import DRRanges
-from prism_core.trajectory import Trajectory
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS labels (

@@ -32,10 +32,10 @@ import torch
 from torch import nn
 
 from prism_core.errors import InputError
-from prism_core.losses import class_weights
-from prism_core.monitor_config import MonitorConfig
+from prism_core.learning.losses import class_weights
+from prism_core.learning.monitor_config import MonitorConfig
+from prism_core.learning.reliability import CalibrationMap
 from prism_core.provenance import provenance
-from prism_core.reliability import CalibrationMap
 
 FILE_FORMAT = "prism-monitor"
 FILE_VERSION = 1

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from prism_core.campaign import CampaignPlanner, CampaignStore, LabelKey, NeedLabels, sim_key
-from prism_core.campaign_run import Executor, label_requests, nominals
-from prism_core.metrics import Metrics, evaluate
-from prism_core.monitor import Monitor, train_monitor
-from prism_core.sampling import class_balanced, uniform_indices
+from prism_core.campaign.run import Executor, label_requests, nominals
+from prism_core.learning.metrics import Metrics, evaluate
+from prism_core.learning.monitor import Monitor, train_monitor
+from prism_core.learning.sampling import class_balanced, uniform_indices
 
 
 def ensure_trajectories(store: CampaignStore, executor: Executor, keys: Sequence[str]) -> None:

@@ -26,11 +26,11 @@ from prism_core.campaign import (
     draw_for,
     sim_key,
 )
-from prism_core.labels import Label
-from prism_core.metrics import evaluate
-from prism_core.monitor import Monitor, train_monitor
+from prism_core.engine.labels import Label
+from prism_core.engine.trajectory import Trajectory
+from prism_core.learning.metrics import evaluate
+from prism_core.learning.monitor import Monitor, train_monitor
 from prism_core.provenance import provenance
-from prism_core.trajectory import Trajectory
 
 
 class Executor(Protocol):
@@ -42,7 +42,7 @@ class Executor(Protocol):
 
 
 class LocalExecutor:
-    """Nominal runs and labels with the in-process labeling engine (prism_core.labeling)."""
+    """Nominal runs and labels with the in-process labeling engine (prism_core.engine.labeling)."""
 
     def __init__(self, scenario: Any, config: CampaignConfig, nthread: int | None = None) -> None:
         self.scenario = scenario
@@ -53,7 +53,7 @@ class LocalExecutor:
         return self.scenario.nominal(seed)
 
     def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
-        from prism_core.labeling import StateRef, label_states
+        from prism_core.engine.labeling import StateRef, label_states
 
         idx = np.array([r.state_index for r in requests], dtype=np.int64)
         refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]

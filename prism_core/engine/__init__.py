@@ -1,0 +1,1 @@
+"""The labeling engine: trajectories, domain randomization, fallback rollouts and their labels."""

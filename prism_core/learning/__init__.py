@@ -1,0 +1,1 @@
+"""The stoppability monitor and what measures it: training, calibration, metrics, statistics."""
