@@ -1,20 +1,16 @@
-"""Row -> response model conversions, kept out of the routers so each router stays short."""
+"""Row -> response model conversions and the 404s of missing rows, kept out of the routers so
+each router stays short; the SQL is in ``services.store``."""
 
 from __future__ import annotations
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from services.api.errors import NotFound
 from services.api.schemas import CampaignOut, TrajectoryOut
-from services.store.counters import TOTAL_COLUMNS, Totals, totals, totals_table
+from services.store import campaigns
+from services.store.counters import Totals
 from services.store.models import CampaignRow, ScenarioRow, TrajectoryRow
-
-
-def scenario_of(session: Session, scenario_id: int) -> ScenarioRow:
-    row = session.get(ScenarioRow, scenario_id)
-    assert row is not None  # a foreign key guarantees it
-    return row
+from services.store.scenarios import scenario_of
 
 
 def trajectory_out(session: Session, row: TrajectoryRow) -> TrajectoryOut:
@@ -50,34 +46,22 @@ def campaign_out(session: Session, row: CampaignRow, scenario: ScenarioRow | Non
 
 
 def get_campaign(session: Session, campaign_id: int) -> CampaignRow:
-    row = session.get(CampaignRow, campaign_id)
+    row = campaigns.get_campaign(session, campaign_id)
     if row is None:
         raise NotFound(f"campaign {campaign_id} not found")
     return row
 
 
 def campaign_status(session: Session, campaign_id: int) -> tuple[CampaignRow, ScenarioRow, Totals]:
-    """The campaign, its scenario and its counters in one query: the status route is polled, and
-    beside busy workers every round trip to the database waits for the CPU twice."""
-    t = totals_table(campaign_id)
-    found = session.execute(
-        select(CampaignRow, ScenarioRow, *(t.c[c] for c in TOTAL_COLUMNS))
-        .join(ScenarioRow, ScenarioRow.id == CampaignRow.scenario_id)
-        .outerjoin(t, t.c.campaign_id == CampaignRow.id)
-        .where(CampaignRow.id == campaign_id)
-    ).first()
+    """The campaign, its scenario and its counters (one query)."""
+    found = campaigns.campaign_with_totals(session, campaign_id)
     if found is None:
         raise NotFound(f"campaign {campaign_id} not found")
-    return found[0], found[1], Totals.of(found)
+    return found
 
 
 def require_campaign(session: Session, campaign_id: int) -> int:
     """404 unless the campaign exists; reads its id only (not its config)."""
-    if session.scalar(select(CampaignRow.id).where(CampaignRow.id == campaign_id)) is None:
+    if not campaigns.campaign_exists(session, campaign_id):
         raise NotFound(f"campaign {campaign_id} not found")
     return campaign_id
-
-
-def label_count(session: Session, campaign_id: int, iteration: int | None = None) -> int:
-    """Labels stored for the campaign (or one iteration), from the counters the writes keep."""
-    return totals(session, campaign_id, iteration).labels

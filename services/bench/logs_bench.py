@@ -28,12 +28,11 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from sqlalchemy import delete
 
 from prism_core.errors import PrismError
 from prism_core.logs import RobotLog, RobotStates
 from services.store.db import make_engine, session_factory
-from services.store.models import LogFilePartRow, LogFileRow, LogImportRow, TrajectoryRow
+from services.store.logs import forget_log_imports
 
 ROOT = Path(__file__).resolve().parents[2]
 KEY = "bench-logs-key"
@@ -201,10 +200,7 @@ def _clear(database_url: str) -> None:
     """Forget what the imports stored, so that the next one reads and stores the file again."""
     engine = make_engine(database_url)
     with session_factory(engine)() as s:
-        s.execute(delete(LogImportRow))
-        s.execute(delete(LogFilePartRow))
-        s.execute(delete(LogFileRow))
-        s.execute(delete(TrajectoryRow).where(TrajectoryRow.key.like("log:%")))
+        forget_log_imports(s)
         s.commit()
     engine.dispose()
 

@@ -29,15 +29,17 @@ import httpx
 import numpy as np
 from redis import Redis
 from rq import Worker
-from sqlalchemy import func, select
 
 from prism_core.errors import PrismError
 from services.bench.service_bench import KEY, Services, _answers, _cleanup_queue, _free_port, _wait
 from services.queueing import queue
 from services.settings import Settings
+from services.store.campaigns import get_campaign
 from services.store.db import make_engine, session_factory
+from services.store.labels import counted_labels, label_ids, last_label_iteration
 from services.store.migrate import upgrade
-from services.store.models import CampaignRow, CampaignStatus, LabelRow, TrajectoryRow
+from services.store.models import CampaignStatus
+from services.store.trajectories import campaign_trajectory_ids
 
 HEALTHZ = "healthz"
 # relative frequency of each route in the stream; status polls dominate, as with real clients
@@ -307,16 +309,16 @@ async def drive(
 def _counts(sessions, cid: int) -> tuple[int, bool]:
     """(labels stored, whether the campaign is still active) — read from the tables."""
     with sessions() as s:
-        labels = s.scalar(select(func.count()).select_from(LabelRow).where(LabelRow.campaign_id == cid))
-        camp = s.get(CampaignRow, cid)
-    return int(labels or 0), camp is not None and camp.status is CampaignStatus.ACTIVE
+        labels = counted_labels(s, cid)
+        camp = get_campaign(s, cid)
+    return labels, camp is not None and camp.status is CampaignStatus.ACTIVE
 
 
 def _targets(sessions, cid: int, seed: int) -> Targets:
     with sessions() as s:
-        ids = list(s.scalars(select(LabelRow.id).where(LabelRow.campaign_id == cid).order_by(LabelRow.id)))
-        trajs = list(s.scalars(select(TrajectoryRow.id).where(TrajectoryRow.campaign_id == cid)))
-        top = s.scalar(select(func.max(LabelRow.iteration)).where(LabelRow.campaign_id == cid))
+        ids = label_ids(s, cid)
+        trajs = campaign_trajectory_ids(s, cid)
+        top = last_label_iteration(s, cid)
     return Targets(cid, ids, trajs, int(top or 0) + 1, seed)
 
 

@@ -41,10 +41,11 @@ from services.campaign_config import build_config
 from services.queueing import queue
 from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
+from services.store.campaigns import create_campaign, get_campaign
+from services.store.chunks import last_finished_at, new_chunks
 from services.store.db import make_engine, session_factory
 from services.store.migrate import upgrade
-from services.store.models import CampaignRow, CampaignStatus, ChunkKind
-from services.store.repo import new_chunks, scenario_id
+from services.store.models import ChunkKind
 from services.trainer.reconciler import reconcile
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -277,12 +278,9 @@ def _service(
 
 
 def _last_finish(sessions, cid: int) -> float:
-    from sqlalchemy import func, select
-
-    from services.store.models import ChunkRow
-
     with sessions() as session:
-        last = session.scalar(select(func.max(ChunkRow.finished_at)).where(ChunkRow.campaign_id == cid))
+        last = last_finished_at(session, cid)
+    assert last is not None  # the campaign's chunks are all finished
     if last.tzinfo is None:  # SQLite returns naive UTC
         from datetime import UTC
 
@@ -313,15 +311,13 @@ def _campaign(
 ) -> tuple[int, list[LabelKey]]:
     cfg = build_config(sc.name, {"seed": round_seed}, [], [])
     with sessions() as session, session.begin():
-        camp = CampaignRow(
+        camp = create_campaign(
+            session,
             name=f"bench {round_seed}",
-            scenario_id=scenario_id(session, sc.name, sc.version),
+            scenario=sc.name,
+            scenario_version=sc.version,
             config=cfg.to_dict(),
-            status=CampaignStatus.ACTIVE,
-            current_iteration=0,
         )
-        session.add(camp)
-        session.flush()
         store = SqlCampaignStore(session, camp)
         keys = []
         for key, traj in trajs.items():
@@ -337,7 +333,9 @@ def _embedded_inputs(sessions, cid: int, trajs, keys: list[LabelKey]):
     from services.campaign_config import load_config
 
     with sessions() as session:
-        cfg = load_config(session.get(CampaignRow, cid).config)
+        camp = get_campaign(session, cid)
+        assert camp is not None
+        cfg = load_config(camp.config)
     physics = np.stack([trajs[k.trajectory].physics[k.state_index] for k in keys])
     controller = np.stack([trajs[k.trajectory].controller[k.state_index] for k in keys])
     return physics, controller, cfg

@@ -12,7 +12,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from prism_core.campaign import CampaignConfig, CampaignPlanner, Done, IterationResult, LabelKey
@@ -24,10 +23,10 @@ from prism_core.learning.monitor import Monitor
 from prism_core.scenarios import get_scenario
 from services.embedded.pool import ProcessExecutor
 from services.store.campaign_store import SqlCampaignStore
+from services.store.campaigns import campaign_by_name, create_campaign
 from services.store.db import make_engine, session_factory
 from services.store.migrate import upgrade
 from services.store.models import CampaignRow, CampaignStatus
-from services.store.repo import scenario_id
 
 
 class CommittingStore(SqlCampaignStore):
@@ -59,7 +58,7 @@ def db_url(path_or_url: str | Path) -> str:
 def open_campaign(session: Session, name: str, config: CampaignConfig) -> CampaignRow:
     """The stored campaign called ``name``, created if new; a different config under that name is an error."""
     scenario = get_scenario(config.scenario)
-    row = session.scalar(select(CampaignRow).where(CampaignRow.name == name))
+    row = campaign_by_name(session, name)
     wanted = config.to_dict()
     if row is not None:
         if CampaignConfig.from_dict(row.config).to_dict() != wanted:
@@ -68,14 +67,9 @@ def open_campaign(session: Session, name: str, config: CampaignConfig) -> Campai
                 "rerun with the same options to resume it, or give another --name"
             )
         return row
-    row = CampaignRow(
-        name=name,
-        scenario_id=scenario_id(session, scenario.name, scenario.version),
-        config=wanted,
-        status=CampaignStatus.ACTIVE,
-        current_iteration=0,
+    row = create_campaign(
+        session, name=name, scenario=scenario.name, scenario_version=scenario.version, config=wanted
     )
-    session.add(row)
     session.commit()
     return row
 

@@ -18,6 +18,7 @@ from prism_core.campaign import SIM_PREFIX, IterationResult, LabelKey
 from prism_core.engine.labels import Label, Reason
 from prism_core.engine.trajectory import Trajectory
 from services.store.blobs import trajectory_from_bytes
+from services.store.labels import insert_labels
 from services.store.models import (
     CampaignRow,
     CampaignTrajectoryRow,
@@ -29,7 +30,8 @@ from services.store.models import (
     TriggerStateRow,
     utcnow,
 )
-from services.store.repo import add_trajectory, ensure_states, insert_labels, json_safe
+from services.store.sql import json_safe
+from services.store.trajectories import add_trajectory, ensure_states
 
 if TYPE_CHECKING:  # torch: imported where a monitor is read, never by workers that share this module
     from prism_core.learning.monitor import Monitor

@@ -9,7 +9,7 @@ from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from services.store.models import ReplayRow, ReplayStatus, utcnow
-from services.store.repo import _insert
+from services.store.sql import dialect_insert
 
 
 def replay_of(session: Session, label_id: int) -> ReplayRow | None:
@@ -26,7 +26,7 @@ def request_replay(session: Session, campaign_id: int, label_id: int) -> tuple[R
     if found is not None:
         return found, False
     now = utcnow()
-    stmt = _insert(session, ReplayRow.__table__).values(
+    stmt = dialect_insert(session, ReplayRow.__table__).values(
         label_id=label_id, campaign_id=campaign_id, status=ReplayStatus.QUEUED.value, meta={},
         attempts=0, created_at=now, updated_at=now,
     )

@@ -18,7 +18,6 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from prism_core.campaign import CampaignPlanner, Done, NeedLabels, NeedTrajectories, Train
@@ -28,9 +27,9 @@ from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
 from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
-from services.store.counters import totals
-from services.store.models import CampaignRow, CampaignStatus, ChunkKind, ChunkRow, ChunkStatus, IterationRow
-from services.store.repo import new_chunks
+from services.store.chunks import chunk_counts, failed_chunk_error, new_chunks
+from services.store.iterations import open_iteration, trained_iterations
+from services.store.models import CampaignRow, CampaignStatus, ChunkKind, ChunkStatus
 
 
 @dataclass
@@ -84,13 +83,9 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
     Raises when the campaign cannot go on (bad data, a planning error or timeout); the caller
     rolls this step back and fails the campaign with the error.
     """
-    chunks = totals(session, campaign.id).chunks  # the writes' counters: no recount per pass
+    chunks = chunk_counts(session, campaign.id)  # the writes' counters: no recount per pass
     if chunks[ChunkStatus.FAILED.value]:
-        err = session.scalar(
-            select(ChunkRow.error).where(
-                ChunkRow.campaign_id == campaign.id, ChunkRow.status == ChunkStatus.FAILED
-            )
-        )
+        err = failed_chunk_error(session, campaign.id)
         campaign.status = CampaignStatus.FAILED
         campaign.error = f"a chunk failed for good: {err}"
         return "failed"
@@ -100,13 +95,13 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
     with time_budget(settings.trainer_plan_budget, f"planning campaign {campaign.id}"):
         planner = planners.get(campaign)
         action = planner.next_action(store)
-    k = _trained(session, campaign.id)
+    k = trained_iterations(session, campaign.id)
     campaign.current_iteration = min(k, planner.cfg.iterations)
     if isinstance(action, NeedTrajectories):
         new_chunks(session, campaign.id, campaign.current_iteration, ChunkKind.NOMINAL, action.seeds, 1)
         return f"nominal x{len(action.seeds)}"
     if isinstance(action, NeedLabels):
-        _open_iteration(session, campaign.id, campaign.current_iteration)
+        open_iteration(session, campaign.id, campaign.current_iteration)
         ids = store.state_ids(action.requests)
         items = [[ids[(r.trajectory, r.state_index)], r.dr_seed] for r in action.requests]
         new_chunks(
@@ -114,30 +109,10 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
         )
         return f"label x{len(items)} ({action.purpose})"
     if isinstance(action, Train):
-        _open_iteration(session, campaign.id, action.iteration)
+        open_iteration(session, campaign.id, action.iteration)
         execute_train(planner, store, action)
         campaign.current_iteration = min(action.iteration + 1, planner.cfg.iterations)
         return f"trained {action.iteration}"
     assert isinstance(action, Done)
     campaign.status = CampaignStatus.DONE
     return "done"
-
-
-def _trained(session: Session, campaign_id: int) -> int:
-    return int(
-        session.scalar(
-            select(func.count())
-            .select_from(IterationRow)
-            .where(IterationRow.campaign_id == campaign_id, IterationRow.finished_at.is_not(None))
-        )
-        or 0
-    )
-
-
-def _open_iteration(session: Session, campaign_id: int, k: int) -> None:
-    exists = session.scalar(
-        select(IterationRow.id).where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
-    )
-    if exists is None:
-        session.add(IterationRow(campaign_id=campaign_id, k=k, row={}))
-        session.flush()

@@ -8,13 +8,13 @@ from collections.abc import Callable
 
 from redis import Redis
 from redis.exceptions import RedisError
-from sqlalchemy import select, update
 from sqlalchemy.exc import DBAPIError, OperationalError
 
 from prism_core.errors import PrismError
 from services.settings import Settings
+from services.store.campaigns import active_campaign_ids, fail_campaign, get_campaign
 from services.store.db import make_engine, session_factory
-from services.store.models import CampaignRow, CampaignStatus
+from services.store.models import CampaignStatus
 from services.trainer.driver import Planners, step
 from services.trainer.lock import TrainerLock
 from services.trainer.reconciler import reconcile
@@ -26,11 +26,11 @@ def run_pass(sessions, redis: Redis, settings: Settings, planners: Planners) -> 
     """One pass: one step per active campaign (each in its own transaction), then reconcile."""
     did: dict[int, str] = {}
     with sessions() as session:
-        ids = list(session.scalars(select(CampaignRow.id).where(CampaignRow.status == CampaignStatus.ACTIVE)))
+        ids = active_campaign_ids(session)
     for cid in ids:
         try:
             with sessions() as session, session.begin():
-                campaign = session.get(CampaignRow, cid, with_for_update=False)
+                campaign = get_campaign(session, cid)
                 if campaign is None or campaign.status is not CampaignStatus.ACTIVE:
                     continue
                 did[cid] = step(session, campaign, planners, settings)
@@ -59,11 +59,7 @@ def _fail(sessions, cid: int, exc: Exception, planners: Planners) -> str:
     if not isinstance(exc, PrismError):  # a bug rather than bad data: keep the type in the message
         reason = f"{type(exc).__name__}: {reason}"
     with sessions() as session, session.begin():
-        session.execute(
-            update(CampaignRow)
-            .where(CampaignRow.id == cid, CampaignRow.status == CampaignStatus.ACTIVE)
-            .values(status=CampaignStatus.FAILED, error=reason[-2000:])
-        )
+        fail_campaign(session, cid, reason)
     return "failed"
 
 

@@ -19,13 +19,12 @@ from datetime import datetime, timedelta
 
 from redis import Redis
 from rq.job import JobStatus
-from sqlalchemy import select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from services.queueing import enqueue_chunk, lease_key, live_jobs, queue
 from services.settings import Settings
-from services.store.counters import chunk_moved
-from services.store.models import CampaignRow, CampaignStatus, ChunkRow, ChunkStatus, utcnow
+from services.store.chunks import mark_chunk, requeue_chunk, unfinished_chunks
+from services.store.models import ChunkStatus, utcnow
 
 log = logging.getLogger("prism.reconciler")
 
@@ -49,23 +48,7 @@ def _aware(ts: datetime | None) -> datetime | None:
 def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings) -> ReconcileStats:
     stats = ReconcileStats()
     with sessions() as session:
-        chunks = session.execute(
-            select(
-                ChunkRow.id,
-                ChunkRow.campaign_id,
-                ChunkRow.iteration,
-                ChunkRow.status,
-                ChunkRow.rq_job_id,
-                ChunkRow.attempts,
-                ChunkRow.started_at,
-            )
-            .join(CampaignRow, CampaignRow.id == ChunkRow.campaign_id)
-            .where(
-                CampaignRow.status == CampaignStatus.ACTIVE,
-                ChunkRow.status.in_([ChunkStatus.QUEUED, ChunkStatus.STARTED]),
-            )
-            .order_by(ChunkRow.id)
-        ).all()
+        chunks = unfinished_chunks(session)
     if not chunks:
         return stats
     live = live_jobs(redis, [c.rq_job_id for c in chunks if c.rq_job_id])
@@ -92,28 +75,19 @@ def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings)
             lost = True
         if c.attempts >= settings.chunk_max_attempts:
             with sessions() as session, session.begin():
-                gave_up = session.execute(
-                    update(ChunkRow)
-                    .where(ChunkRow.id == c.id, ChunkRow.status == c.status)
-                    .values(
-                        status=ChunkStatus.FAILED,
-                        finished_at=now,
-                        error=f"gave up after {c.attempts} attempts",
-                    )
-                ).rowcount
-                if gave_up:  # the WHERE matched c.status, so that is the status the counters leave
-                    chunk_moved(session, c.campaign_id, c.iteration, c.status, ChunkStatus.FAILED)
+                # only from the status read above: a worker finishing it meanwhile wins
+                mark_chunk(
+                    session,
+                    c.id,
+                    ChunkStatus.FAILED,
+                    f"gave up after {c.attempts} attempts",
+                    only_from=c.status,
+                )
             stats.failed += 1
             continue
         job_id = f"chunk-{c.id}-{uuid.uuid4().hex[:8]}"
         with sessions() as session, session.begin():
-            claimed = session.execute(
-                update(ChunkRow)
-                .where(ChunkRow.id == c.id, ChunkRow.status == c.status, _same_job(c.rq_job_id))
-                .values(status=ChunkStatus.QUEUED, rq_job_id=job_id, queued_at=now)
-            ).rowcount
-            if claimed:
-                chunk_moved(session, c.campaign_id, c.iteration, c.status, ChunkStatus.QUEUED)
+            claimed = requeue_chunk(session, c, job_id, now)
         if not claimed:  # a worker moved it meanwhile; look again next pass
             continue
         enqueue_chunk(q, c.id, settings, job_id=job_id)
@@ -135,6 +109,3 @@ def _taken_and_dropped(job, has_lease: bool, now: datetime, grace: timedelta) ->
         and (now - started > grace)
     )
 
-
-def _same_job(job_id: str | None):
-    return ChunkRow.rq_job_id.is_(None) if job_id is None else ChunkRow.rq_job_id == job_id

@@ -19,7 +19,9 @@ from services.campaign_config import load_config
 from services.metrics.worker import worker_metrics
 from services.store.blobs import rows_from_bytes
 from services.store.campaign_store import sim_row_key
+from services.store.chunks import mark_chunk
 from services.store.counters import chunk_moved, lock_chunk
+from services.store.labels import insert_labels
 from services.store.models import (
     CampaignRow,
     CampaignStatus,
@@ -31,7 +33,7 @@ from services.store.models import (
     TriggerStateRow,
     utcnow,
 )
-from services.store.repo import add_trajectory, insert_labels, mark_chunk
+from services.store.trajectories import add_trajectory
 from services.worker.context import context
 from services.worker.lease import lease
 

@@ -16,7 +16,9 @@ from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings, stor
 
 from services.api.app import create_app
 from services.queueing import queue
+from services.store.chunks import mark_chunk
 from services.store.db import make_engine, session_factory
+from services.store.labels import insert_labels
 from services.store.migrate import upgrade
 from services.store.models import (
     CampaignCounterRow,
@@ -26,7 +28,6 @@ from services.store.models import (
     LabelRow,
     TriggerStateRow,
 )
-from services.store.repo import insert_labels, mark_chunk
 from services.trainer.driver import Planners
 from services.trainer.loop import run_pass
 from services.trainer.reconciler import reconcile

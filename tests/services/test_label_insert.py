@@ -12,8 +12,8 @@ from svc_helpers import make_settings
 from prism_core.engine.labels import Label, Reason
 from services.bench.service_bench import _campaign, make_states
 from services.store.db import make_engine, session_factory
+from services.store.labels import insert_labels
 from services.store.models import ChunkRow, LabelRow, TriggerStateRow
-from services.store.repo import insert_labels
 
 pytestmark = pytest.mark.services
 

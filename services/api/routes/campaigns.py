@@ -5,8 +5,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, status
-from sqlalchemy import func, select, update
-from sqlalchemy.orm import defer
+from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
 from services.api.bodies import CampaignIn
@@ -24,17 +23,12 @@ from services.api.schemas import (
 from services.api.strict_json import StrictJsonRoute
 from services.api.views import campaign_out, campaign_status, get_campaign, require_campaign
 from services.campaign_config import build_config
-from services.store.counters import TOTAL_COLUMNS, Totals, totals, totals_table
-from services.store.models import (
-    CampaignRow,
-    CampaignStatus,
-    CampaignTrajectoryRow,
-    IterationRow,
-    ScenarioRow,
-    TrajectoryRow,
-    utcnow,
-)
-from services.store.repo import scenario_id
+from services.store import campaigns as campaign_rows
+from services.store.counters import Totals, totals
+from services.store.iterations import iteration_rows, iteration_with_totals
+from services.store.models import CampaignRow, ScenarioRow
+from services.store.scenarios import scenario_of
+from services.store.trajectories import get_trajectory
 
 router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"], route_class=StrictJsonRoute)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -53,11 +47,11 @@ def create_campaign(body: CampaignIn, session: SessionDep, settings: SettingsDep
     scenario = served_scenario(settings, body.scenario)
     uploads = []
     for tid in dict.fromkeys(body.trajectory_ids):
-        traj = session.get(TrajectoryRow, tid)
+        traj = get_trajectory(session, tid)
         if traj is None:
             raise NotFound(f"trajectory {tid} not found")
-        sc = session.get(ScenarioRow, traj.scenario_id)
-        if sc is None or (sc.name, sc.version) != (scenario.name, scenario.version):
+        sc = scenario_of(session, traj.scenario_id)
+        if (sc.name, sc.version) != (scenario.name, scenario.version):
             want = f"scenario '{scenario.name}' version {scenario.version}"
             raise Conflict(f"trajectory {tid} is not of {want}")
         uploads.append(traj)
@@ -71,33 +65,21 @@ def create_campaign(body: CampaignIn, session: SessionDep, settings: SettingsDep
             "(PRISM_MAX_CAMPAIGN_LABELS): use fewer trajectories or iterations, larger strides or fewer "
             "repeats"
         )
-    sid = scenario_id(session, scenario.name, scenario.version)
-    row = CampaignRow(
+    row = campaign_rows.create_campaign(
+        session,
         name=body.name or f"{scenario.name} campaign",
-        scenario_id=sid,
+        scenario=scenario.name,
+        scenario_version=scenario.version,
         config=config.to_dict(),
-        status=CampaignStatus.ACTIVE,
-        current_iteration=0,
+        trajectory_ids=[t.id for t in uploads],
     )
-    session.add(row)
-    session.flush()
-    session.add_all(CampaignTrajectoryRow(campaign_id=row.id, trajectory_id=t.id) for t in uploads)
     session.commit()
     return _detail(session, row)
 
 
 @router.get("", response_model=Page[CampaignOut], dependencies=[ReadKey], responses=responses())
 def list_campaigns(session: SessionDep, page: PageDep) -> Page[CampaignOut]:
-    # campaigns are few (one row per campaign, not per label): counting them stays cheap
-    total = int(session.scalar(select(func.count()).select_from(CampaignRow)) or 0)
-    rows = session.execute(
-        select(CampaignRow, ScenarioRow)
-        .join(ScenarioRow, ScenarioRow.id == CampaignRow.scenario_id)
-        .options(defer(CampaignRow.config))  # not listed; it may hold 100k seeds
-        .order_by(CampaignRow.id)
-        .limit(page.limit)
-        .offset(page.offset)
-    )
+    total, rows = campaign_rows.campaign_page(session, page.limit, page.offset)
     return Page(
         items=[campaign_out(session, r, sc) for r, sc in rows],
         total=total,
@@ -118,12 +100,7 @@ def read_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignDetail:
     responses=responses(404),
 )
 def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> IterationOut:
-    t = totals_table(campaign_id, k)  # counters kept by the writes, joined: one query, no count
-    it = session.execute(
-        select(IterationRow.row, IterationRow.finished_at, *(t.c[c] for c in TOTAL_COLUMNS))
-        .outerjoin(t, t.c.campaign_id == IterationRow.campaign_id)
-        .where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
-    ).first()
+    it = iteration_with_totals(session, campaign_id, k)  # one query, the counters joined
     if it is None:
         require_campaign(session, campaign_id)  # which 404: the campaign's or the iteration's
         raise NotFound(f"campaign {campaign_id} has no iteration {k}")
@@ -149,11 +126,7 @@ def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> Ite
 def cancel_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignOut:
     row = get_campaign(session, campaign_id)
     # conditional: of concurrent cancels exactly one moves the campaign, the others get 409
-    moved = session.execute(
-        update(CampaignRow)
-        .where(CampaignRow.id == row.id, CampaignRow.status == CampaignStatus.ACTIVE)
-        .values(status=CampaignStatus.CANCELLED, updated_at=utcnow())
-    ).rowcount
+    moved = campaign_rows.cancel_campaign(session, row.id)
     session.commit()
     session.refresh(row)
     if not moved:
@@ -162,15 +135,10 @@ def cancel_campaign(campaign_id: IdPath, session: SessionDep) -> CampaignOut:
 
 
 def _detail(
-    session, row: CampaignRow, scenario: ScenarioRow | None = None, counts: Totals | None = None
+    session: Session, row: CampaignRow, scenario: ScenarioRow | None = None, counts: Totals | None = None
 ) -> CampaignDetail:
     counts = counts or totals(session, row.id)  # counters kept by the writes, not a count
-    its = session.execute(
-        select(IterationRow.k, IterationRow.row)
-        .where(IterationRow.campaign_id == row.id)
-        .order_by(IterationRow.k)
-    ).all()
-    rows = [{"k": it.k, **(it.row or {})} for it in its]
+    rows = iteration_rows(session, row.id)
     return CampaignDetail(
         **campaign_out(session, row, scenario).model_dump(),
         config=row.config,

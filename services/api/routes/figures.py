@@ -6,7 +6,6 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Path
-from sqlalchemy import func, select
 
 from services.api.deps import ReadKey, SessionDep
 from services.api.errors import responses
@@ -15,7 +14,8 @@ from services.api.strict_json import StrictJsonRoute
 from services.api.views import get_campaign
 from services.campaign_config import load_config
 from services.store.campaign_store import SqlCampaignStore
-from services.store.models import LabelRow, MonitorRow, TriggerStateRow
+from services.store.labels import counts_by_phase_reason
+from services.store.monitors import latest_monitor_iteration
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -30,21 +30,14 @@ def get_figures(campaign_id: IdPath, session: SessionDep) -> dict[str, Any]:
 
     campaign = get_campaign(session, campaign_id)
     # one GROUP BY over this campaign's labels: asked once per page view and iteration, not per poll
-    counts = session.execute(
-        select(TriggerStateRow.phase, LabelRow.reason, func.count())
-        .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
-        .where(LabelRow.campaign_id == campaign_id)
-        .group_by(TriggerStateRow.phase, LabelRow.reason)
-    ).all()
+    counts = counts_by_phase_reason(session, campaign_id)
     cfg = load_config(campaign.config)
     store = SqlCampaignStore(session, campaign)
-    latest = session.scalar(
-        select(func.max(MonitorRow.iteration)).where(MonitorRow.campaign_id == campaign_id)
-    )
-    monitor = store.get_monitor(int(latest)) if latest is not None else None
+    latest = latest_monitor_iteration(session, campaign_id)
+    monitor = store.get_monitor(latest) if latest is not None else None
     data = figure_data(CampaignPlanner(cfg, get_scenario(cfg.scenario)), store, monitor)
     data["by_phase_reason"] = [
-        {"phase": phase or "-", "reason": reason, "count": int(n)} for phase, reason, n in counts
+        {"phase": phase or "-", "reason": reason, "count": n} for phase, reason, n in counts
     ]
     data["monitor_iteration"] = latest
     return data

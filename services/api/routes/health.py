@@ -5,10 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
-from sqlalchemy import text
 
 from services.api.deps import RedisDep, SessionDep
 from services.api.schemas import Health
+from services.store.db import ping
 
 router = APIRouter(tags=["health"])
 
@@ -26,7 +26,7 @@ def healthz() -> Health:
 def readyz(session: SessionDep, redis: RedisDep) -> Response:
     checks: dict[str, str] = {}
     try:
-        session.execute(text("SELECT 1"))
+        ping(session)
         checks["database"] = "ok"
     except Exception as exc:  # any driver error means not ready; the message says which
         checks["database"] = f"error: {type(exc).__name__}"

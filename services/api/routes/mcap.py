@@ -19,7 +19,6 @@ from typing import IO, Annotated, Any
 
 from fastapi import APIRouter, File, Form, Response, UploadFile, status
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -34,12 +33,13 @@ from services.api.errors import responses
 from services.api.mcap_schemas import LogSummaryOut, McapCreated
 from services.api.strict_json import loads_strict
 from services.api.views import trajectory_out
-from services.store.models import LogFilePartRow, LogFileRow, LogImportRow, TrajectoryRow
-from services.store.repo import add_trajectory
+from services.store.logs import PIECE, import_summary, link_log_import
+from services.store.models import TrajectoryRow
+from services.store.trajectories import add_trajectory, by_key
 
 PATH = "/v1/trajectories/mcap"
 router = APIRouter(tags=["trajectories"])
-_PIECE = 8 << 20  # bytes of a log_file_parts row, and of a read while hashing
+_PIECE = PIECE  # bytes of a read while hashing: a log_file_parts row
 
 _ERRORS = responses()
 _ERRORS[422]["content"]["application/json"].pop("example")  # OpenAPI: "example" or "examples"
@@ -153,10 +153,10 @@ def _ingest(
 
 
 def _known(session: Session, key: str) -> tuple[TrajectoryRow, dict[str, Any]] | None:
-    row = session.scalar(select(TrajectoryRow).where(TrajectoryRow.key == key))
+    row = by_key(session, key)
     if row is None:
         return None
-    summary = session.scalar(select(LogImportRow.summary).where(LogImportRow.trajectory_id == row.id))
+    summary = import_summary(session, row.id)
     return (row, summary) if summary is not None else None
 
 
@@ -177,37 +177,19 @@ def _store(
 ) -> tuple[TrajectoryRow, bool]:
     """The trajectory, its link to the file and (the first time) the file, committed together."""
     row, created = add_trajectory(session, traj, key=key)
-    file_id = session.scalar(select(LogFileRow.id).where(LogFileRow.sha256 == up.sha256))
-    if file_id is None:
-        f = LogFileRow(
-            sha256=up.sha256, filename=up.filename[:255], size=up.size, encoding=str(summary["encoding"])
-        )
-        session.add(f)
-        session.flush()
-        file_id = f.id
-        _store_parts(session, file_id, up.file)
-    linked = session.scalar(select(LogImportRow.id).where(LogImportRow.trajectory_id == row.id))
-    if linked is None:
-        session.add(LogImportRow(log_file_id=file_id, trajectory_id=row.id, options=options, summary=summary))
+    link_log_import(
+        session,
+        row.id,
+        sha256=up.sha256,
+        filename=up.filename,
+        size=up.size,
+        encoding=str(summary["encoding"]),
+        options=options,
+        summary=summary,
+        src=up.file,
+    )
     session.commit()
     return row, created
-
-
-def _store_parts(session: Session, file_id: int, src: IO[bytes]) -> None:
-    """The file's bytes in pieces, one statement each: never the whole file in memory."""
-    src.seek(0)
-    part = 0
-    while piece := src.read(_PIECE):
-        session.execute(insert(LogFilePartRow), [{"log_file_id": file_id, "part": part, "data": piece}])
-        part += 1
-
-
-def read_log_file(session: Session, file_id: int) -> bytes:
-    """A stored raw file's bytes, joined back from its parts."""
-    parts = session.scalars(
-        select(LogFilePartRow.data).where(LogFilePartRow.log_file_id == file_id).order_by(LogFilePartRow.part)
-    )
-    return b"".join(parts)
 
 
 def display_name(filename: str | None) -> str:

@@ -11,7 +11,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Header, Path, Response
 from fastapi.responses import JSONResponse
-from sqlalchemy import select
 
 from services.api.deps import ReadKey, RedisDep, SessionDep, SettingsDep
 from services.api.errors import NotFound, responses
@@ -19,7 +18,8 @@ from services.api.schemas import MAX_ID, ReplayStatusOut
 from services.api.strict_json import StrictJsonRoute
 from services.api.views import require_campaign
 from services.queueing import enqueue_replay, replay_queue
-from services.store.models import LabelRow, ReplayStatus
+from services.store.labels import campaign_of_label
+from services.store.models import ReplayStatus
 from services.store.replays import request_replay, stale, touch
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
@@ -47,7 +47,7 @@ def get_replay(
     if_none_match: Annotated[str | None, Header(max_length=128)] = None,
 ) -> Response:
     require_campaign(session, campaign_id)
-    owner = session.scalar(select(LabelRow.campaign_id).where(LabelRow.id == label_id))
+    owner = campaign_of_label(session, label_id)
     if owner != campaign_id:
         raise NotFound(f"campaign {campaign_id} has no label {label_id}")
     row, created = request_replay(session, campaign_id, label_id)

@@ -7,7 +7,6 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, Body, Path, Query, Response
-from sqlalchemy import Text, cast, select, text
 from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
@@ -18,9 +17,12 @@ from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import AfterId, PageDep
 from services.api.schemas import MAX_ID, LabelPage, ScoreOut
 from services.api.strict_json import StrictJsonRoute
-from services.api.views import get_campaign, require_campaign, scenario_of
-from services.store.counters import totals, totals_table
-from services.store.models import LabelRow, MonitorRow, TriggerStateRow
+from services.api.views import get_campaign, require_campaign
+from services.store.counters import totals
+from services.store.labels import label_page
+from services.store.models import MonitorRow
+from services.store.monitors import monitor_row
+from services.store.scenarios import scenario_of
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -41,59 +43,19 @@ def list_labels(
     trajectory_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
 ) -> LabelPage:
     cid = campaign_id
-    where = [LabelRow.campaign_id == cid]
-    # each filter has an index (campaign_id, filter, id): the page is one ordered index range
-    if iteration is not None:
-        where.append(LabelRow.iteration == iteration)
-    if safe is not None:
-        where.append(LabelRow.safe.is_(safe))
-    if reason is not None:
-        where.append(LabelRow.reason == reason)
-    if trajectory_id is not None:
-        where.append(LabelRow.trajectory_id == trajectory_id)
-    if after_id is not None:
-        where.append(LabelRow.id > after_id)
-    # ids first (from the index alone), then the page's rows: an offset skips index entries only;
-    # one row past the page tells whether there is a next one
-    ids = (
-        select(LabelRow.id)
-        .where(*where)
-        .order_by(LabelRow.id)
-        .offset(page.offset)
-        .limit(page.limit + 1)
-        .subquery()
-    )
-    columns = [
-        LabelRow.id,
-        LabelRow.trajectory_id,
-        TriggerStateRow.state_index,
-        TriggerStateRow.phase,
-        LabelRow.dr_seed,
-        LabelRow.iteration,
-        LabelRow.safe,
-        LabelRow.reason,
-        LabelRow.decision_time,
-        LabelRow.steps,
-        # as text, parsed below in one json.loads for the page: the drivers would decode each
-        # value on its own through Python's json module, the largest per-label cost of a page
-        cast(LabelRow.contact, Text).label("contact"),
-        cast(LabelRow.margins, Text).label("margins"),
-        cast(LabelRow.dr_factors, Text).label("dr_factors"),
-    ]
     counted = reason is None and trajectory_id is None  # the filters the counters cover
-    if counted:  # the totals ride along as two constant subqueries: no round trip of their own
-        t = totals_table(cid, iteration)
-        columns += [
-            select(t.c.labels).scalar_subquery().label("total_labels"),
-            select(t.c.safe_labels).scalar_subquery().label("total_safe"),
-        ]
-    _ordered_index_scans(session)
-    rows = session.execute(
-        select(*columns)
-        .join(ids, ids.c.id == LabelRow.id)
-        .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
-        .order_by(LabelRow.id)
-    ).all()
+    rows = label_page(
+        session,
+        cid,
+        limit=page.limit,
+        offset=page.offset,
+        after_id=after_id,
+        iteration=iteration,
+        safe=safe,
+        reason=reason,
+        trajectory_id=trajectory_id,
+        with_totals=counted,
+    )
     total: int | None = None
     if counted:
         if rows:
@@ -126,28 +88,9 @@ def list_labels(
     )
 
 
-def _ordered_index_scans(session: Session) -> None:
-    """PostgreSQL, for this transaction: read the page in index order, never by collecting the
-    campaign's matching labels and sorting them. That second plan looks cheaper whenever the
-    statistics underestimate a campaign (a new campaign, a table not analyzed since it grew),
-    and then costs a scan of every matching label per page."""
-    if session.get_bind().dialect.name == "postgresql":
-        session.execute(
-            text(
-                "SELECT set_config('enable_sort', 'off', true), set_config('enable_bitmapscan', 'off', true)"
-            )
-        )
-
-
-def _monitor(session, campaign_id: int, iteration: int | None) -> MonitorRow:
+def _monitor(session: Session, campaign_id: int, iteration: int | None) -> MonitorRow:
     camp = get_campaign(session, campaign_id)
-    q = select(MonitorRow).where(MonitorRow.campaign_id == camp.id)
-    q = (
-        q.where(MonitorRow.iteration == iteration)
-        if iteration is not None
-        else q.order_by(MonitorRow.iteration.desc())
-    )
-    row = session.scalars(q.limit(1)).first()
+    row = monitor_row(session, camp.id, iteration)
     if row is None:
         which = f"for iteration {iteration}" if iteration is not None else "yet"
         raise NotFound(f"campaign {campaign_id} has no monitor {which}")

@@ -25,7 +25,8 @@ from services.api.mcap_schemas import ScoredLogOut
 from services.api.routes.mcap import display_name, scene_from_form
 from services.api.routes.results import _monitor
 from services.api.schemas import MAX_ID
-from services.api.views import get_campaign, scenario_of
+from services.api.views import get_campaign
+from services.store.scenarios import scenario_of
 
 PATH_PATTERN = "*/score/mcap"  # BodyLimit: the upload limit for every campaign's route
 router = APIRouter(prefix="/v1/campaigns", tags=["results"])

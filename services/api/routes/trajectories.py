@@ -6,7 +6,6 @@ from typing import Annotated, Any
 
 import numpy as np
 from fastapi import APIRouter, Body, Path, Response, status
-from sqlalchemy import func, select
 
 from prism_core.engine.trajectory import Trajectory
 from prism_core.scenarios.base import Scenario
@@ -17,8 +16,8 @@ from services.api.pagination import PageDep
 from services.api.schemas import MAX_ID, Page, TrajectoryCreated, TrajectoryOut
 from services.api.strict_json import StrictJsonRoute
 from services.api.views import trajectory_out
-from services.store.models import TrajectoryRow
-from services.store.repo import add_trajectory
+from services.store.trajectories import add_trajectory, trajectory_page
+from services.store.trajectories import get_trajectory as trajectory_row
 
 router = APIRouter(prefix="/v1/trajectories", tags=["trajectories"], route_class=StrictJsonRoute)
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
@@ -72,10 +71,7 @@ def trajectory_from_body(body: Any, scenario: Scenario) -> Trajectory:
 
 @router.get("", response_model=Page[TrajectoryOut], dependencies=[ReadKey], responses=responses())
 def list_trajectories(session: SessionDep, page: PageDep) -> Page[TrajectoryOut]:
-    total = int(session.scalar(select(func.count()).select_from(TrajectoryRow)) or 0)
-    rows = session.scalars(
-        select(TrajectoryRow).order_by(TrajectoryRow.id).limit(page.limit).offset(page.offset)
-    )
+    total, rows = trajectory_page(session, page.limit, page.offset)
     return Page(
         items=[trajectory_out(session, r) for r in rows], total=total, limit=page.limit, offset=page.offset
     )
@@ -85,7 +81,7 @@ def list_trajectories(session: SessionDep, page: PageDep) -> Page[TrajectoryOut]
     "/{trajectory_id:int}", response_model=TrajectoryOut, dependencies=[ReadKey], responses=responses(404)
 )
 def get_trajectory(trajectory_id: IdPath, session: SessionDep) -> TrajectoryOut:
-    row = session.get(TrajectoryRow, trajectory_id)
+    row = trajectory_row(session, trajectory_id)
     if row is None:
         raise NotFound(f"trajectory {trajectory_id} not found")
     return trajectory_out(session, row)
