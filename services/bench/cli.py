@@ -41,11 +41,12 @@ def service_cmd(
     """Labels/s through API + Redis + N workers + PostgreSQL, divided by the embedded labeler's."""
     from contextlib import nullcontext
 
-    from services.bench.service_bench import as_dict, run, temporary_postgres
+    from services.bench.service_bench import as_dict, run
     from services.settings import Settings
+    from services.tempdb import temporary_postgres
 
     counts = tuple(workers or (1, 2))
-    db = nullcontext(database_url) if database_url else temporary_postgres(pg_admin_url)
+    db = nullcontext(database_url) if database_url else temporary_postgres(pg_admin_url, "prism_bench_")
     with db as url, console.status("benchmarking the service ...") as status:
         figures = run(
             scenario=scenario,
@@ -150,10 +151,10 @@ def polling_cmd(
     from contextlib import nullcontext
 
     from services.bench.polling_bench import as_dict, run
-    from services.bench.service_bench import temporary_postgres
     from services.settings import Settings
+    from services.tempdb import temporary_postgres
 
-    db = nullcontext(database_url) if database_url else temporary_postgres(pg_admin_url)
+    db = nullcontext(database_url) if database_url else temporary_postgres(pg_admin_url, "prism_bench_")
     with db as url, console.status("benchmarking the polling routes ...") as status:
         f = run(
             database_url=url,

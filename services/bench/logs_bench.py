@@ -15,11 +15,7 @@ rows an import wrote are deleted before the next one, so every import reads and 
 from __future__ import annotations
 
 import json
-import os
-import socket
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -31,10 +27,10 @@ import numpy as np
 
 from prism_core.errors import PrismError
 from prism_core.logs import RobotLog, RobotStates
+from services.procs import ServiceProc, child_env, free_port
 from services.store.db import make_engine, session_factory
 from services.store.logs import forget_log_imports
 
-ROOT = Path(__file__).resolve().parents[2]
 KEY = "bench-logs-key"
 SCENARIO = "g1_conveyor"
 
@@ -126,28 +122,23 @@ def _looped(log: RobotLog, seconds: float, rate: float) -> RobotLog:
 
 class _Api:
     def __init__(self, database_url: str, data_dir: Path, max_upload: int) -> None:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            self.port = s.getsockname()[1]
-        env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_") or k == "PRISM_ASSETS"}
-        env |= {
-            "PYTHONPATH": str(ROOT),
-            "PRISM_DATABASE_URL": database_url,
-            "PRISM_DATA_DIR": str(data_dir),
-            "PRISM_API_KEYS": f"{KEY}:write",
-            "PRISM_SCENARIOS": SCENARIO,
-            "PRISM_MAX_UPLOAD_BYTES": str(max_upload),
-        }
-        if "PRISM_REDIS_URL" in os.environ:
-            env["PRISM_REDIS_URL"] = os.environ["PRISM_REDIS_URL"]
-        self.log = (data_dir / "api.log").open("w")
-        argv = [sys.executable, "-m", "services.cli", "api", "--host", "127.0.0.1", "--port", str(self.port)]
-        self.proc = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT)
+        self.port = free_port()
+        env = child_env(
+            keep=("PRISM_ASSETS", "PRISM_REDIS_URL"),
+            PRISM_DATABASE_URL=database_url,
+            PRISM_DATA_DIR=str(data_dir),
+            PRISM_API_KEYS=f"{KEY}:write",
+            PRISM_SCENARIOS=SCENARIO,
+            PRISM_MAX_UPLOAD_BYTES=str(max_upload),
+        )
+        argv = ["api", "--host", "127.0.0.1", "--port", str(self.port)]
+        self.proc = ServiceProc(argv, env, data_dir / "api.log")
         self.url = f"http://127.0.0.1:{self.port}"
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise PrismError(f"prism api exited ({self.proc.returncode}); see {data_dir / 'api.log'}")
+            if not self.proc.running():
+                code = self.proc.popen.returncode
+                raise PrismError(f"prism api exited ({code}); see {data_dir / 'api.log'}")
             try:
                 if httpx.get(self.url + "/healthz", timeout=2).status_code == 200:
                     return
@@ -173,13 +164,7 @@ class _Api:
         return self._status("VmHWM")
 
     def stop(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        self.log.close()
+        self.proc.stop(grace=20)
 
 
 # ---------------------------------------------------------------- the measurement

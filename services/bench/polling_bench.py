@@ -31,7 +31,8 @@ from redis import Redis
 from rq import Worker
 
 from prism_core.errors import PrismError
-from services.bench.service_bench import KEY, Services, _answers, _cleanup_queue, _free_port, _wait
+from services.bench.service_bench import KEY, Services, _answers, _cleanup_queue
+from services.procs import free_port, wait_until
 from services.queueing import queue
 from services.settings import Settings
 from services.store.campaigns import get_campaign
@@ -352,12 +353,12 @@ def run(
         svc = Services(settings, Path(tmp), "block_brake", scopes="write")
         svc.env["PRISM_CHUNK_SIZE"] = str(chunk_size)
         try:
-            port = _free_port()
+            port = free_port()
             svc.start("api", "--host", "127.0.0.1", "--port", str(port), "--no-migrate", log="api.log")
             base = f"http://127.0.0.1:{port}"
             http = httpx.Client(base_url=base, headers={"Authorization": f"Bearer {KEY}"}, timeout=30)
             try:
-                _wait(lambda: _answers(http), "the API")
+                wait_until(lambda: _answers(http), "the API", limit=120)
             except PrismError as exc:
                 raise PrismError(f"{exc}; its log ends:\n{svc.tail('api.log')}") from exc
             say("creating campaigns")
@@ -378,7 +379,11 @@ def run(
             svc.start("trainer", "--no-migrate", log="trainer.log")
             for i in range(workers):
                 svc.start("worker", "--scenario=block_brake", log=f"worker{i}.log")
-            _wait(lambda: len(Worker.all(queue=queue(redis, settings))) >= workers, f"{workers} workers")
+            wait_until(
+                lambda: len(Worker.all(queue=queue(redis, settings))) >= workers,
+                f"{workers} workers",
+                limit=120,
+            )
 
             def enough() -> bool:
                 n, _ = _counts(sessions, cid)
@@ -386,7 +391,7 @@ def run(
                 return n >= min_labels
 
             try:
-                _wait(enough, f"{min_labels} labels", limit=900)
+                wait_until(enough, f"{min_labels} labels", limit=900)
             except PrismError as exc:
                 raise PrismError(f"{exc}; the trainer's log ends:\n{svc.tail('trainer.log')}") from exc
             targets = _targets(sessions, cid, seed)

@@ -14,15 +14,10 @@ figure reports the median ratio and its spread.
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 import uuid
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -38,6 +33,7 @@ from prism_core.engine.randomization import DRDraw
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import build_config
+from services.procs import ServiceProc, child_env, free_port, wait_until
 from services.queueing import queue
 from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
@@ -48,7 +44,6 @@ from services.store.migrate import upgrade
 from services.store.models import ChunkKind
 from services.trainer.reconciler import reconcile
 
-ROOT = Path(__file__).resolve().parents[2]
 KEY = "bench-" + uuid.uuid4().hex[:12]
 
 
@@ -78,45 +73,13 @@ class Figure:
         return float(np.median(self.service))
 
 
-@contextmanager
-def temporary_postgres(admin_url: str) -> Iterator[str]:
-    """A throw-away database created through ``admin_url`` (e.g. postgresql://127.0.0.1/test)."""
-    import psycopg
-    from sqlalchemy.engine import make_url
-
-    u = make_url(admin_url)
-    name = f"prism_bench_{uuid.uuid4().hex[:10]}"
-    kw = {"host": u.host or "127.0.0.1", "port": u.port or 5432, "dbname": u.database or "postgres"}
-    if u.username:
-        kw["user"] = u.username
-    if u.password:
-        kw["password"] = u.password
-    try:
-        with psycopg.connect(**kw, autocommit=True) as conn:
-            conn.execute(f'CREATE DATABASE "{name}"')
-    except psycopg.Error as exc:
-        raise PrismError(f"cannot create a benchmark database through {admin_url}: {exc}") from exc
-    try:
-        yield u.set(drivername="postgresql+psycopg", database=name).render_as_string(hide_password=False)
-    finally:
-        with psycopg.connect(**kw, autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Services:
     """`prism api` and N `prism worker` children sharing one environment."""
 
     def __init__(self, settings: Settings, log_dir: Path, scenario: str, scopes: str = "read") -> None:
-        self.env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_")}
-        self.env.update(
+        self.env = child_env(
+            keep=("PRISM_ASSETS",),  # where the G1 model files are; the workers load them
             PRISM_SCENARIOS=scenario,  # the one benched: its assets are checked, no other's
-            PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
             PRISM_DATABASE_URL=settings.db_url,
             PRISM_REDIS_URL=settings.redis_url,
             PRISM_QUEUE_NAME=settings.queue_name,
@@ -124,16 +87,11 @@ class Services:
             PRISM_DATA_DIR=str(log_dir),
             OMP_NUM_THREADS="1",
         )
-        if os.environ.get("PRISM_ASSETS"):  # where the G1 model files are; the workers load them
-            self.env["PRISM_ASSETS"] = os.environ["PRISM_ASSETS"]
         self.log_dir = log_dir
-        self.children: list[subprocess.Popen] = []
+        self.children: list[ServiceProc] = []
 
-    def start(self, *args: str, log: str) -> subprocess.Popen:
-        fh = (self.log_dir / log).open("ab")
-        p = subprocess.Popen(
-            [sys.executable, "-m", "services.cli", *args], env=self.env, cwd=ROOT, stdout=fh, stderr=fh
-        )
+    def start(self, *args: str, log: str) -> ServiceProc:
+        p = ServiceProc(list(args), self.env, self.log_dir / log)
         self.children.append(p)
         return p
 
@@ -141,24 +99,10 @@ class Services:
         path = self.log_dir / log
         return path.read_text(errors="replace")[-chars:] if path.exists() else "(no log)"
 
-    def stop(self, procs: list[subprocess.Popen] | None = None) -> None:
+    def stop(self, procs: list[ServiceProc] | None = None) -> None:
         for p in procs if procs is not None else list(self.children):
-            if p.poll() is None:
-                p.terminate()
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+            p.stop(grace=15)
             self.children.remove(p)
-
-
-def _wait(check: Callable[[], object], what: str, limit: float = 120.0) -> None:
-    end = time.monotonic() + limit
-    while not check():
-        if time.monotonic() > end:
-            raise PrismError(f"benchmark gave up waiting for {what} after {limit:.0f} s")
-        time.sleep(0.2)
 
 
 def make_states(scenario_name: str, n_traj: int, progress: Callable[[str], None] | None = None):
@@ -201,13 +145,13 @@ def run(
     with tempfile.TemporaryDirectory(prefix="prism-bench-") as tmp:
         svc = Services(settings, Path(tmp), scenario)
         try:
-            port = _free_port()
+            port = free_port()
             svc.start("api", "--host", "127.0.0.1", "--port", str(port), "--no-migrate", log="api.log")
             http = httpx.Client(
                 base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {KEY}"}
             )
             try:
-                _wait(lambda: _answers(http), "the API")
+                wait_until(lambda: _answers(http), "the API", limit=120)
             except PrismError as exc:
                 raise PrismError(f"{exc}; its log ends:\n{svc.tail('api.log')}") from exc
             _warm_up(sc, trajs)
@@ -216,8 +160,10 @@ def run(
                 workers = [
                     svc.start("worker", f"--scenario={scenario}", log=f"worker{n}_{i}.log") for i in range(n)
                 ]
-                _wait(
-                    lambda n=n: len(Worker.all(queue=queue(redis, settings))) >= n, f"{n} workers to register"
+                wait_until(
+                    lambda n=n: len(Worker.all(queue=queue(redis, settings))) >= n,
+                    f"{n} workers to register",
+                    limit=120,
                 )
                 fig = Figure(n, 0, [], [])
                 for r in range(repeats):
@@ -235,7 +181,7 @@ def run(
                             fig.service.append(_service(sessions, redis, settings, http, cid, len(keys)))
                 svc.stop(workers)
                 figures.append(fig)
-                _wait(lambda: not Worker.all(queue=queue(redis, settings)), "workers to leave", limit=60)
+                wait_until(lambda: not Worker.all(queue=queue(redis, settings)), "workers to leave", limit=60)
             http.close()
         finally:
             svc.stop()
@@ -272,7 +218,7 @@ def _service(
 ) -> float:
     t0 = time.time()
     reconcile(sessions, redis, settings)  # enqueues the campaign's queued chunks
-    _wait(lambda: _finished(http, cid), "the chunks to finish", limit=3600)
+    wait_until(lambda: _finished(http, cid), "the chunks to finish", limit=3600)
     # the end is the last chunk's commit (same clock), not when our poll noticed it
     return n_labels / (_last_finish(sessions, cid) - t0)
 

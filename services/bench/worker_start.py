@@ -8,7 +8,6 @@ that no worker can beat; the machine is shared, so the ratio to that floor is th
 
 from __future__ import annotations
 
-import os
 import statistics
 import subprocess
 import sys
@@ -19,8 +18,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from prism_core.errors import PrismError
+from services.procs import ROOT, child_env
 
-ROOT = Path(__file__).resolve().parents[2]
 READY_MARK = "ready (scenarios:"
 
 
@@ -48,14 +47,13 @@ def _python_floor() -> float:
 def time_one_start(scenarios: list[str], redis_url: str, timeout: float = 120.0) -> float:
     """Start one worker on a fresh SQLite database and queue; seconds until it says it is ready."""
     with tempfile.TemporaryDirectory() as tmp:
-        env = {k: v for k, v in os.environ.items() if not k.startswith("PRISM_") or k == "PRISM_ASSETS"}
-        env |= {
-            "PYTHONPATH": str(ROOT),
-            "PRISM_DATABASE_URL": f"sqlite:///{Path(tmp) / 'bench.db'}",
-            "PRISM_REDIS_URL": redis_url,
-            "PRISM_QUEUE_NAME": f"bench-start-{uuid.uuid4().hex[:8]}",
-            "PRISM_SCENARIOS": ",".join(scenarios),
-        }
+        env = child_env(
+            keep=("PRISM_ASSETS",),
+            PRISM_DATABASE_URL=f"sqlite:///{Path(tmp) / 'bench.db'}",
+            PRISM_REDIS_URL=redis_url,
+            PRISM_QUEUE_NAME=f"bench-start-{uuid.uuid4().hex[:8]}",
+            PRISM_SCENARIOS=",".join(scenarios),
+        )
         argv = [sys.executable, "-m", "services.cli", "worker", *(f"--scenario={s}" for s in scenarios)]
         t0 = time.perf_counter()
         proc = subprocess.Popen(argv, env=env, cwd=ROOT, stderr=subprocess.PIPE, text=True)

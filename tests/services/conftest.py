@@ -1,8 +1,9 @@
 """Real PostgreSQL and Redis for the service tests, isolated per test session.
 
 PostgreSQL: a uniquely named database created through the `test` database (trust auth) and
-dropped at the end. Redis: a db index claimed with SET NX (so concurrent runs on the shared
-server never share one) and flushed only at the end; nothing else on the server is touched.
+dropped at the end (``services.tempdb``, as the benchmarks do). Redis: a db index claimed with
+SET NX (so concurrent runs on the shared server never share one) and flushed only at the end;
+nothing else on the server is touched.
 """
 
 from __future__ import annotations
@@ -11,34 +12,23 @@ import os
 import uuid
 from collections.abc import Iterator
 
-import psycopg
 import pytest
 import redis
 from svc_helpers import truncate as _truncate
 
 from services.store.migrate import upgrade
+from services.tempdb import temporary_postgres
 
 PG_HOST = os.environ.get("PRISM_TEST_PG_HOST", "127.0.0.1")
 REDIS_PORT = int(os.environ.get("PRISM_TEST_REDIS_PORT", "6379"))
 CLAIM_KEY = "prism:test:claim"
 
 
-def _admin() -> psycopg.Connection:
-    return psycopg.connect(host=PG_HOST, dbname="test", autocommit=True)
-
-
 @pytest.fixture(scope="session")
 def pg_url() -> Iterator[str]:
-    name = f"prism_t_{uuid.uuid4().hex[:12]}"
-    with _admin() as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    url = f"postgresql+psycopg://{PG_HOST}/{name}"
-    upgrade(url)
-    try:
+    with temporary_postgres(f"postgresql://{PG_HOST}/test", "prism_t_") as url:
+        upgrade(url)
         yield url
-    finally:
-        with _admin() as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def _claim_redis_db() -> int:

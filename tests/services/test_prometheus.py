@@ -3,14 +3,13 @@ labeling workers' own metrics (served on a port per worker)."""
 
 from __future__ import annotations
 
-import socket
-
 import httpx
 import pytest
 from fastapi.testclient import TestClient
 from prometheus_client import generate_latest
 from sqlalchemy import event
 from svc_helpers import READ, SMALL, WRITE, auth, drive_in_process, make_settings, scrape
+from svc_procs import free_port
 
 from services.api.app import create_app
 from services.metrics.worker import WorkerMetrics, worker_metrics
@@ -70,17 +69,11 @@ def test_a_scrape_reads_no_label_or_chunk_table(settings):
     assert " labels" not in tables and " chunks" not in tables and "trigger_states" not in tables
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def test_a_worker_serves_its_own_metrics_on_its_port():
     m = WorkerMetrics()
     m.rollouts.labels("block_brake").inc(3)
     m.chunk.labels("label").observe(0.2)
-    port = _free_port()
+    port = free_port()
     m.serve(port, addr="127.0.0.1")
     page = scrape(httpx.get(f"http://127.0.0.1:{port}/metrics", timeout=5).text)
     assert page["prism_rollouts_total"] == {(("scenario", "block_brake"),): 3.0}
