@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import Row, func, select
 from sqlalchemy.orm import Session
 
 from prism_core.engine.trajectory import Trajectory
@@ -98,3 +99,22 @@ def ensure_states(
     session.flush()
     have.update({r.state_index: r.id for r in new})
     return have
+
+
+def state_rows(session: Session, state_ids: Sequence[int]) -> dict[int, Row[Any]]:
+    """Trigger states by id, each with its trajectory's key, index, phase and the two state rows
+    as bytes; ids that do not exist are missing from the result."""
+    # plain columns in one query: building ORM objects for 512 states cost more than the query
+    rows = session.execute(
+        select(
+            TriggerStateRow.id,
+            TrajectoryRow.key,
+            TriggerStateRow.state_index,
+            TriggerStateRow.phase,
+            TriggerStateRow.physics,
+            TriggerStateRow.controller,
+        )
+        .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
+        .where(TriggerStateRow.id.in_(state_ids))
+    ).all()
+    return {row.id: row for row in rows}

@@ -9,8 +9,6 @@ import traceback
 from datetime import UTC
 from typing import Any
 
-from sqlalchemy import select
-
 from prism_core.engine.labeling import StateRef, label_states
 from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.errors import PrismError
@@ -28,12 +26,10 @@ from services.store.models import (
     ChunkKind,
     ChunkRow,
     ChunkStatus,
-    ScenarioRow,
-    TrajectoryRow,
-    TriggerStateRow,
     utcnow,
 )
-from services.store.trajectories import add_trajectory
+from services.store.scenarios import scenario_of
+from services.store.trajectories import add_trajectory, state_rows
 from services.worker.context import context
 from services.worker.lease import lease
 
@@ -88,9 +84,7 @@ def _dr_ranges(campaign_id: int, config: dict[str, Any]) -> DRRanges:
 
 
 def _scenario_name(session: Any, campaign: CampaignRow) -> str:
-    sc = session.get(ScenarioRow, campaign.scenario_id)
-    assert sc is not None
-    return sc.name
+    return scenario_of(session, campaign.scenario_id).name
 
 
 def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
@@ -99,22 +93,7 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
     with ctx.sessions() as session:
         scenario = get_scenario(_scenario_name(session, campaign))
         ids = sorted({s for s, _ in pairs})
-        # plain columns in one query: building ORM objects for 512 states cost more than the query
-        states = {
-            row.id: row
-            for row in session.execute(
-                select(
-                    TriggerStateRow.id,
-                    TrajectoryRow.key,
-                    TriggerStateRow.state_index,
-                    TriggerStateRow.phase,
-                    TriggerStateRow.physics,
-                    TriggerStateRow.controller,
-                )
-                .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
-                .where(TriggerStateRow.id.in_(ids))
-            ).all()
-        }
+        states = state_rows(session, ids)
     missing = [s for s in ids if s not in states]
     if missing:
         raise PrismError(f"chunk {chunk.id} names trigger states that do not exist: {missing[:5]}")
