@@ -3,7 +3,6 @@ reproduce, and V̂ from the campaign's latest monitor (ONNX, so no torch on the 
 
 from __future__ import annotations
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from prism_core.engine.labeling import StateRef
@@ -14,30 +13,19 @@ from prism_core.replay.record import ReplayRequest
 from prism_core.replay.score import onnx_v_hat
 from prism_core.scenarios import get_scenario
 from services.store.blobs import rows_from_bytes
-from services.store.models import (
-    CampaignRow,
-    LabelRow,
-    MonitorRow,
-    ScenarioRow,
-    TrajectoryRow,
-    TriggerStateRow,
-)
+from services.store.labels import label_with_state
+from services.store.monitors import latest_onnx
+from services.store.scenarios import campaign_scenario
 
 
 def stored_label_request(session: Session, label_id: int) -> tuple[str, ReplayRequest]:
     """The stored label as a replay request, with V̂ from the campaign's latest monitor (if any)."""
-    lab = session.get(LabelRow, label_id)
-    if lab is None:
+    found = label_with_state(session, label_id)
+    if found is None:
         raise InputError(f"no label {label_id} in this database")
+    lab, state, traj_key = found
     campaign_id = lab.campaign_id
-    state = session.get(TriggerStateRow, lab.state_id)
-    assert state is not None  # a label's state is never deleted (foreign key)
-    traj_key = session.scalar(select(TrajectoryRow.key).where(TrajectoryRow.id == state.trajectory_id))
-    sc_row = session.scalar(
-        select(ScenarioRow).join(CampaignRow, CampaignRow.scenario_id == ScenarioRow.id)
-        .where(CampaignRow.id == campaign_id)
-    )
-    assert sc_row is not None
+    sc_row = campaign_scenario(session, campaign_id)
     physics = rows_from_bytes([state.physics])[0]
     controller = rows_from_bytes([state.controller]).reshape(1, -1)[0]
     ref = StateRef(traj_key, state.state_index, state.phase)
@@ -48,10 +36,7 @@ def stored_label_request(session: Session, label_id: int) -> tuple[str, ReplayRe
         contact=tuple(lab.contact) if lab.contact else None, margins=dict(lab.margins),
         trajectory=traj_key, phase=state.phase,
     )
-    onnx = session.scalar(
-        select(MonitorRow.onnx).where(MonitorRow.campaign_id == campaign_id)
-        .order_by(MonitorRow.iteration.desc()).limit(1)
-    )
+    onnx = latest_onnx(session, campaign_id)
     v_hat = None
     if onnx is not None:
         scenario = get_scenario(sc_row.name)

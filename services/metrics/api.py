@@ -10,12 +10,10 @@ from prometheus_client import CollectorRegistry, Histogram
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
 from prometheus_client.registry import Collector
 from redis import Redis
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from services.store.counters import CHUNK_COLUMN
-from services.store.models import CampaignCounterRow, CampaignRow, ScenarioRow
+from services.store.counters import service_totals
 
 # request latencies from 1 ms (status routes) to 60 s (a large upload)
 HTTP_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0)
@@ -98,24 +96,12 @@ class StoreCollector(Collector):
         chunks = GaugeMetricFamily("prism_chunks", "labeling and nominal chunks by status", labels=["status"])
         campaigns = GaugeMetricFamily("prism_campaigns", "campaigns by status", labels=["status"])
         with self.sessions() as session:
-            per_scenario = session.execute(
-                select(ScenarioRow.name, func.sum(CampaignCounterRow.labels),
-                       func.sum(CampaignCounterRow.safe_labels))
-                .join(CampaignRow, CampaignRow.id == CampaignCounterRow.campaign_id)
-                .join(ScenarioRow, ScenarioRow.id == CampaignRow.scenario_id)
-                .group_by(ScenarioRow.name)
-            ).all()
-            sums = session.execute(
-                select(*(func.coalesce(func.sum(CampaignCounterRow.__table__.c[c]), 0)
-                         for c in CHUNK_COLUMN.values()))
-            ).one()
-            by_status = dict(
-                session.execute(select(CampaignRow.status, func.count()).group_by(CampaignRow.status)).all()
-            )
+            every = service_totals(session)
+        per_scenario, sums, by_status = every.labels_by_scenario, every.chunks, every.campaigns
         for name, total, safe in sorted(per_scenario):
             labels.add_metric([name, "safe"], float(safe or 0))
             labels.add_metric([name, "unsafe"], float((total or 0) - (safe or 0)))
-        for status, n in zip(CHUNK_COLUMN, sums, strict=True):
+        for status, n in sums.items():
             chunks.add_metric([status.value], float(n))
         for status, n in sorted(by_status.items()):
             campaigns.add_metric([str(status.value if hasattr(status, "value") else status)], float(n))

@@ -20,7 +20,7 @@ from sqlalchemy import Subquery, func, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
-from services.store.models import CampaignCounterRow, ChunkRow, ChunkStatus
+from services.store.models import CampaignCounterRow, CampaignRow, ChunkRow, ChunkStatus, ScenarioRow
 
 CHUNK_COLUMN = {s: f"chunks_{s.value}" for s in ChunkStatus}
 _COUNTERS = CampaignCounterRow.__table__
@@ -113,3 +113,32 @@ def totals(session: Session, campaign_id: int, iteration: int | None = None) -> 
     t = totals_table(campaign_id, iteration)
     row = session.execute(select(*(t.c[c] for c in TOTAL_COLUMNS))).first()
     return Totals.of(row) if row is not None else Totals(0, 0, {s.value: 0 for s in ChunkStatus})
+
+
+@dataclass(frozen=True)
+class ServiceTotals:
+    """What the whole database holds, for the metrics scrape: from the counters, never a count of
+    labels or chunks."""
+
+    labels_by_scenario: list[tuple[str, int, int]]  # scenario name, labels, safe labels
+    chunks: dict[ChunkStatus, int]
+    campaigns: dict[Any, int]  # campaign status -> campaigns
+
+
+def service_totals(session: Session) -> ServiceTotals:
+    c = CampaignCounterRow
+    per_scenario = session.execute(
+        select(ScenarioRow.name, func.sum(c.labels), func.sum(c.safe_labels))
+        .join(CampaignRow, CampaignRow.id == c.campaign_id)
+        .join(ScenarioRow, ScenarioRow.id == CampaignRow.scenario_id)
+        .group_by(ScenarioRow.name)
+    ).all()
+    sums = session.execute(
+        select(*(func.coalesce(func.sum(_COUNTERS.c[col]), 0) for col in CHUNK_COLUMN.values()))
+    ).one()
+    by_status = session.execute(select(CampaignRow.status, func.count()).group_by(CampaignRow.status))
+    return ServiceTotals(
+        labels_by_scenario=[(name, int(total or 0), int(safe or 0)) for name, total, safe in per_scenario],
+        chunks={status: int(n) for status, n in zip(CHUNK_COLUMN, sums, strict=True)},
+        campaigns=dict(by_status.all()),
+    )

@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from prism_core.engine.labels import Label
 from services.store.counters import bump, lock_chunk, totals_table
-from services.store.models import LabelRow, TriggerStateRow, utcnow
+from services.store.models import LabelRow, TrajectoryRow, TriggerStateRow, utcnow
 from services.store.sql import dialect_insert, json_safe
 
 
@@ -248,3 +248,15 @@ def label_ids(session: Session, campaign_id: int) -> list[int]:
 
 def last_label_iteration(session: Session, campaign_id: int) -> int | None:
     return session.scalar(select(func.max(LabelRow.iteration)).where(LabelRow.campaign_id == campaign_id))
+
+
+def label_with_state(session: Session, label_id: int) -> tuple[LabelRow, TriggerStateRow, str] | None:
+    """The label, its trigger state and its trajectory's key (None: no such label)."""
+    lab = session.get(LabelRow, label_id)
+    if lab is None:
+        return None
+    state = session.get(TriggerStateRow, lab.state_id)
+    assert state is not None  # a label's state is never deleted (foreign key)
+    key = session.scalar(select(TrajectoryRow.key).where(TrajectoryRow.id == state.trajectory_id))
+    assert key is not None  # nor its trajectory
+    return lab, state, key

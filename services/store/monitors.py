@@ -24,3 +24,13 @@ def latest_monitor_iteration(session: Session, campaign_id: int) -> int | None:
         select(func.max(MonitorRow.iteration)).where(MonitorRow.campaign_id == campaign_id)
     )
     return int(latest) if latest is not None else None
+
+
+def latest_onnx(session: Session, campaign_id: int) -> bytes | None:
+    """The ONNX graph of the campaign's latest monitor (None: none yet), without the checkpoint."""
+    return session.scalar(
+        select(MonitorRow.onnx)
+        .where(MonitorRow.campaign_id == campaign_id)
+        .order_by(MonitorRow.iteration.desc())
+        .limit(1)
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from services.store.models import ScenarioRow
+from services.store.models import CampaignRow, ScenarioRow
 from services.store.sql import dialect_insert
 
 
@@ -26,4 +26,15 @@ def scenario_id(session: Session, name: str, version: str) -> int:
 def scenario_of(session: Session, scenario_id: int) -> ScenarioRow:
     row = session.get(ScenarioRow, scenario_id)
     assert row is not None  # a foreign key guarantees it
+    return row
+
+
+def campaign_scenario(session: Session, campaign_id: int) -> ScenarioRow:
+    """The scenario row of an existing campaign, in one query."""
+    row = session.scalar(
+        select(ScenarioRow)
+        .join(CampaignRow, CampaignRow.scenario_id == ScenarioRow.id)
+        .where(CampaignRow.id == campaign_id)
+    )
+    assert row is not None  # foreign keys guarantee it
     return row
