@@ -91,7 +91,7 @@ def test_features_and_joint_names(sc, traj):
     assert np.isfinite(f).all()
     names = sc.feature_names()
     assert f[0, names.index("base_z")] == pytest.approx(traj.physics[0, 3])
-    assert sc.joint_names() == list(C.JOINT_NAMES) and len(sc.joint_names()) == 29
+    assert sc.log_adapter().joint_names() == list(C.JOINT_NAMES) and len(sc.log_adapter().joint_names()) == 29
     held = f[:, names.index("object_held")]
     assert held.max() == 1.0 and held.min() == 0.0
 

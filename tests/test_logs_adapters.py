@@ -1,4 +1,4 @@
-"""Logs <-> trajectories through scenario hooks: a synthetic floating-base robot and block_brake."""
+"""Logs <-> trajectories through a scenario's log adapter: a synthetic floating-base robot and block_brake."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from prism_core.engine.state_layout import state_slices
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.logs import LogFormatError, write_mcap
-from prism_core.logs.adapters import UNLABELED, MujocoRobotAdapter, register_adapter
+from prism_core.logs.adapters import UNLABELED, MujocoRobotAdapter
 from prism_core.logs.convert import import_log, log_to_trajectory, read_log_for_scenario, trajectory_to_log
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.base import STATE_SPEC, Scenario
@@ -51,7 +51,7 @@ _XML = f"""
 
 
 class TinyHumanoid:
-    """Scenario-like test robot: the log hooks come from Scenario, the rest is a passive simulation."""
+    """Scenario-like test robot: its own log adapter, the rest a passive simulation."""
 
     name: ClassVar[str] = "test_tiny_humanoid"
     version: ClassVar[str] = "1"
@@ -61,9 +61,6 @@ class TinyHumanoid:
     controller_dim: ClassVar[int | None] = None
     state_dim: ClassVar[int] = 112  # mj_stateSize of _XML (checked in the test below)
 
-    joint_names = Scenario.joint_names
-    robot_states = Scenario.robot_states
-    trajectory_from_robot_states = Scenario.trajectory_from_robot_states
     check_trajectory = Scenario.check_trajectory
 
     def __init__(self) -> None:
@@ -72,11 +69,16 @@ class TinyHumanoid:
     def model(self) -> mujoco.MjModel:
         return self._model
 
+    def log_adapter(self) -> MujocoRobotAdapter:
+        return MujocoRobotAdapter(
+            self, joints=list(NAMES), base_joint="root", fill_scene=fill_tiny_scene, controller_dim=2
+        )
+
     def nominal(self, seed: int, steps: int = 120) -> Trajectory:
         rng = np.random.default_rng(seed)
         m, d = self._model, mujoco.MjData(self._model)
         scene = {"table_pos": [3.0, rng.uniform(-1, 1), 0.4], "box_pos": [3.0, rng.uniform(-1, 1), 0.5]}
-        fill_tiny_scene(self, m, d, scene)
+        fill_tiny_scene(m, d, scene)
         d.qvel[:6] = rng.normal(size=6)  # the base drifts and spins, the legs swing
         d.qvel[6:9] = rng.normal(size=3) * 3
         rows, times, phase = [], [], []
@@ -102,18 +104,10 @@ class TinyHumanoid:
         )
 
 
-def fill_tiny_scene(scenario: Any, model: mujoco.MjModel, data: mujoco.MjData, scene: dict[str, Any]) -> None:
+def fill_tiny_scene(model: mujoco.MjModel, data: mujoco.MjData, scene: dict[str, Any]) -> None:
     data.mocap_pos[0] = scene["table_pos"]
     data.qpos[-7:-4] = scene["box_pos"]
     data.qpos[-4:] = [1, 0, 0, 0]
-
-
-register_adapter(
-    TinyHumanoid.name,
-    lambda: MujocoRobotAdapter(
-        joints=list(NAMES), base_joint="root", fill_scene=fill_tiny_scene, controller_dim=2
-    ),
-)
 
 
 @pytest.fixture(scope="module")
@@ -176,15 +170,18 @@ def test_phases_before_the_first_marker_are_unlabeled(tiny: TinyHumanoid) -> Non
 def test_scenario_without_adapter_says_it_cannot_import(tiny: TinyHumanoid) -> None:
     class Other(TinyHumanoid):
         name = "test_no_adapter"
+        log_adapter = Scenario.log_adapter  # the default: no adapter
 
     with pytest.raises(InputError, match="scenario 'test_no_adapter' does not support log import"):
-        Other().joint_names()
+        Other().log_adapter()
+    with pytest.raises(InputError, match="scenario 'test_no_adapter' does not support log import"):
+        read_log_for_scenario(mcap_bytes(make_log(), "json"), Other())  # type: ignore[arg-type]
 
 
 def test_block_brake_roundtrip_through_scenario_hooks() -> None:
     sc = get_scenario("block_brake")
     traj = sc.nominal(seed=1)
-    assert sc.joint_names() == ["x"]
+    assert sc.log_adapter().joint_names() == ["x"]
     log = trajectory_to_log(traj, sc)
     assert not log.has_base
     back, summary = import_log(mcap_bytes(log, "ros2"), sc, scene=traj.scene)

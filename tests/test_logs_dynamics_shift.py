@@ -10,8 +10,13 @@ from typer.testing import CliRunner
 
 from prism_core.cli import app
 from prism_core.errors import InputError
+from prism_core.experiments.dynamics_shift import (
+    DynamicsShift,
+    shifted_dynamics,
+    shifted_log,
+    shifted_nominal,
+)
 from prism_core.logs.convert import import_log
-from prism_core.logs.dynamics_shift import DynamicsShift, shifted_dynamics, shifted_log, shifted_nominal
 from prism_core.scenarios import get_scenario
 
 

@@ -10,7 +10,6 @@ import pytest
 from prism_core.engine.state_layout import state_slices
 from prism_core.engine.trajectory import Trajectory
 from prism_core.logs import write_mcap
-from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import import_log, trajectory_to_log
 
 pytestmark = pytest.mark.g1
@@ -30,9 +29,9 @@ def run(g1) -> Trajectory:
 
 def test_export_carries_the_robot_and_the_scene_events(g1, run: Trajectory) -> None:
     log = trajectory_to_log(run, g1)
-    assert log.joint_names == g1.joint_names() and len(log.joint_names) == 29
+    assert log.joint_names == g1.log_adapter().joint_names() and len(log.joint_names) == 29
     assert log.has_base and [p.name for p in log.phases] == list(g1.phase_names)
-    scene = adapter_for(g1).log_scene(g1, run)
+    scene = g1.log_adapter().log_scene(run)
     assert 0 < scene["grasp_time"] < scene["release_time"] < run.time[-1]
     # poses only, as a robot team knows them: nothing of the simulated task's script
     assert set(scene) == {
@@ -47,7 +46,7 @@ def test_export_carries_the_robot_and_the_scene_events(g1, run: Trajectory) -> N
 def test_import_rebuilds_scene_states(g1, run: Trajectory, encoding: str) -> None:
     buf = io.BytesIO()
     write_mcap(trajectory_to_log(run, g1), buf, encoding)
-    scene = adapter_for(g1).log_scene(g1, run)
+    scene = g1.log_adapter().log_scene(run)
     back, summary = import_log(buf.getvalue(), g1, scene=scene)
     g1.check_trajectory(back)
     assert summary.rate_hz == 50.0 and summary.samples == len(run) and summary.extra_joints == []
@@ -95,7 +94,7 @@ def test_imported_log_labels_like_the_simulated_run(g1, run: Trajectory) -> None
 
     buf = io.BytesIO()
     write_mcap(trajectory_to_log(run, g1), buf, "ros2")
-    back, _ = import_log(buf.getvalue(), g1, scene=adapter_for(g1).log_scene(g1, run))
+    back, _ = import_log(buf.getvalue(), g1, scene=g1.log_adapter().log_scene(run))
     idx = list(range(20, len(run), 60))
     sim = label_trajectory(g1, run, indices=idx, seed=1)
     upl = label_trajectory(g1, back, indices=idx, seed=1)

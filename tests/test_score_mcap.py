@@ -181,8 +181,6 @@ def test_bad_input_is_one_line_exit_2_and_no_output(block, tmp_path, case) -> No
 
 @pytest.mark.g1
 def test_g1_log_scored_beside_its_joint_states(g1_assets, tmp_path) -> None:
-    from prism_core.logs.adapters import adapter_for
-
     s = get_scenario("g1_conveyor")
     traj = s.nominal(seed=0)
     x = s.features(traj.physics, traj.controller)
@@ -193,7 +191,7 @@ def test_g1_log_scored_beside_its_joint_states(g1_assets, tmp_path) -> None:
     )  # fmt: skip
     mon.save(tmp_path / "g1.pt")
     write_mcap(trajectory_to_log(traj, s), tmp_path / "run.mcap", "ros2")
-    scene = adapter_for(s).log_scene(s, traj)
+    scene = s.log_adapter().log_scene(traj)
     (tmp_path / "scene.json").write_text(json.dumps(scene))
     out = tmp_path / "run.scored.mcap"
     res = runner.invoke(

@@ -202,8 +202,8 @@ def real_cmd(
     json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
 ) -> None:
     """Table V: PRISM vs uniform on MCAP robot logs of a dynamics-shifted stand-in robot."""
+    from prism_core.experiments.dynamics_shift import DynamicsShift
     from prism_core.experiments.real import real
-    from prism_core.logs.dynamics_shift import DynamicsShift
 
     shift = DynamicsShift(mass=mass, damping=damping, friction=friction, joint_noise=noise)
     cfg = _config(scenario, iterations=iterations, n0=n0, n_i=n_i, n_val=n_val, n_test=n_test, seed=seed)

@@ -13,10 +13,9 @@ from rich.table import Table
 from prism_core.cli import app, friendly_errors, out, print_json
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
+from prism_core.experiments.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs import read_mcap, write_mcap
-from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import import_log, read_log_for_scenario, trajectory_to_log
-from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.model import LogSummary
 from prism_core.logs.writer import ENCODINGS
 from prism_core.scenarios import get_scenario
@@ -43,7 +42,7 @@ def export_cmd(
     log = trajectory_to_log(traj, scenario)
     write_mcap(log, out_path, encoding)
     if scene_out is not None:
-        scene = adapter_for(scenario).log_scene(scenario, traj)
+        scene = scenario.log_adapter().log_scene(traj)
         scene_out.parent.mkdir(parents=True, exist_ok=True)
         scene_out.write_text(jsonlib.dumps(scene, indent=2, sort_keys=True))
     out.print(

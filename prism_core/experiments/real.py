@@ -28,10 +28,10 @@ from prism_core.experiments.common import (
     nan_if_none,
     write_report,
 )
+from prism_core.experiments.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.experiments.refine import run_prism
 from prism_core.learning.metrics import pct
 from prism_core.logs.convert import import_log
-from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.writer import write_mcap
 from prism_core.scenarios import get_scenario
 

@@ -1,19 +1,20 @@
-"""Per-scenario log adapters: robot-level states <-> the scenario's physics rows.
+"""Log adapters: robot-level states <-> a scenario's physics rows.
 
 An uploaded log records only the robot (base pose and twist, joint positions and velocities); a
 scenario's state row also holds the scene (furniture mocap poses, free objects). An adapter knows
 where the robot lives in the scenario's MuJoCo state and takes the rest from a ``scene`` dict.
 
-Adapters are registered by scenario name, so that a scenario's owner can later move the logic
-into the scenario itself (``Scenario.joint_names`` / ``robot_states`` /
-``trajectory_from_robot_states`` default to the adapter registered here).
+Each scenario builds its own adapter (``Scenario.log_adapter()``) from its own modules; this
+package only holds the generic machinery and knows scenarios only through ``LogScenario``, so
+the dependency runs scenarios -> logs, never back.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -25,67 +26,85 @@ from prism_core.logs.errors import LogFormatError
 from prism_core.logs.model import PhaseMarker, RobotStates
 from prism_core.logs.resample import rotate, rotate_inverse
 
-if TYPE_CHECKING:
-    from prism_core.scenarios.base import Scenario
-
 UNLABELED = "unlabeled"  # phase of log samples before the first phase marker (or of unmarked logs)
 
 
-class LogAdapter(Protocol):
+class LogScenario(Protocol):
+    """What log import and export need of a scenario (every ``Scenario`` has it)."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def version(self) -> str: ...
+
+    @property
+    def phase_names(self) -> Sequence[str]: ...
+
+    @property
+    def state_spec(self) -> int: ...
+
+    @property
+    def control_decimation(self) -> int: ...
+
+    @property
+    def controller_dim(self) -> int | None: ...
+
+    def model(self) -> mujoco.MjModel: ...
+
+    def check_trajectory(self, traj: Trajectory) -> None: ...
+
+    def log_adapter(self) -> LogAdapter: ...
+
+
+class LogAdapter(ABC):
+    """One scenario's robot as a log sees it; built by the scenario, bound to it."""
+
+    #: whether the robot has a floating base, so that its logs must carry odometry
     has_base: bool
 
-    def joint_names(self, scenario: Scenario) -> list[str]: ...
+    @abstractmethod
+    def joint_names(self) -> list[str]:
+        """The robot's joint names in the scenario's order (logs are matched to it by name)."""
 
-    def rate_hz(self, scenario: Scenario) -> float: ...
+    @abstractmethod
+    def robot_states(self, traj: Trajectory) -> RobotStates:
+        """Robot-level states (base pose/twist, joints) of every row of ``traj``."""
 
-    def robot_states(self, scenario: Scenario, traj: Trajectory) -> RobotStates: ...
-
-    def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]: ...
-
-    def check_scene(self, scenario: Scenario, scene: dict[str, Any]) -> list[str]: ...
-
+    @abstractmethod
     def trajectory_from_robot_states(
         self,
-        scenario: Scenario,
         states: RobotStates,
         scene: dict[str, Any],
         rate_hz: float,
         phases: Sequence[PhaseMarker] = (),
-    ) -> Trajectory: ...
+    ) -> Trajectory:
+        """Physics rows from robot-level states; everything else (objects, furniture) from ``scene``."""
+
+    def log_scene(self, traj: Trajectory) -> dict[str, Any]:
+        """The ``scene`` to ship beside an exported log so that it can be imported again."""
+        return dict(traj.scene)
+
+    def check_scene(self, scene: dict[str, Any]) -> list[str]:
+        """Raise InputError naming what is wrong with ``scene``, before any log is read; the notes
+        to add to the import's summary. By default any scene is taken as it is."""
+        return []
 
 
-_ADAPTERS: dict[str, Callable[[], LogAdapter]] = {}
-
-
-def register_adapter(scenario_name: str, factory: Callable[[], LogAdapter]) -> None:
-    _ADAPTERS[scenario_name] = factory
-
-
-def adapter_for(scenario: Scenario) -> LogAdapter:
-    _load_builtin()
-    factory = _ADAPTERS.get(scenario.name)
-    if factory is None:
-        raise InputError(f"scenario '{scenario.name}' does not support log import or export")
-    return factory()
-
-
-def _load_builtin() -> None:
-    from prism_core.logs import builtin_adapters  # noqa: F401  (registers on import)
-
-
-SceneFiller = Callable[["Scenario", mujoco.MjModel, mujoco.MjData, dict[str, Any]], None]
-ControllerFiller = Callable[["Scenario", RobotStates], np.ndarray]
+SceneFiller = Callable[[mujoco.MjModel, mujoco.MjData, dict[str, Any]], None]
+ControllerFiller = Callable[[RobotStates], np.ndarray]
 
 
 @dataclass
-class MujocoRobotAdapter:
-    """A robot made of an optional free-joint base and named 1-DoF joints in a MuJoCo model.
+class MujocoRobotAdapter(LogAdapter):
+    """A robot made of an optional free-joint base and named 1-DoF joints in ``scenario``'s model.
 
     ``fill_scene`` sets everything that is not the robot (mocap bodies, object joints) in a fresh
     MjData from the ``scene`` dict; ``controller_state`` gives the controller rows (T, C) of an
     imported log (default: zeros of the width the scenario's trajectories use, ``controller_dim``).
     """
 
+    scenario: LogScenario
     joints: Sequence[str]
     base_joint: str | None = None
     fill_scene: SceneFiller | None = None
@@ -96,20 +115,8 @@ class MujocoRobotAdapter:
     def has_base(self) -> bool:
         return self.base_joint is not None
 
-    def joint_names(self, scenario: Scenario) -> list[str]:
+    def joint_names(self) -> list[str]:
         return list(self.joints)
-
-    def rate_hz(self, scenario: Scenario) -> float:
-        return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
-
-    def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]:
-        """The ``scene`` to ship beside an exported log so that it can be imported again."""
-        return dict(traj.scene)
-
-    def check_scene(self, scenario: Scenario, scene: dict[str, Any]) -> list[str]:
-        """Raise InputError naming what is wrong with ``scene``, before any log is read; the notes
-        to add to the import's summary. By default any scene is taken as it is."""
-        return []
 
     def _layout(self, model: mujoco.MjModel) -> tuple[int | None, int | None, np.ndarray, np.ndarray]:
         base_q = base_v = None
@@ -132,8 +139,8 @@ class MujocoRobotAdapter:
             vadr.append(int(model.jnt_dofadr[jid]))
         return base_q, base_v, np.asarray(qadr, dtype=int), np.asarray(vadr, dtype=int)
 
-    def robot_states(self, scenario: Scenario, traj: Trajectory) -> RobotStates:
-        model = scenario.model()
+    def robot_states(self, traj: Trajectory) -> RobotStates:
+        model = self.scenario.model()
         base_q, base_v, qadr, vadr = self._layout(model)
         data = mujoco.MjData(model)
         qpos = np.empty((len(traj), model.nq))
@@ -154,12 +161,12 @@ class MujocoRobotAdapter:
 
     def trajectory_from_robot_states(
         self,
-        scenario: Scenario,
         states: RobotStates,
         scene: dict[str, Any],
         rate_hz: float,
         phases: Sequence[PhaseMarker] = (),
     ) -> Trajectory:
+        scenario = self.scenario
         model = scenario.model()
         base_q, base_v, qadr, vadr = self._layout(model)
         if states.joint_pos.shape[1] != len(qadr):
@@ -168,7 +175,7 @@ class MujocoRobotAdapter:
             )
         data = mujoco.MjData(model)
         if self.fill_scene is not None:
-            self.fill_scene(scenario, model, data, scene)
+            self.fill_scene(model, data, scene)
         size = mujoco.mj_stateSize(model, scenario.state_spec)
         base = np.empty(size)
         mujoco.mj_getState(model, data, base, scenario.state_spec)
@@ -187,7 +194,7 @@ class MujocoRobotAdapter:
         qvel[:, vadr] = states.joint_vel
         physics[:, sl["qpos"]], physics[:, sl["qvel"]] = qpos, qvel
         if self.controller_state is not None:
-            controller = np.asarray(self.controller_state(scenario, states), dtype=np.float64)
+            controller = np.asarray(self.controller_state(states), dtype=np.float64)
         else:
             controller = np.zeros((len(states), self.controller_dim))
         phase_names, codes = phase_codes(list(scenario.phase_names), phases, states.time)

@@ -1,29 +1,24 @@
-"""RobotLog <-> Trajectory through the scenario's log hooks (``joint_names``, ``robot_states``,
-``trajectory_from_robot_states``)."""
+"""RobotLog <-> Trajectory through the scenario's own log adapter (``scenario.log_adapter()``)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import mujoco
 
 from prism_core.engine.trajectory import Trajectory
-from prism_core.errors import InputError
-from prism_core.logs.adapters import adapter_for, phase_markers
+from prism_core.logs.adapters import LogScenario, phase_markers
 from prism_core.logs.limits import max_samples
 from prism_core.logs.model import LogSummary, RobotLog
 from prism_core.logs.reader import DEFAULT_MAX_GAP, DEFAULT_MIN_DURATION, Source, check_rate, read_mcap
 
-if TYPE_CHECKING:
-    from prism_core.scenarios.base import Scenario
 
-
-def scenario_rate_hz(scenario: Scenario) -> float:
+def scenario_rate_hz(scenario: LogScenario) -> float:
     """The rate of the scenario's nominal trajectories: one state per controller period."""
     return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
 
 
-def scenario_row_bytes(scenario: Scenario) -> int:
+def scenario_row_bytes(scenario: LogScenario) -> int:
     """Bytes one resampled state takes in a trajectory: physics row, controller row, time, phase."""
     model = scenario.model()
     physics = mujoco.mj_stateSize(model, scenario.state_spec)
@@ -31,18 +26,7 @@ def scenario_row_bytes(scenario: Scenario) -> int:
     return 8 * (physics + controller + 1) + 2
 
 
-def scenario_has_base(scenario: Scenario) -> bool:
-    """Whether the scenario's robot has a floating base that logs must carry odometry for."""
-    own = getattr(scenario, "log_has_base", None)
-    if isinstance(own, bool):
-        return own
-    try:
-        return adapter_for(scenario).has_base
-    except InputError:
-        return True  # the scenario implements the hooks itself: assume a mobile robot
-
-
-def check_options(scenario: Scenario, rate_hz: float | None) -> None:
+def check_options(scenario: LogScenario, rate_hz: float | None) -> None:
     """``rate_hz`` at most the scenario's control rate: a replay starts at a controller period, so
     states between periods (and a controller memory rebuilt at another rate) would be invented."""
     check_rate(rate_hz, scenario_rate_hz(scenario))
@@ -50,7 +34,7 @@ def check_options(scenario: Scenario, rate_hz: float | None) -> None:
 
 def read_log_for_scenario(
     source: Source,
-    scenario: Scenario,
+    scenario: LogScenario,
     *,
     rate_hz: float | None = None,
     min_duration: float = DEFAULT_MIN_DURATION,
@@ -59,11 +43,12 @@ def read_log_for_scenario(
 ) -> RobotLog:
     """Read a log with the scenario's joint order and rate; a floating base needs odometry."""
     check_options(scenario, rate_hz)
+    adapter = scenario.log_adapter()
     return read_mcap(
         source,
-        joint_names=scenario.joint_names(),
+        joint_names=adapter.joint_names(),
         rate_hz=rate_hz if rate_hz is not None else scenario_rate_hz(scenario),
-        require_base=scenario_has_base(scenario),
+        require_base=adapter.has_base,
         min_duration=min_duration,
         max_gap=max_gap,
         max_rate_hz=scenario_rate_hz(scenario),
@@ -72,34 +57,27 @@ def read_log_for_scenario(
     )
 
 
-def log_to_trajectory(log: RobotLog, scenario: Scenario, scene: dict[str, Any] | None = None) -> Trajectory:
+def log_to_trajectory(
+    log: RobotLog, scenario: LogScenario, scene: dict[str, Any] | None = None
+) -> Trajectory:
     """An uploaded trajectory (``source='uploaded'``, no seed); the scene supplies the non-robot state."""
     scene = dict(scene or {})
-    notes = adapter_for(scenario).check_scene(scenario, scene) if _has_adapter(scenario) else []
-    traj = scenario.trajectory_from_robot_states(log.states, scene, log.rate_hz, log.phases)
+    adapter = scenario.log_adapter()
+    notes = adapter.check_scene(scene)
+    traj = adapter.trajectory_from_robot_states(log.states, scene, log.rate_hz, log.phases)
     if log.summary is not None:
         log.summary.notes.extend(n for n in notes if n not in log.summary.notes)
         traj.extra = {**traj.extra, "log": log.summary.to_dict()}
     return traj
 
 
-def _has_adapter(scenario: Scenario) -> bool:
-    try:
-        adapter_for(scenario)
-    except InputError:
-        return False  # the scenario implements the log hooks itself
-    return True
-
-
-def check_scene(scenario: Scenario, scene: dict[str, Any] | None) -> list[str]:
+def check_scene(scenario: LogScenario, scene: dict[str, Any] | None) -> list[str]:
     """The scene checked before the log is read (InputError naming the field); notes about it."""
-    if not _has_adapter(scenario):
-        return []
-    return adapter_for(scenario).check_scene(scenario, dict(scene or {}))
+    return scenario.log_adapter().check_scene(dict(scene or {}))
 
 
 def import_log(
-    source: Source, scenario: Scenario, scene: dict[str, Any] | None = None, **read_kw: Any
+    source: Source, scenario: LogScenario, scene: dict[str, Any] | None = None, **read_kw: Any
 ) -> tuple[Trajectory, LogSummary]:
     """File -> (trajectory, summary) in one call: what an upload does. The scene and options are
     checked before the file is read."""
@@ -110,15 +88,16 @@ def import_log(
     return log_to_trajectory(log, scenario, scene), log.summary
 
 
-def trajectory_to_log(traj: Trajectory, scenario: Scenario) -> RobotLog:
+def trajectory_to_log(traj: Trajectory, scenario: LogScenario) -> RobotLog:
     """The robot part of a trajectory, as a log would have recorded it (for export)."""
     scenario.check_trajectory(traj)
-    states = scenario.robot_states(traj)
+    adapter = scenario.log_adapter()
+    states = adapter.robot_states(traj)
     states.time = states.time - states.time[0]
     return RobotLog(
-        joint_names=scenario.joint_names(),
+        joint_names=adapter.joint_names(),
         states=states,
         phases=phase_markers(traj),
         rate_hz=traj.rate_hz,
-        has_base=scenario_has_base(scenario),
+        has_base=adapter.has_base,
     )

@@ -22,15 +22,12 @@ import numpy as np
 
 from prism_core.engine.labels import Reason
 from prism_core.engine.trajectory import Trajectory
+from prism_core.errors import InputError
+from prism_core.logs.adapters import LogAdapter
 
 if TYPE_CHECKING:
     from prism_core.assets import AssetSet
     from prism_core.engine.dr_apply import DRPlan
-
-if TYPE_CHECKING:
-    from collections.abc import Sequence
-
-    from prism_core.logs.model import PhaseMarker, RobotStates
 
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
@@ -178,8 +175,6 @@ class Scenario(ABC):
 
     def check_trajectory(self, traj: Trajectory) -> None:
         """Raise InputError if ``traj`` cannot be labeled with this scenario."""
-        from prism_core.errors import InputError
-
         if traj.scenario != self.name:
             raise InputError(f"trajectory is of scenario '{traj.scenario}', not '{self.name}'")
         if traj.state_spec != self.state_spec:
@@ -196,27 +191,12 @@ class Scenario(ABC):
                 f"scenario '{self.name}' needs {self.controller_dim}"
             )
 
-    # --- robot logs (optional): defaults use the adapter registered in prism_core.logs.adapters ---
+    def log_adapter(self) -> LogAdapter:
+        """This scenario's robot as robot logs record it (``prism_core.logs``); by default none.
 
-    def joint_names(self) -> list[str]:
-        """The robot's joint names in this scenario's order (logs are matched to it by name)."""
-        from prism_core.logs.adapters import adapter_for
-
-        return adapter_for(self).joint_names(self)
-
-    def robot_states(self, traj: Trajectory) -> RobotStates:
-        """Robot-level states (base pose/twist, joints) of every row of ``traj``."""
-        from prism_core.logs.adapters import adapter_for
-
-        return adapter_for(self).robot_states(self, traj)
-
-    def trajectory_from_robot_states(
-        self, states: RobotStates, scene: dict, rate_hz: float, phases: Sequence[PhaseMarker] = ()
-    ) -> Trajectory:
-        """Physics rows from robot-level states; everything else (objects, furniture) from ``scene``."""
-        from prism_core.logs.adapters import adapter_for
-
-        return adapter_for(self).trajectory_from_robot_states(self, states, scene, rate_hz, phases)
+        Override to support log import and export: build the adapter from the scenario's own
+        modules (``prism_core.logs.adapters.MujocoRobotAdapter`` covers a MuJoCo robot)."""
+        raise InputError(f"scenario '{self.name}' does not support log import or export")
 
 
 def reason_code(reason: Reason) -> int:

@@ -32,6 +32,9 @@ import numpy as np
 from prism_core.engine.labels import Reason
 from prism_core.engine.state_layout import state_slices
 from prism_core.engine.trajectory import Trajectory
+from prism_core.logs.adapters import MujocoRobotAdapter
+from prism_core.logs.model import RobotStates
+from prism_core.logs.resample import finite_difference
 from prism_core.scenarios.base import (
     STATE_SPEC,
     FallbackController,
@@ -138,6 +141,11 @@ class BrakeJudge(OutcomeJudge):
         return None
 
 
+def drive_from_motion(states: RobotStates) -> np.ndarray:
+    """The controller rows of a logged run: the last drive force, seen in a log as mass * acceleration."""
+    return MASS * finite_difference(states.time, states.joint_vel)
+
+
 class BlockBrakeScenario(Scenario):
     name: ClassVar[str] = "block_brake"
     version: ClassVar[str] = "1"
@@ -179,6 +187,10 @@ class BlockBrakeScenario(Scenario):
 
     def judge(self) -> OutcomeJudge:
         return BrakeJudge()
+
+    def log_adapter(self) -> MujocoRobotAdapter:
+        """A log of the block records its slide joint ``x`` only (no floating base)."""
+        return MujocoRobotAdapter(self, joints=["x"], controller_state=drive_from_motion)
 
     # ---- the closed form ---------------------------------------------------------------------
 

@@ -91,14 +91,13 @@ def bench_log(workdir: Path, encoding: str, seconds: float, rate: float) -> tupl
     if path.is_file() and scene.is_file():
         return path, scene
     from prism_core.logs import write_mcap
-    from prism_core.logs.adapters import adapter_for
     from prism_core.logs.convert import trajectory_to_log
     from prism_core.scenarios import get_scenario
 
     sc = get_scenario(SCENARIO)
     traj = sc.nominal(0)
     workdir.mkdir(parents=True, exist_ok=True)
-    scene.write_text(json.dumps(adapter_for(sc).log_scene(sc, traj)))
+    scene.write_text(json.dumps(sc.log_adapter().log_scene(traj)))
     write_mcap(_looped(trajectory_to_log(traj, sc), seconds, rate), path, encoding)
     return path, scene
 

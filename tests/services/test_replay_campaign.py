@@ -15,8 +15,8 @@ from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings
 from prism_core.engine.labeling import label_states
 from prism_core.engine.randomization import DRDraw
 from prism_core.engine.trajectory import Trajectory
+from prism_core.experiments.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.convert import import_log
-from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
 

@@ -236,12 +236,10 @@ def test_openapi_declares_the_upload(client):
 
 @pytest.fixture(scope="module")
 def g1_log() -> tuple[bytes, str, list[str]]:
-    from prism_core.logs.adapters import adapter_for
-
     sc = get_scenario("g1_conveyor")
     traj = sc.nominal(2)
     data = mcap_bytes(trajectory_to_log(traj, sc), "ros2")
-    return data, json.dumps(adapter_for(sc).log_scene(sc, traj)), sc.joint_names()
+    return data, json.dumps(sc.log_adapter().log_scene(traj)), sc.log_adapter().joint_names()
 
 
 @pytest.mark.g1

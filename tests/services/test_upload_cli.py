@@ -13,7 +13,6 @@ from svc_helpers import READ, WRITE
 from svc_procs import ROOT, Proc, free_port, service_env, wait_until
 
 from prism_core.logs import write_mcap
-from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import trajectory_to_log
 from prism_core.scenarios import get_scenario
 
@@ -63,7 +62,7 @@ def log_file(tmp_path_factory):
     traj = sc.nominal(8)
     d = tmp_path_factory.mktemp("logs")
     write_mcap(trajectory_to_log(traj, sc), d / "run.mcap", "ros2")
-    (d / "scene.json").write_text(json.dumps(adapter_for(sc).log_scene(sc, traj)))
+    (d / "scene.json").write_text(json.dumps(sc.log_adapter().log_scene(traj)))
     return d
 
 

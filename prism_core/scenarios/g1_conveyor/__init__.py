@@ -39,6 +39,7 @@ from prism_core.scenarios.base import Scenario
 from prism_core.scenarios.g1_conveyor.fallback import G1Fallback
 from prism_core.scenarios.g1_conveyor.features import FeatureMap
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
+from prism_core.scenarios.g1_conveyor.log_adapter import G1LogAdapter
 from prism_core.scenarios.g1_conveyor.nominal import MAX_SECONDS, PHASES, run_nominal
 from prism_core.scenarios.g1_conveyor.scene import Kinematics, SceneParams, build_scene_spec, sample_scene
 
@@ -105,10 +106,6 @@ class G1ConveyorScenario(Scenario):
     def _features(self) -> FeatureMap:
         return FeatureMap(self.model(), self.state_spec)
 
-    def joint_names(self) -> list[str]:
-        """The 29 robot joints in policy order (also the order of controller rows)."""
-        return list(C.JOINT_NAMES)
-
     def scene(self, seed: int) -> SceneParams:
         """The randomized scene of one seed (what ``nominal`` stores as the trajectory's ``scene``)."""
         return sample_scene(seed, self._kinematics)
@@ -136,6 +133,11 @@ class G1ConveyorScenario(Scenario):
 
     def judge(self) -> G1Judge:
         return G1Judge(self.model())
+
+    def log_adapter(self) -> G1LogAdapter:
+        """A G1 log (base + the 29 joints in policy order) to this scene's rows and back; the log's
+        scene (``log_scene.py``) places the furniture and the object."""
+        return G1LogAdapter(self, policy=lambda: self.controller.policy)
 
     def feature_names(self) -> list[str]:
         return self._features.names()

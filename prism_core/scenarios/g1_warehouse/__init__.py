@@ -52,6 +52,8 @@ from typing import Any, ClassVar
 import mujoco
 
 from prism_core.engine.trajectory import Trajectory
+from prism_core.errors import InputError
+from prism_core.logs.adapters import LogAdapter
 from prism_core.robots.g1 import constants as C
 from prism_core.scenarios.g1_conveyor import G1ConveyorScenario
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
@@ -113,6 +115,14 @@ class G1WarehouseScenario(G1ConveyorScenario):
 
     def judge(self) -> G1Judge:
         return G1Judge(self.model(), ground=GROUND)
+
+    def log_adapter(self) -> LogAdapter:
+        """None: the conveyor's adapter (inherited otherwise) knows no spills or tote, so a log
+        imported with it would replay on a dry floor."""
+        raise InputError(
+            f"scenario '{self.name}' does not support log import or export "
+            "(a log's scene has no spills or tote)"
+        )
 
 
 __all__ = ["G1WarehouseScenario"]

@@ -3,7 +3,7 @@
 Physics row layout (A's model): qpos = pelvis free joint (7) + 29 joints + object free joint (7);
 the cart, table and shelf are mocap bodies; the grasp is the weld ``grasp`` (``eq_active``).
 A robot log records none of the scene, so the ``scene`` dict supplies it: furniture and object
-poses and optional ``grasp_time`` / ``release_time`` (``g1_scene``). Between them the object is
+poses and optional ``grasp_time`` / ``release_time`` (``log_scene``). Between them the object is
 held: welded to the right hand at the weld's pose, its velocity that of the hand. Before the grasp
 it lies where the scene puts it (or where the hand takes it); after the release it stays where it
 was let go.
@@ -16,26 +16,25 @@ state consistent with the motion rather than from a zero action.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from prism_core.engine.state_layout import state_slices
 from prism_core.engine.trajectory import Trajectory
-from prism_core.logs.adapters import MujocoRobotAdapter
-from prism_core.logs.g1_scene import G1Scene, parse_scene
-from prism_core.logs.model import RobotStates
-
-if TYPE_CHECKING:
-    from prism_core.scenarios.base import Scenario
+from prism_core.logs.adapters import LogScenario, MujocoRobotAdapter
+from prism_core.logs.model import PhaseMarker, RobotStates
+from prism_core.robots.g1 import constants as C
+from prism_core.robots.g1.policy import VelocityPolicy, observation
+from prism_core.scenarios.g1_conveyor.log_scene import G1Scene, parse_scene
+from prism_core.scenarios.g1_conveyor.scene import FURNITURE, OBJECT_HALF, PARK, held_object_pose
 
 COMMAND_SMOOTHING = 0.5  # s, centred moving average of the base twist used as the velocity command
 
 
-def _fill_scene(
-    scenario: Scenario, model: mujoco.MjModel, data: mujoco.MjData, scene: dict[str, Any]
-) -> None:
+def _fill_scene(model: mujoco.MjModel, data: mujoco.MjData, scene: dict[str, Any]) -> None:
     place_scene(model, data, parse_scene(scene))
 
 
@@ -45,8 +44,6 @@ def _yaw_quat(yaw: float) -> np.ndarray:
 
 def place_scene(model: mujoco.MjModel, data: mujoco.MjData, s: G1Scene) -> None:
     """Furniture and object of ``s`` in a fresh ``data`` (the robot's joints are set per state)."""
-    from prism_core.scenarios.g1_conveyor.scene import FURNITURE, OBJECT_HALF, PARK
-
     mujoco.mj_resetData(model, data)
     mid = {n: model.body(n).mocapid[0] for n in FURNITURE}
     for n in FURNITURE:  # the furniture a run does not use stands far away, as in the simulator
@@ -69,11 +66,8 @@ def place_scene(model: mujoco.MjModel, data: mujoco.MjData, s: G1Scene) -> None:
     mujoco.mj_forward(model, data)
 
 
-def _policy_memory(scenario: Scenario, states: RobotStates) -> np.ndarray:
-    from prism_core.robots.g1 import constants as C
-    from prism_core.robots.g1.policy import observation
-
-    policy = scenario.controller.policy  # type: ignore[attr-defined]
+def policy_memory(policy: VelocityPolicy, states: RobotStates) -> np.ndarray:
+    """The policy's last raw action before each logged state, rebuilt by running it along the log."""
     n = len(states)
     rate = 1.0 / float(np.median(np.diff(states.time))) if n > 1 else 50.0
     win = max(1, round(COMMAND_SMOOTHING * rate))
@@ -99,35 +93,43 @@ def _policy_memory(scenario: Scenario, states: RobotStates) -> np.ndarray:
 
 
 class G1LogAdapter(MujocoRobotAdapter):
-    def __init__(self) -> None:
-        from prism_core.robots.g1 import constants as C
+    """The G1 (floating base, 29 joints in policy order) in the conveyor scene.
 
+    ``policy`` gives the scenario's velocity policy when an import first needs it (building it
+    loads the ONNX session, which reading a log's joints does not need)."""
+
+    def __init__(self, scenario: LogScenario, policy: Callable[[], VelocityPolicy]) -> None:
         super().__init__(
+            scenario,
             joints=list(C.JOINT_NAMES),
             base_joint="floating_base_joint",
             fill_scene=_fill_scene,
-            controller_state=_policy_memory,
+            controller_state=lambda states: policy_memory(policy(), states),
             controller_dim=C.NJ,
         )
 
-    def check_scene(self, scenario: Scenario, scene: dict[str, Any]) -> list[str]:
+    def check_scene(self, scene: dict[str, Any]) -> list[str]:
         return parse_scene(scene).notes()
 
     def trajectory_from_robot_states(
-        self, scenario: Scenario, states: RobotStates, scene: dict[str, Any], rate_hz: float, phases=()
+        self,
+        states: RobotStates,
+        scene: dict[str, Any],
+        rate_hz: float,
+        phases: Sequence[PhaseMarker] = (),
     ) -> Trajectory:
         s = parse_scene(scene)
-        traj = super().trajectory_from_robot_states(scenario, states, scene, rate_hz, phases)
+        traj = super().trajectory_from_robot_states(states, scene, rate_hz, phases)
         if s.grasp_time is not None:
             release = s.release_time if s.release_time is not None else np.inf
-            _hold_object(scenario, traj, s.grasp_time, release, place_before=s.object_xy is None)
+            _hold_object(self.scenario.model(), traj, s.grasp_time, release, place_before=s.object_xy is None)
         traj.extra = {**traj.extra, "controller_columns": "policy last action, rebuilt from the log"}
         return traj
 
-    def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]:
+    def log_scene(self, traj: Trajectory) -> dict[str, Any]:
         """The scene to ship with an exported log, as a robot team would give it: the furniture and
         object poses of the run's first state, and its grasp and release times."""
-        model = scenario.model()
+        model = self.scenario.model()
         sl = state_slices(model, traj.state_spec)
         eq = model.equality("grasp").id
         active = traj.physics[:, sl["eq_active"]][:, eq] > 0.5
@@ -159,13 +161,10 @@ class G1LogAdapter(MujocoRobotAdapter):
 
 
 def _hold_object(
-    scenario: Scenario, traj: Trajectory, t_grasp: float, t_release: float, *, place_before: bool
+    model: mujoco.MjModel, traj: Trajectory, t_grasp: float, t_release: float, *, place_before: bool
 ) -> None:
     """Rewrite the object part of the rows: held (welded) in [t_grasp, t_release), then left;
     ``place_before``: before the grasp it lies where the hand takes it."""
-    from prism_core.scenarios.g1_conveyor.scene import held_object_pose
-
-    model = scenario.model()
     data = mujoco.MjData(model)
     spec = traj.state_spec
     eq = model.equality("grasp").id

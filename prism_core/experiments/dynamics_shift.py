@@ -25,7 +25,6 @@ import numpy as np
 from prism_core.engine.randomization import DRDraw
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.logs.adapters import adapter_for
 from prism_core.logs.convert import trajectory_to_log
 from prism_core.logs.model import RobotLog
 
@@ -96,5 +95,5 @@ def shifted_log(scenario: Scenario, seed: int, shift: DynamicsShift) -> tuple[Ro
         log.states.joint_pos = log.states.joint_pos + rng.normal(
             0.0, shift.joint_noise, log.states.joint_pos.shape
         )
-    scene = adapter_for(scenario).log_scene(scenario, traj)
+    scene = scenario.log_adapter().log_scene(traj)
     return log, scene
