@@ -60,8 +60,10 @@ class LogScenario(Protocol):
 class LogAdapter(ABC):
     """One scenario's robot as a log sees it; built by the scenario, bound to it."""
 
-    #: whether the robot has a floating base, so that its logs must carry odometry
-    has_base: bool
+    @property
+    @abstractmethod
+    def has_base(self) -> bool:
+        """Whether the robot has a floating base, so that its logs must carry odometry."""
 
     @abstractmethod
     def joint_names(self) -> list[str]:
