@@ -71,6 +71,26 @@ def mark_chunk(
     return True
 
 
+def start_chunk(session: Session, chunk_id: int, worker: str) -> tuple[ChunkRow, CampaignRow] | str:
+    """Lock the chunk and move it to 'started' by ``worker`` (host:pid), one more attempt; returns
+    it with its campaign, or why it is skipped (gone, already done, its campaign not active)."""
+    # locked: the status we move from is the one the counters move from (see store.counters)
+    chunk = lock_chunk(session, chunk_id)
+    if chunk is None:
+        return "no such chunk"
+    campaign = session.get(CampaignRow, chunk.campaign_id)
+    if chunk.status in (ChunkStatus.FINISHED, ChunkStatus.FAILED):
+        return str(chunk.status)
+    if campaign is None or campaign.status is not CampaignStatus.ACTIVE:
+        return "campaign not active"
+    chunk_moved(session, chunk.campaign_id, chunk.iteration, chunk.status, ChunkStatus.STARTED)
+    chunk.status = ChunkStatus.STARTED
+    chunk.attempts += 1
+    chunk.started_at = utcnow()
+    chunk.worker = worker
+    return chunk, campaign
+
+
 def failed_chunk_error(session: Session, campaign_id: int) -> str | None:
     """The error of one of the campaign's failed chunks."""
     return session.scalar(

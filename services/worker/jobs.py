@@ -17,12 +17,11 @@ from services.campaign_config import load_config
 from services.metrics.worker import worker_metrics
 from services.store.blobs import rows_from_bytes
 from services.store.campaign_store import sim_row_key
-from services.store.chunks import mark_chunk
-from services.store.counters import chunk_moved, lock_chunk
+from services.store.chunks import mark_chunk, start_chunk
+from services.store.counters import lock_chunk
 from services.store.labels import insert_labels
 from services.store.models import (
     CampaignRow,
-    CampaignStatus,
     ChunkKind,
     ChunkRow,
     ChunkStatus,
@@ -40,20 +39,10 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
     """Label (or simulate) one chunk; safe to run any number of times for the same id."""
     ctx = context()
     with ctx.sessions() as session, session.begin():
-        # locked: the status we move from is the one the counters move from (see store.counters)
-        chunk = lock_chunk(session, chunk_id)
-        if chunk is None:
-            return {"chunk": chunk_id, "skipped": "no such chunk"}
-        campaign = session.get(CampaignRow, chunk.campaign_id)
-        if chunk.status in (ChunkStatus.FINISHED, ChunkStatus.FAILED):
-            return {"chunk": chunk_id, "skipped": str(chunk.status)}
-        if campaign is None or campaign.status is not CampaignStatus.ACTIVE:
-            return {"chunk": chunk_id, "skipped": "campaign not active"}
-        chunk_moved(session, chunk.campaign_id, chunk.iteration, chunk.status, ChunkStatus.STARTED)
-        chunk.status = ChunkStatus.STARTED
-        chunk.attempts += 1
-        chunk.started_at = utcnow()
-        chunk.worker = f"{socket.gethostname()}:{os.getpid()}"
+        started = start_chunk(session, chunk_id, f"{socket.gethostname()}:{os.getpid()}")
+    if isinstance(started, str):
+        return {"chunk": chunk_id, "skipped": started}
+    chunk, campaign = started
     t0 = time.perf_counter()
     try:
         with lease(ctx.redis, chunk_id, ctx.settings.lease_ttl):
