@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import typer
 
 from prism_core.cli import app, console, examples, friendly_errors, out, print_json
@@ -172,7 +173,8 @@ def overconfidence_cmd(
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
 ) -> None:
-    """Ensembles and weight decay against the default net: ECE before/after calibration, AUROC."""
+    """Ensembles, weight decay and label smoothing against the default net: ECE before/after
+    calibration, AUROC."""
     from prism_core.experiments.overconfidence import overconfidence
 
     cfg = _config(scenario, seed=seed)
@@ -321,10 +323,69 @@ def _labeled(
     return sess, x, y, [k.trajectory for k in sel]
 
 
+def _seed_set(option: str, spec: str) -> set[int]:
+    try:
+        return set(parse_seeds(spec))
+    except InputError as exc:
+        raise InputError(f"{option}: {exc}") from None
+
+
+def _disjoint(a_option: str, a: str, b_option: str, b: str) -> None:
+    """Fitting and judging on the same trajectories would flatter the map: refuse shared seeds."""
+    shared = _seed_set(a_option, a) & _seed_set(b_option, b)
+    if shared:
+        raise InputError(
+            f"{a_option} and {b_option} share seed(s) {', '.join(map(str, sorted(shared)[:5]))}: "
+            "they must be different trajectories"
+        )
+
+
+def _fit_map(mon: Any, scenario: str, seeds: str, stride: int, seed: int, cache, nthread, p):
+    """Label the validation seeds and store the map chosen on them in ``mon`` (returns the report)."""
+    from prism_core.learning.calibrate_monitor import fit_calibration
+
+    _, xv, yv, tv = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
+    return fit_calibration(mon, xv, yv, tv)
+
+
+def _map_text(m: Any) -> str:
+    if m.kind == "temperature":
+        return f"temperature (T = {m.temperature:.4g}, bias {m.bias:+.4g})"
+    if m.kind == "isotonic":
+        return f"isotonic ({len(m.knots_x)} knots)"
+    return "identity"
+
+
+def _print_fit(vc: Any) -> None:
+    """The chosen map and the validation ECE before/after (on stderr: stdout may be JSON)."""
+    console.print(
+        f"calibration map: {_map_text(vc.choice.map)}, chosen on {vc.y.size} validation states of "
+        f"{vc.n_trajectories} trajectories; validation ECE {vc.ece_raw:.4f} raw -> "
+        f"{vc.ece_calibrated:.4f} calibrated ({vc.choice.n_folds}-fold cross-fitted by trajectory)"
+    )
+
+
+def _write_reliability(path: Path, vc: Any, alpha: float, title: str) -> Path:
+    from prism_core.experiments.button import reliability_diagram
+
+    bins_raw, bins_cal = vc.bins()
+    fig = reliability_diagram(
+        bins_raw, bins_cal, (vc.ece_raw, vc.ece_calibrated), alpha, title, judged_on="validation"
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
+
+
 @app.command(
     "train",
     epilog=examples(
         "prism train --scenario block_brake --seeds 100:115 --out monitor.pt --onnx monitor.onnx",
+        "prism train --scenario block_brake --seeds 100:115 --val-seeds 300:310 --out monitor.pt "
+        "--reliability monitor_reliability.png",
     ),
 )
 @friendly_errors
@@ -335,16 +396,40 @@ def train_cmd(
     out_path: Path = typer.Option(..., "--out", help="Monitor file to write (.pt)."),
     onnx: Path | None = typer.Option(None, "--onnx", help="Also export ONNX here (checked against torch)."),
     balanced: bool = typer.Option(False, "--balanced", help="Subsample the majority class."),
-    alpha: float = typer.Option(0.5, "--alpha", help="Decision threshold stored with the monitor."),
+    alpha: float = typer.Option(
+        0.5,
+        "--alpha",
+        help="Decision threshold on the raw score; with a fitted map it is stored on the calibrated "
+        "scale (map(α): the same decisions).",
+    ),
+    val_seeds: str | None = typer.Option(
+        None,
+        "--val-seeds",
+        help="Validation seeds (not trained on) to fit the calibration map on; without them V̂ "
+        "stays the raw score.",
+    ),
+    val_stride: int | None = typer.Option(None, "--val-stride", help="Validation stride (default --stride)."),
+    reliability: Path | None = typer.Option(
+        None, "--reliability", help="Write the validation reliability diagram here (PNG; needs --val-seeds)."
+    ),
+    label_smoothing: float = typer.Option(
+        0.0, "--label-smoothing", help="Label smoothing ε: targets y (1 - ε) + ε/2 (0 = hard labels)."
+    ),
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
     json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Label nominal seeds uniformly and train a monitor on them."""
+    """Label nominal seeds uniformly, train a monitor on them and fit its calibration map on
+    validation seeds."""
     from prism_core.learning.monitor import MonitorConfig, train_monitor
     from prism_core.learning.sampling import class_balanced
 
+    if reliability is not None and val_seeds is None:
+        raise InputError("--reliability needs --val-seeds: the diagram is drawn on validation states")
+    if val_seeds is not None:
+        _disjoint("--seeds", seeds, "--val-seeds", val_seeds)
+    config = MonitorConfig(seed=seed, label_smoothing=label_smoothing)  # a bad ε fails before labeling
     with stage_progress() as p:
         sess, x, y, _ = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
     if balanced:
@@ -356,11 +441,27 @@ def train_cmd(
         feature_names=sess.scenario.feature_names(),
         scenario=sess.scenario.name,
         scenario_version=sess.scenario.version,
-        config=MonitorConfig(seed=seed),
+        config=config,
         alpha=alpha,
     )
-    mon.save(out_path)
     summary: dict[str, Any] = {"monitor": str(out_path), "n_train": int(y.size), "n_unsafe": int((~y).sum())}
+    if val_seeds is None:
+        console.print(
+            "no validation seeds (--val-seeds): the calibration map stays identity, V̂ is the raw score"
+        )
+        summary["calibration"] = mon.calibration.to_dict()
+    else:
+        with stage_progress() as p:
+            vc = _fit_map(mon, scenario, val_seeds, val_stride or stride, seed, cache, nthread, p)
+        mon.alpha = float(mon.calibration.apply(np.array([alpha]))[0])
+        mon.metrics["reliability"] = vc.to_dict()
+        _print_fit(vc)
+        console.print(f"α = {alpha:g} on the raw scale is α = {mon.alpha:.4f} on the calibrated scale")
+        summary["calibration"] = vc.to_dict() | {"alpha_raw": alpha, "alpha_calibrated": mon.alpha}
+        if reliability is not None:
+            title = f"Reliability on validation seeds {val_seeds} — {scenario}"
+            summary["reliability_png"] = str(_write_reliability(reliability, vc, mon.alpha, title))
+    mon.save(out_path)
     if onnx is not None:
         mon.export_onnx(onnx)
         summary |= {"onnx": str(onnx), "onnx_max_abs_diff": mon.check_onnx(onnx, x[: min(len(x), 4096)])}
@@ -393,12 +494,24 @@ def calibrate_cmd(
         "any = P(a trajectory has a false-safe state).",
     ),
     out_path: Path | None = typer.Option(None, "--out", help="Write the monitor with the certified α here."),
+    map_seeds: str | None = typer.Option(
+        None,
+        "--map-seeds",
+        help="(Re)fit the calibration map on these seeds (not --seeds) before certifying α on the "
+        "calibrated scale.",
+    ),
+    reliability: Path | None = typer.Option(
+        None, "--reliability", help="Write the refit's reliability diagram here (PNG; needs --map-seeds)."
+    ),
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
     json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """Choose α so the false-safe rate is <= ε with confidence 1 - δ; report bound and Safe accuracy."""
+    """Choose α so the false-safe rate is <= ε with confidence 1 - δ; report bound and Safe accuracy.
+
+    α is certified on the monitor's calibrated V̂ (the raw score if it has no map); --map-seeds
+    first (re)fits the map on other seeds, so that α reads as a P(safe stop | x) level."""
     from prism_core.learning.calibration import calibrate
     from prism_core.learning.monitor import Monitor
 
@@ -415,6 +528,20 @@ def calibrate_cmd(
         )
     if unit not in ("state", "trajectory"):
         raise InputError(f"--unit must be 'state' or 'trajectory', got {unit!r}")
+    if reliability is not None and map_seeds is None:
+        raise InputError("--reliability needs --map-seeds: the diagram is drawn on the refit's states")
+    vc = None
+    if map_seeds is not None:
+        # the map must not see the certification states: α's bound assumes scores fixed in advance
+        _disjoint("--map-seeds", map_seeds, "--seeds", seeds)
+        with stage_progress() as p:
+            vc = _fit_map(mon, scenario, map_seeds, stride, seed, cache, nthread, p)
+        _print_fit(vc)
+    elif mon.calibration.is_identity:
+        console.print(
+            "the monitor has no calibration map: α is certified on the raw score "
+            "(fit one with --map-seeds, or `prism train --val-seeds`)"
+        )
     with stage_progress() as p:
         _, x, y, traj = _labeled(scenario, seeds, stride, seed, cache, nthread, p)
     # calibrate() names a bad --guarantee; Literal types cannot be typer options here
@@ -426,14 +553,23 @@ def calibrate_cmd(
             "correlated, so the bound is optimistic — use at least "
             f"{MIN_CALIBRATION_TRAJECTORIES}"
         )
+    scale = "raw" if mon.calibration.is_identity else "calibrated"
+    if vc is not None:
+        mon.metrics["reliability"] = vc.to_dict()
+        if reliability is not None:
+            title = f"Reliability on map seeds {map_seeds} — {scenario}"
+            _write_reliability(reliability, vc, cal.alpha, title)
     if out_path is not None:
         mon.alpha = cal.alpha
         mon.metrics["calibration"] = cal.to_dict()
         mon.save(out_path)
     if json:
-        print_json(cal.to_dict())
+        print_json(cal.to_dict() | {"scale": scale, "calibration_map": mon.calibration.to_dict()})
         return
-    out.print(f"certified α = {cal.alpha:.6f}: {cal.statement}, with confidence {1 - delta:.0%}")
+    out.print(
+        f"certified α = {cal.alpha:.6f} on the {scale} scale ({_map_text(mon.calibration)} map): "
+        f"{cal.statement}, with confidence {1 - delta:.0%}"
+    )
     allowed = "" if cal.allowed_false_safe is None else f" (allowed {cal.allowed_false_safe})"
     out.print(
         f"  calibration: {cal.n_unsafe} unsafe / {cal.n_safe} safe states in {n_traj} trajectories; "

@@ -124,6 +124,29 @@ def calibration_section(cals: Sequence[CalibratedMonitor], seed: int = 0) -> dic
 
 
 def reliability_figure(section: dict[str, Any], title: str):
+    """The refine report's diagram: the final monitors on the test set, raw and calibrated."""
+    return reliability_diagram(
+        section["bins_raw"],
+        section["bins_calibrated"],
+        (section["test_ece_raw"]["estimate"], section["test_ece_calibrated"]["estimate"]),
+        section["alpha_calibrated"]["mean"],
+        title,
+        judged_on="test",
+    )
+
+
+def reliability_diagram(
+    bins_raw: dict[str, Any],
+    bins_calibrated: dict[str, Any],
+    eces: tuple[float, float],
+    alpha_calibrated: float,
+    title: str,
+    judged_on: str,
+):
+    """Observed safe frequency against mean V̂ per bin (raw and calibrated), and the bin counts.
+
+    ``bins_*`` are ``reliability_bins`` outputs (arrays or lists); ``eces`` = (raw, calibrated);
+    ``judged_on`` names the labeled states the frequencies come from (test, validation)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -131,24 +154,23 @@ def reliability_figure(section: dict[str, Any], title: str):
 
     fig, ax = plt.subplots(1, 2, figsize=(9, 4), gridspec_kw={"width_ratios": [3, 2]})
     ax[0].plot([0, 1], [0, 1], color="gray", ls=":", lw=1, label="perfectly calibrated")
-    for key, name, mk in (("bins_raw", "raw V̂", "o--"), ("bins_calibrated", "calibrated V̂", "s-")):
-        b = section[key]
+    for b, e, name, mk, shift in (
+        (bins_raw, eces[0], "raw V̂", "o--", -0.02),
+        (bins_calibrated, eces[1], "calibrated V̂", "s-", 0.02),
+    ):
         mp, fr, n = np.array(b["mean_p"], float), np.array(b["freq"], float), np.array(b["count"], float)
         ok = n > 0
-        tag = "test_ece_raw" if key == "bins_raw" else "test_ece_calibrated"
-        ax[0].plot(mp[ok], fr[ok], mk, ms=4, label=f"{name} (ECE {section[tag]['estimate']:.3f})")
+        ax[0].plot(mp[ok], fr[ok], mk, ms=4, label=f"{name} (ECE {e:.3f})")
         centres = (np.array(b["edges"][:-1]) + np.array(b["edges"][1:])) / 2
-        ax[1].bar(centres + (-0.02 if key == "bins_raw" else 0.02), n, width=0.04, label=name)
-    ax[0].axvline(
-        section["alpha_calibrated"]["mean"], color="k", lw=0.8, ls="--", label="α (calibrated scale)"
-    )
+        ax[1].bar(centres + shift, n, width=0.04, label=name)
+    ax[0].axvline(alpha_calibrated, color="k", lw=0.8, ls="--", label="α (calibrated scale)")
     ax[0].set_xlabel("predicted P(safe stop) (bin mean)")
-    ax[0].set_ylabel("observed safe frequency (test)")
+    ax[0].set_ylabel(f"observed safe frequency ({judged_on})")
     ax[0].legend(fontsize=7)
     ax[0].grid(alpha=0.3)
     ax[1].set_yscale("log")
     ax[1].set_xlabel("V̂ bin")
-    ax[1].set_ylabel("test states")
+    ax[1].set_ylabel(f"{judged_on} states")
     ax[1].legend(fontsize=7)
     fig.suptitle(title)
     return fig

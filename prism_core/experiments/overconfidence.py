@@ -1,4 +1,5 @@
-"""What makes the monitor less overconfident: ensembles and weight decay against the default net.
+"""What makes the monitor less overconfident: ensembles, weight decay and label smoothing against
+the default net.
 
 One training buffer (the full-exposure uniform buffer of the campaign's training stream, stride
 ``init_stride``), several training recipes; each monitor is calibrated on the validation set
@@ -27,6 +28,8 @@ RECIPES: dict[str, dict[str, Any]] = {
     "ensemble of 5": {"members": 5},
     "weight decay 1e-3": {"weight_decay": 1e-3},
     "weight decay 1e-2": {"weight_decay": 1e-2},
+    "label smoothing 0.05": {"label_smoothing": 0.05},
+    "label smoothing 0.1": {"label_smoothing": 0.1},
 }
 
 

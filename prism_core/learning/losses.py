@@ -16,6 +16,14 @@ def class_weights(y: np.ndarray) -> np.ndarray:
     return np.where(y, w_safe, w_unsafe).astype(np.float64)
 
 
+def smoothed_targets(y: np.ndarray, epsilon: float) -> np.ndarray:
+    """Training targets y (1 − ε) + ε / 2 (label smoothing): safe -> 1 − ε/2, unsafe -> ε/2.
+
+    ε = 0 returns the hard labels as 0.0 / 1.0 exactly."""
+    t = np.asarray(y, dtype=np.float64)
+    return t if epsilon == 0.0 else t * (1.0 - epsilon) + 0.5 * epsilon
+
+
 def bce(v_hat: np.ndarray, y: np.ndarray, eps: float = 1e-7) -> np.ndarray:
     """Per-sample binary cross-entropy ℓ(V̂, y), y = 1 for safe: the residual of Alg. 1."""
     p = np.clip(np.asarray(v_hat, dtype=np.float64), eps, 1 - eps)

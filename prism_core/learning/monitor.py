@@ -5,6 +5,8 @@ that probability only through the calibration map fitted on validation data (``r
 
 Training minimises the class-weighted binary cross-entropy of eq. (4): every sample of class c
 weighs n / (2 n_c), so both classes carry the same total weight however rare unsafe states are.
+With ``label_smoothing`` ε > 0 the targets are y (1 − ε) + ε / 2, which caps how confident the
+loss lets the net become (a remedy for overconfidence; 0 by default).
 A held-out split (stratified, seeded) stops training when its weighted loss has not improved for
 ``patience`` epochs; the best weights are kept. Same data + same seed -> the same monitor (torch
 runs single-threaded with deterministic kernels).
@@ -32,7 +34,7 @@ import torch
 from torch import nn
 
 from prism_core.errors import InputError
-from prism_core.learning.losses import class_weights
+from prism_core.learning.losses import class_weights, smoothed_targets
 from prism_core.learning.monitor_config import MonitorConfig
 from prism_core.learning.reliability import CalibrationMap
 from prism_core.provenance import provenance
@@ -226,15 +228,19 @@ class Monitor:
         return path
 
     def check_onnx(self, path: str | Path, x: np.ndarray, atol: float = 1e-5) -> float:
-        """Run the ONNX file on x with onnxruntime; raise if it differs from torch by > atol."""
+        """Run the ONNX file on x with onnxruntime; raise if it differs from torch by > atol.
+
+        The nets agree to float32 rounding; a steep calibration map magnifies that by its slope,
+        so the tolerance is scaled by the map's steepest slope (1 for identity)."""
         import onnxruntime as ort
 
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         x = self._check(x)
         got = sess.run(None, {"features": x.astype(np.float32)})[0][:, 0]
         diff = float(np.max(np.abs(got - self.predict(x)))) if len(x) else 0.0
-        if diff > atol:
-            raise InputError(f"ONNX output differs from torch by {diff:.2e} (> {atol:.0e})")
+        allowed = atol * max(1.0, self.calibration.max_slope())
+        if diff > allowed:
+            raise InputError(f"ONNX output differs from torch by {diff:.2e} (> {allowed:.1e})")
         return diff
 
 
@@ -263,7 +269,9 @@ def _fit_net(
     net = _mlp(z.shape[1], cfg.hidden)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     zt = torch.as_tensor(z, dtype=torch.float32)
-    yt = torch.as_tensor(y, dtype=torch.float32)
+    # smoothed targets in both the training and the held-out loss: early stopping judges the
+    # objective being minimised (class weights still follow the hard labels)
+    yt = torch.as_tensor(smoothed_targets(y, cfg.label_smoothing), dtype=torch.float32)
     wt = torch.as_tensor(w, dtype=torch.float32)
     lossf = nn.BCEWithLogitsLoss(reduction="none")
 

@@ -21,12 +21,17 @@ class MonitorConfig:
     holdout: float = 0.2
     members: int = 1
     seed: int = 0
+    #: ε: targets become y (1 − ε) + ε / 2, so the loss no longer rewards outputs beyond
+    #: [ε/2, 1 − ε/2]; 0 trains on the hard labels (and is bit-identical to no smoothing)
+    label_smoothing: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise InputError(f"monitor hidden sizes must be positive, got {self.hidden}")
         if not 0.0 < self.holdout < 0.9:
             raise InputError(f"monitor holdout fraction must be in (0, 0.9), got {self.holdout}")
+        if not 0.0 <= self.label_smoothing < 1.0:
+            raise InputError(f"monitor label_smoothing must be in [0, 1), got {self.label_smoothing}")
         if self.members < 1:
             raise InputError(f"monitor members must be >= 1, got {self.members}")
         for name in ("lr", "batch_size", "max_epochs", "patience"):

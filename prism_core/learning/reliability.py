@@ -17,7 +17,7 @@ operators, so the deployed graph and :meth:`CalibrationMap.apply` agree to float
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -78,6 +78,19 @@ class CalibrationMap:
         y = np.asarray(self.knots_y, dtype=np.float64)
         ramps = np.clip((p[..., None] - x[:-1]) / np.diff(x), 0.0, 1.0)
         return y[0] + ramps @ np.diff(y)
+
+    def max_slope(self) -> float:
+        """The steepest d(calibrated)/d(raw) on [LOGIT_EPS, 1 − LOGIT_EPS]: how much the map
+        magnifies a rounding difference of the raw score (isotonic knots may sit one float32
+        step apart)."""
+        if self.kind == "identity":
+            return 1.0
+        if self.kind == "isotonic":
+            return float(np.max(np.diff(self.knots_y) / np.diff(self.knots_x)))
+        z = np.linspace(-1.0, 1.0, 4001) * math.log((1.0 - LOGIT_EPS) / LOGIT_EPS)
+        p = 1.0 / (1.0 + np.exp(-z))
+        q = self.apply(p)
+        return float(np.max(q * (1.0 - q) / (self.temperature * p * (1.0 - p))))
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -244,6 +257,9 @@ class CalibrationChoice:
     map: CalibrationMap
     scores: dict[str, dict[str, float]]  # kind -> {"ece": ..., "brier": ...}, out-of-fold
     n_folds: int
+    #: the chosen kind's out-of-fold calibrated scores, in input order (the honest reliability
+    #: diagram of the validation set: each state mapped by a map not fitted on its trajectory)
+    out_of_fold: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {"chosen": self.map.to_dict(), "cross_fitted": self.scores, "n_folds": self.n_folds}
@@ -275,6 +291,7 @@ def choose_map(
     n_folds = min(max_folds, n_groups)
     fold = codes % n_folds
     scores: dict[str, dict[str, float]] = {}
+    oofs: dict[str, np.ndarray] = {}
     for kind in kinds:
         oof = np.empty_like(p)
         for f in range(n_folds):
@@ -284,10 +301,11 @@ def choose_map(
             fitted = fit_map(kind, p[~held] if n_folds > 1 else p, t[~held] if n_folds > 1 else t)
             oof[held] = fitted.apply(p[held])
         scores[kind] = {"ece": ece(oof, t), "brier": brier(oof, t)}
+        oofs[kind] = oof
     best = min(
         kinds, key=lambda k: (round(scores[k]["ece"], 6), round(scores[k]["brier"], 6), KINDS.index(k))
     )
     chosen = fit_map(best, p, t)
     note = "; ".join(f"{k}: ECE {s['ece']:.4f}, Brier {s['brier']:.4f}" for k, s in scores.items())
     chosen = replace(chosen, fitted_on=f"validation, {n_folds}-fold by trajectory: {note}")
-    return CalibrationChoice(chosen, scores, n_folds)
+    return CalibrationChoice(chosen, scores, n_folds, oofs[best])
