@@ -125,6 +125,58 @@ def test_cli_train_calibrate_and_errors(tmp_path):
     assert res.exit_code == 2 and "unknown scenario" in res.output
 
 
+def _json(res) -> dict:
+    return json.loads(res.stdout[res.stdout.index("{") :])
+
+
+def test_cli_train_fits_and_stores_the_calibration_map_and_calibrate_uses_it(tmp_path):
+    cache = str(tmp_path / "cache")
+    m, png = tmp_path / "m.pt", tmp_path / "m_reliability.png"
+    base = ["train", "--scenario", "block_brake", "--seeds", "100:110", "--cache", cache, "--json"]
+    res = runner.invoke(app, [*base, "--val-seeds", "300:310", "--out", str(m), "--reliability", str(png)])
+    assert res.exit_code == 0, res.output
+    summary = _json(res)["calibration"]
+    assert summary["n_validation_trajectories"] == 10 and summary["n_folds"] == 5
+    assert summary["validation_ece_calibrated"] <= summary["validation_ece_raw"]
+    assert "validation ECE" in res.stderr and "calibrated scale" in res.stderr
+    mon = Monitor.load(m)  # the map chosen on validation is the one in the file
+    assert mon.calibration.to_dict() == summary["map"] and mon.calibration.fitted_on.startswith("validation")
+    assert not mon.calibration.is_identity
+    assert mon.alpha == pytest.approx(summary["alpha_calibrated"])
+    assert mon.metrics["reliability"]["map"] == summary["map"]
+    assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"
+    # without validation seeds the map stays identity, and the command says so
+    res = runner.invoke(app, [*base, "--out", str(tmp_path / "plain.pt")])
+    assert res.exit_code == 0 and "stays identity" in " ".join(res.stderr.split())
+    assert Monitor.load(tmp_path / "plain.pt").calibration.is_identity
+    res = runner.invoke(app, [*base, "--val-seeds", "105:120", "--out", str(tmp_path / "x.pt")])
+    assert res.exit_code == 2 and "share seed" in res.output
+    res = runner.invoke(app, [*base, "--out", str(tmp_path / "x.pt"), "--reliability", str(png)])
+    assert res.exit_code == 2 and "needs --val-seeds" in res.output
+    res = runner.invoke(app, [*base, "--out", str(tmp_path / "x.pt"), "--label-smoothing", "1.5"])
+    assert res.exit_code == 2 and "label_smoothing" in res.output
+    # calibrate certifies α on the calibrated scale; --map-seeds refits the map on other seeds
+    cal = ["calibrate", str(m), "--scenario", "block_brake", "--seeds", "500:540", "--cache", cache]
+    cal += ["--epsilon", "0.2", "--delta", "0.2", "--json"]
+    res = runner.invoke(app, cal)
+    assert res.exit_code == 0, res.output
+    got = _json(res)
+    assert got["scale"] == "calibrated" and got["calibration_map"] == summary["map"]
+    refit_png = tmp_path / "refit.png"
+    refit = ["--map-seeds", "300:320", "--reliability", str(refit_png), "--out", str(m)]
+    res = runner.invoke(app, [*cal, *refit])
+    assert res.exit_code == 0, res.output
+    got = _json(res)
+    again = Monitor.load(m)
+    assert again.calibration.to_dict() == got["calibration_map"] != summary["map"]
+    assert again.alpha == pytest.approx(got["alpha"]) and refit_png.is_file()
+    assert again.metrics["reliability"]["n_validation_trajectories"] == 20
+    res = runner.invoke(app, [*cal, "--map-seeds", "530:550"])
+    assert res.exit_code == 2 and "share seed" in res.output
+    res = runner.invoke(app, ["calibrate", str(tmp_path / "plain.pt"), *cal[2:]])
+    assert res.exit_code == 0 and _json(res)["scale"] == "raw" and "no calibration map" in res.stderr
+
+
 @pytest.mark.slow  # two whole (small) campaigns
 def test_refine_repeats_campaigns_on_one_shared_test_set(tmp_path):
     cfg = scenario_config("block_brake", **SMALL)

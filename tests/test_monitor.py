@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from prism_core.errors import InputError
-from prism_core.learning.losses import bce, class_weights
+from prism_core.learning.losses import bce, class_weights, smoothed_targets
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.monitor import Monitor, MonitorConfig, train_monitor
 
@@ -104,6 +104,8 @@ def test_bad_inputs_are_named():
         )
     with pytest.raises(InputError, match="hidden"):
         MonitorConfig(hidden=())
+    with pytest.raises(InputError, match="label_smoothing"):
+        MonitorConfig(label_smoothing=1.0)
 
 
 def test_load_rejects_a_foreign_file(tmp_path):
@@ -120,3 +122,39 @@ def test_features_that_overflow_the_nets_are_an_input_error() -> None:
                         config=MonitorConfig(max_epochs=2))  # fmt: skip
     with pytest.raises(InputError, match="not finite for 1 of 2 states"):
         mon.predict(np.array([[0.0, 0.0, 0.0], [1e300, -1e300, 1e300]]))
+
+
+def _noisy(n: int, seed: int):
+    """Known answer: P(safe | x) = sigmoid(4 x_0); x_1 is noise."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 2))
+    p = 1.0 / (1.0 + np.exp(-4.0 * x[:, 0]))
+    return x, rng.random(n) < p, p
+
+
+def test_label_smoothing_bounds_the_outputs_and_reduces_overconfidence():
+    x, y, _ = _noisy(800, 0)
+    xt, _, pt = _noisy(4000, 1)
+
+    def fit(eps: float) -> np.ndarray:
+        # no early stopping: the net overfits the noisy labels, as a long-trained monitor does
+        cfg = MonitorConfig(seed=0, label_smoothing=eps, max_epochs=100, patience=100)
+        return train_monitor(x, y, feature_names=["a", "b"], scenario="toy", scenario_version="1",
+                             config=cfg).predict(xt)  # fmt: skip
+
+    def overconfidence(v: np.ndarray) -> float:  # how far V̂ reaches beyond the true P, on average
+        return float(np.mean(np.maximum(0.0, np.abs(v - 0.5) - np.abs(pt - 0.5))))
+
+    hard = fit(0.0)
+    assert hard.min() < 0.01 and hard.max() > 0.99
+    for eps in (0.1, 0.2):
+        soft = fit(eps)
+        # the loss's optimum for a pure region is the smoothed target ε/2 or 1 − ε/2
+        assert eps / 2 - 0.03 < soft.min() and soft.max() < 1 - eps / 2 + 0.03, eps
+        assert overconfidence(soft) < 0.5 * overconfidence(hard), eps
+
+
+def test_smoothed_targets_keep_hard_labels_at_zero():
+    y = np.array([True, False, True])
+    assert smoothed_targets(y, 0.0).tolist() == [1.0, 0.0, 1.0]
+    assert np.allclose(smoothed_targets(y, 0.1), [0.95, 0.05, 0.95])

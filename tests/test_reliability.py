@@ -76,3 +76,17 @@ def test_a_file_without_a_map_loads_as_identity(tmp_path):
     old = Monitor.from_payload(payload)
     assert old.calibration.is_identity and np.array_equal(old.predict(x), mon.predict(x))
     assert dataclasses.replace(ISOTONIC).to_dict() == CalibrationMap.from_dict(ISOTONIC.to_dict()).to_dict()
+
+
+def test_a_steep_map_scales_the_onnx_tolerance_by_its_slope(tmp_path):
+    """Isotonic knots one float32 step apart magnify the nets' float32 rounding; the check allows
+    for exactly that magnification."""
+    mon, x = _monitor()
+    raw = np.sort(mon.predict_raw(x))
+    mid = float(raw[raw.size // 2])
+    knots_x = (0.0, mid, mid + 1.2e-7, 1.0)
+    steep = CalibrationMap(kind="isotonic", knots_x=knots_x, knots_y=(0.0, 0.4, 0.6, 1.0))
+    assert steep.max_slope() == pytest.approx(0.2 / 1.2e-7, rel=1e-3)
+    assert TEMPERATURE.max_slope() > 1.0 and CalibrationMap().max_slope() == 1.0
+    mon.calibration = steep
+    assert mon.check_onnx(mon.export_onnx(tmp_path / "m.onnx"), x, atol=1e-5) <= 1e-5 * steep.max_slope()
