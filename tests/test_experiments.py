@@ -177,6 +177,22 @@ def test_cli_train_fits_and_stores_the_calibration_map_and_calibrate_uses_it(tmp
     assert res.exit_code == 0 and _json(res)["scale"] == "raw" and "no calibration map" in res.stderr
 
 
+def test_overconfidence_compares_recipes_paired_with_the_default(tmp_path, monkeypatch):
+    from prism_core.experiments import overconfidence as oc
+
+    recipes = {"default": {}, "label smoothing 0.1": {"label_smoothing": 0.1}}
+    monkeypatch.setattr(oc, "RECIPES", recipes)  # two of the six recipes: the test stays small
+    cfg = scenario_config("block_brake", n_val=3, n_test=4)
+    data = oc.overconfidence(cfg, tmp_path / "o", cache_dir=tmp_path / "cache", n_train=6)
+    default, smooth = data["rows"]
+    assert default["ece_raw_minus_default"] is None and smooth["monitor"]["label_smoothing"] == 0.1
+    d = smooth["ece_raw_minus_default"]
+    assert d["ci"][0] <= d["estimate"] <= d["ci"][1]
+    assert d["estimate"] == pytest.approx(smooth["ece_raw"]["estimate"] - default["ece_raw"]["estimate"])
+    md = (tmp_path / "o" / "overconfidence.md").read_text()
+    assert "| label smoothing 0.1 |" in md and "(paired)" in md
+
+
 @pytest.mark.slow  # two whole (small) campaigns
 def test_refine_repeats_campaigns_on_one_shared_test_set(tmp_path):
     cfg = scenario_config("block_brake", **SMALL)

@@ -5,7 +5,9 @@ One training buffer (the full-exposure uniform buffer of the campaign's training
 ``init_stride``), several training recipes; each monitor is calibrated on the validation set
 (``choose_map``) and judged on the held-out test set: ECE before and after calibration, Brier,
 AUROC, Unsafe accuracy at α, and the share of unsafe test states scored ≥ 0.95 (the overconfidence
-that makes α nearly irrelevant). Intervals resample test trajectories.
+that makes α nearly irrelevant). Intervals resample test trajectories; each recipe's difference to
+the default (raw ECE, calibrated Brier) is bootstrapped paired, on the same resampled trajectories,
+since all recipes are judged on one test set.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from prism_core.experiments.button import _clustered_score, _wbrier, weighted_ec
 from prism_core.experiments.common import Session, markdown_table, write_report
 from prism_core.learning.metrics import evaluate, pct
 from prism_core.learning.reliability import choose_map
+from prism_core.learning.stats import Interval, bootstrap_statistic, cluster_codes
 
 #: recipe name -> overrides of the campaign's monitor settings (MonitorConfig fields)
 RECIPES: dict[str, dict[str, Any]] = {
@@ -31,6 +34,21 @@ RECIPES: dict[str, dict[str, Any]] = {
     "label smoothing 0.05": {"label_smoothing": 0.05},
     "label smoothing 0.1": {"label_smoothing": 0.1},
 }
+
+
+def _paired_difference(
+    fn: Any, p: np.ndarray, p_ref: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int
+) -> Interval:
+    """fn(p) − fn(p_ref) over the same resampled test trajectories (fn as ``weighted_ece``)."""
+    codes, g = cluster_codes(groups)
+    yf = y.astype(float)
+    return bootstrap_statistic(
+        g, lambda c: fn(p, yf, c[codes]) - fn(p_ref, yf, c[codes]), n_boot=1000, seed=seed
+    )
+
+
+def _delta_cell(d: Interval | None) -> str:
+    return "—" if d is None else f"{d.estimate:+.3f} [{d.lo:+.3f}, {d.hi:+.3f}]"
 
 
 def overconfidence(
@@ -44,6 +62,7 @@ def overconfidence(
     xv, yv, gv = sess.planner.xyg(sess.store, val)
     xt, yt, gt = sess.planner.xyg(sess.store, test)
     rows, data_rows = [], []
+    reference: tuple[np.ndarray, np.ndarray] | None = None  # the default's raw and calibrated test V̂
     for name, change in RECIPES.items():
         mcfg = replace(config.monitor.config(seed=config.seed), **change)
         mon = sess.train(
@@ -64,6 +83,12 @@ def overconfidence(
         b_cal = _clustered_score(_wbrier, cal_t, yt, gt, config.seed)
         hi_raw = float(np.mean(raw_t[~yt] >= 0.95)) if (~yt).any() else float("nan")
         hi_cal = float(np.mean(cal_t[~yt] >= 0.95)) if (~yt).any() else float("nan")
+        d_ece = d_brier = None
+        if reference is None:
+            reference = (raw_t, cal_t)
+        else:
+            d_ece = _paired_difference(weighted_ece, raw_t, reference[0], yt, gt, config.seed)
+            d_brier = _paired_difference(_wbrier, cal_t, reference[1], yt, gt, config.seed)
         d = {
             "recipe": name,
             "monitor": {k: v for k, v in vars(mcfg).items() if k != "hidden"} | {"hidden": list(mcfg.hidden)},
@@ -74,6 +99,8 @@ def overconfidence(
             "calibration": choice.to_dict(),
             "unsafe_scored_ge_095_raw": hi_raw,
             "unsafe_scored_ge_095_calibrated": hi_cal,
+            "ece_raw_minus_default": None if d_ece is None else d_ece.to_dict(),
+            "brier_calibrated_minus_default": None if d_brier is None else d_brier.to_dict(),
         }
         data_rows.append(d)
         rows.append(
@@ -85,6 +112,8 @@ def overconfidence(
                 f"{m.auroc:.3f} [{m.auroc_ci[0]:.3f}, {m.auroc_ci[1]:.3f}]" if m.auroc_ci else "—",
                 f"{pct(m.unsafe_acc)} [{pct(m.unsafe_acc_ci[0])}, {pct(m.unsafe_acc_ci[1])}]",
                 f"{pct(hi_raw)} / {pct(hi_cal)}",
+                _delta_cell(d_ece),
+                _delta_cell(d_brier),
             ]
         )
     md = (
@@ -92,7 +121,7 @@ def overconfidence(
         f"One buffer: {n_train} training trajectories at stride {config.init_stride} ({y.size} labels). "
         f"Calibration chosen on the validation set ({config.n_val} trajectories), everything judged "
         f"on the {config.n_test} held-out test trajectories ({yt.size} labels); intervals resample "
-        "test trajectories.\n\n"
+        "test trajectories (the differences to the default: paired, on the same resamples).\n\n"
         + markdown_table(
             [
                 "recipe",
@@ -102,6 +131,8 @@ def overconfidence(
                 "AUROC",
                 "Unsafe acc % at α",
                 "unsafe with V̂ ≥ 0.95: raw / calibrated %",
+                "ECE raw − default (paired)",
+                "Brier calibrated − default (paired)",
             ],
             rows,
         )
