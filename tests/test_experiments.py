@@ -191,6 +191,7 @@ def test_overconfidence_compares_recipes_paired_with_the_default(tmp_path, monke
     assert d["estimate"] == pytest.approx(smooth["ece_raw"]["estimate"] - default["ece_raw"]["estimate"])
     md = (tmp_path / "o" / "overconfidence.md").read_text()
     assert "| label smoothing 0.1 |" in md and "(paired)" in md
+    assert (tmp_path / "o" / "reliability.png").is_file() and "![reliability](reliability.png)" in md
 
 
 @pytest.mark.slow  # two whole (small) campaigns

@@ -22,7 +22,7 @@ from prism_core.campaign import CampaignConfig
 from prism_core.experiments.button import _clustered_score, _wbrier, weighted_ece
 from prism_core.experiments.common import Session, markdown_table, write_report
 from prism_core.learning.metrics import evaluate, pct
-from prism_core.learning.reliability import choose_map
+from prism_core.learning.reliability import choose_map, reliability_bins
 from prism_core.learning.stats import Interval, bootstrap_statistic, cluster_codes
 
 #: recipe name -> overrides of the campaign's monitor settings (MonitorConfig fields)
@@ -51,6 +51,29 @@ def _delta_cell(d: Interval | None) -> str:
     return "—" if d is None else f"{d.estimate:+.3f} [{d.lo:+.3f}, {d.hi:+.3f}]"
 
 
+def _reliability_figure(curves: dict[str, tuple[np.ndarray, np.ndarray]], y: np.ndarray, title: str):
+    """Observed safe frequency against mean V̂ on the test set, one line per recipe: raw (left)
+    and after its validation-fitted map (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), sharey=True)
+    for i, (ax, scale) in enumerate(zip(axes, ("raw V̂", "calibrated V̂"), strict=True)):
+        ax.plot([0, 1], [0, 1], color="gray", ls=":", lw=1)
+        for name, scores in curves.items():
+            b = reliability_bins(scores[i], y)
+            ok = b["count"] > 0
+            ax.plot(b["mean_p"][ok], b["freq"][ok], "o-", ms=3, lw=1, label=name)
+        ax.set_xlabel(f"{scale} (bin mean)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("observed safe frequency (test)")
+    axes[1].legend(fontsize=7)
+    fig.suptitle(title)
+    return fig
+
+
 def overconfidence(
     config: CampaignConfig, out: Path, *, cache_dir: Path, n_train: int, nthread: int | None = None
 ) -> dict[str, Any]:
@@ -63,6 +86,7 @@ def overconfidence(
     xt, yt, gt = sess.planner.xyg(sess.store, test)
     rows, data_rows = [], []
     reference: tuple[np.ndarray, np.ndarray] | None = None  # the default's raw and calibrated test V̂
+    curves: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for name, change in RECIPES.items():
         mcfg = replace(config.monitor.config(seed=config.seed), **change)
         mon = sess.train(
@@ -83,6 +107,7 @@ def overconfidence(
         b_cal = _clustered_score(_wbrier, cal_t, yt, gt, config.seed)
         hi_raw = float(np.mean(raw_t[~yt] >= 0.95)) if (~yt).any() else float("nan")
         hi_cal = float(np.mean(cal_t[~yt] >= 0.95)) if (~yt).any() else float("nan")
+        curves[name] = (raw_t, cal_t)
         d_ece = d_brier = None
         if reference is None:
             reference = (raw_t, cal_t)
@@ -143,5 +168,7 @@ def overconfidence(
         "n_train_labels": int(y.size),
         "rows": data_rows,
     }
-    data["files"] = [str(p) for p in write_report(Path(out), "overconfidence", data, md, {})]
+    title = f"Reliability by training recipe on the test set — {config.scenario}"
+    figures = {"reliability": _reliability_figure(curves, yt, title)}
+    data["files"] = [str(p) for p in write_report(Path(out), "overconfidence", data, md, figures)]
     return data
