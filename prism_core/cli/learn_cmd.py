@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import typer
@@ -13,6 +13,11 @@ from prism_core.cli import app, console, examples, friendly_errors, out, print_j
 from prism_core.cli.nominal_cmd import parse_seeds
 from prism_core.cli.progress import stage_progress
 from prism_core.errors import InputError
+
+if TYPE_CHECKING:  # torch is imported by the commands that train, not by `prism --help`
+    from prism_core.learning.calibrate_monitor import ValidationCalibration
+    from prism_core.learning.monitor import Monitor
+    from prism_core.learning.reliability import CalibrationMap
 
 #: below this many trajectories the state-level bound overstates its confidence (correlated states)
 MIN_CALIBRATION_TRAJECTORIES = 20
@@ -340,7 +345,16 @@ def _disjoint(a_option: str, a: str, b_option: str, b: str) -> None:
         )
 
 
-def _fit_map(mon: Any, scenario: str, seeds: str, stride: int, seed: int, cache, nthread, p):
+def _fit_map(
+    mon: Monitor,
+    scenario: str,
+    seeds: str,
+    stride: int,
+    seed: int,
+    cache: Path | None,
+    nthread: int | None,
+    p: Any,
+) -> ValidationCalibration:
     """Label the validation seeds and store the map chosen on them in ``mon`` (returns the report)."""
     from prism_core.learning.calibrate_monitor import fit_calibration
 
@@ -348,7 +362,7 @@ def _fit_map(mon: Any, scenario: str, seeds: str, stride: int, seed: int, cache,
     return fit_calibration(mon, xv, yv, tv)
 
 
-def _map_text(m: Any) -> str:
+def _map_text(m: CalibrationMap) -> str:
     if m.kind == "temperature":
         return f"temperature (T = {m.temperature:.4g}, bias {m.bias:+.4g})"
     if m.kind == "isotonic":
@@ -356,7 +370,7 @@ def _map_text(m: Any) -> str:
     return "identity"
 
 
-def _print_fit(vc: Any) -> None:
+def _print_fit(vc: ValidationCalibration) -> None:
     """The chosen map and the validation ECE before/after (on stderr: stdout may be JSON)."""
     console.print(
         f"calibration map: {_map_text(vc.choice.map)}, chosen on {vc.y.size} validation states of "
@@ -365,7 +379,7 @@ def _print_fit(vc: Any) -> None:
     )
 
 
-def _write_reliability(path: Path, vc: Any, alpha: float, title: str) -> Path:
+def _write_reliability(path: Path, vc: ValidationCalibration, alpha: float, title: str) -> Path:
     from prism_core.experiments.button import reliability_diagram
 
     bins_raw, bins_cal = vc.bins()
