@@ -13,16 +13,17 @@ if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and ctypes
     os.environ["MUJOCO_GL"] = "egl"
 
 from prism_core.cli import app
-from prism_core.cli.plugins import import_present
 
-import_present(
-    "services.embedded.cli",
-    "services.api.cli",
-    "services.worker.cli",
-    "services.trainer.cli",
-    "services.bench.cli",
-    "services.upload_cli",
-)
+# each module adds its commands to `app` on import; a missing one fails loudly
+# the import order is the order of the commands in `prism --help`
+# isort: off
+from services.embedded import cli as embedded_cli  # noqa: F401
+from services.api import cli as api_cli  # noqa: F401
+from services.worker import cli as worker_cli  # noqa: F401
+from services.trainer import cli as trainer_cli  # noqa: F401
+from services.bench import cli as bench_cli  # noqa: F401
+from services import upload_cli  # noqa: F401
+# isort: on
 
 
 def main() -> None:

@@ -35,15 +35,16 @@ def enqueue_replay(q: Queue, replay_id: int, settings: Settings) -> str:
     return job.id
 
 
-def enqueue_chunk(q: Queue, chunk_id: int, settings: Settings, job_id: str | None = None) -> str:
-    """Enqueue a job that takes only the chunk id; a fresh job id per (re-)queue."""
+def enqueue_chunk(q: Queue, chunk_id: int, settings: Settings, job_id: str) -> str:
+    """Enqueue a job that takes only the chunk id, under ``job_id``: the caller records that id on the
+    chunk row before enqueueing (a fresh one per (re-)queue), so it must choose it."""
     job = q.enqueue_call(
         JOB_FUNC,
         args=(chunk_id,),
         timeout=settings.job_timeout,
         result_ttl=600,
         failure_ttl=3600,
-        job_id=job_id or f"chunk-{chunk_id}-{uuid.uuid4().hex[:8]}",
+        job_id=job_id,
         retry=Retry(max=settings.job_retries) if settings.job_retries else None,
         description=f"prism chunk {chunk_id}",
     )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from functools import cache
 from pathlib import Path
 
 from pydantic import Field, ValidationError, field_validator
@@ -117,7 +116,3 @@ def load_settings() -> Settings:
         where = f"PRISM_{str(err['loc'][0]).upper()}" if err["loc"] else "a PRISM_ variable"
         raise InputError(f"{where}: {err['msg'].removeprefix('Value error, ')}") from None
 
-
-@cache
-def get_settings() -> Settings:
-    return Settings()

@@ -1,14 +1,16 @@
-"""Imports every core command module so that each registers itself on the app."""
+"""Imports every core command module so that each registers itself on the app.
 
-from prism_core.cli.plugins import import_present
+Plain imports on purpose: a command module that is missing or broken fails the CLI loudly.
+"""
 
-import_present(
-    "prism_core.cli.assets_cmd",
-    "prism_core.cli.nominal_cmd",
-    "prism_core.cli.label_cmd",
-    "prism_core.cli.bench_cmd",
-    "prism_core.cli.learn_cmd",
-    "prism_core.cli.logs_cmd",
-    "prism_core.cli.deploy_cmd",
-    "prism_core.cli.replay_cmd",
-)
+# the import order is the order of the commands in `prism --help`
+# isort: off
+from prism_core.cli import assets_cmd  # noqa: F401
+from prism_core.cli import nominal_cmd  # noqa: F401
+from prism_core.cli import label_cmd  # noqa: F401
+from prism_core.cli import bench_cmd  # noqa: F401
+from prism_core.cli import learn_cmd  # noqa: F401
+from prism_core.cli import logs_cmd  # noqa: F401
+from prism_core.cli import deploy_cmd  # noqa: F401
+from prism_core.cli import replay_cmd  # noqa: F401
+# isort: on

@@ -110,6 +110,10 @@ class _Group:
         return np.flatnonzero(self.item >= 0).astype(np.int32)
 
 
+def _drop_warning(message: str) -> None:
+    """MuJoCo's warning handler during a run: the rollout's outcome already says it went unstable."""
+
+
 class RolloutEngine:
     """Runs the scenario's fallback from many trigger states; see the module docstring."""
 
@@ -134,7 +138,6 @@ class RolloutEngine:
         self.linger = float(linger)
         self.plan = scenario.dr_plan()
         self.stats = EngineStats()
-        self.warnings: list[str] = []  # MuJoCo warnings of the last run (unstable rollouts)
 
     def run(self, physics: np.ndarray, controller_state: np.ndarray, draws: Sequence[DRDraw],
             t_max: float, progress: Callable[[int], None] | None = None) -> list[Outcome]:
@@ -142,7 +145,6 @@ class RolloutEngine:
         results: list[Outcome | None] = [None] * n
         if n == 0:
             return []
-        self.warnings = []
         self._controls = {}
         self._states = {}
         ctl = self.scenario.fallback()
@@ -163,9 +165,9 @@ class RolloutEngine:
         ctx = _RunContext(physics, controller_state, draws, t_max, ctl, judge, results, pending, progress)
         t0 = time.perf_counter()
         # MuJoCo's default handler writes MUJOCO_LOG.TXT into the cwd and prints; an unstable
-        # rollout is an expected outcome here (sim_error), so collect the messages instead
+        # rollout is an expected outcome here (sim_error, in its label), so the message is dropped
         previous = mujoco.get_mju_user_warning()
-        mujoco.set_mju_user_warning(self._on_warning)
+        mujoco.set_mju_user_warning(_drop_warning)
         try:
             self._loop(groups, ctx)
         finally:
@@ -175,10 +177,6 @@ class RolloutEngine:
         if missing:  # an engine bug, never a user error
             raise RuntimeError(f"rollouts {missing[:5]} ended without an outcome")
         return [r for r in results if r is not None]
-
-    def _on_warning(self, message: str) -> None:
-        if len(self.warnings) < 100:
-            self.warnings.append(message)
 
     def _loop(self, groups: list[_Group], ctx: _RunContext) -> None:
         if len(groups) == 1:

@@ -30,7 +30,6 @@ import httpx
 import numpy as np
 from redis import Redis
 from rq import Worker
-from rq.worker import WorkerStatus
 
 from prism_core.campaign import LabelKey, dr_seed_for, draw_for, sim_key
 from prism_core.engine.labeling import label_states
@@ -288,10 +287,6 @@ def _last_finish(sessions, cid: int) -> float:
 
         last = last.replace(tzinfo=UTC)
     return last.timestamp()
-
-
-def _idle(redis: Redis, settings: Settings) -> int:
-    return sum(w.get_state() == WorkerStatus.IDLE for w in Worker.all(queue=queue(redis, settings)))
 
 
 def _answers(http: httpx.Client) -> bool:

@@ -123,7 +123,8 @@ def test_a_worker_whose_redis_fails_after_a_job_takes_the_next(env, monkeypatch)
     quitting...") and the process took no job again."""
     settings, _sessions, redis, _cid = env
     q = queue(redis, settings)
-    first, second = (enqueue_chunk(q, 10**9 + i, settings) for i in range(2))  # no such chunks: quick
+    # no such chunks: quick
+    first, second = (enqueue_chunk(q, 10**9 + i, settings, f"chunk-{10**9 + i}-t") for i in range(2))
     real = PrismWorker.execute_job
     failed: list[str] = []
 
