@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from redis import Redis
 from redis.exceptions import RedisError
 from sqlalchemy import text
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import SQLAlchemyError
 
 from prism_core.errors import PrismError
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine
 
@@ -19,7 +19,7 @@ class ServiceUnreachable(PrismError):
 
 def check_redis(settings: Settings) -> None:
     try:
-        with Redis.from_url(settings.redis_url, socket_connect_timeout=3) as r:
+        with redis_client(settings) as r:
             r.ping()
     except (RedisError, ValueError) as exc:
         raise ServiceUnreachable(

@@ -20,6 +20,10 @@ class Settings(BaseSettings):
     data_dir: Path = Field(default=Path("prism-data"), description="local state: SQLite file, generated key")
     database_url: str = Field(default="", description="SQLAlchemy URL; empty = SQLite file in data_dir")
     redis_url: str = "redis://127.0.0.1:6379/0"
+    redis_connect_timeout: float = Field(default=3.0, gt=0, description="seconds to connect to Redis")
+    redis_socket_timeout: float = Field(
+        default=10.0, gt=0, description="seconds one Redis command may wait for its answer"
+    )
     queue_name: str = "prism"
     api_keys: str = Field(
         default="", description="comma-separated key:scope[+scope] list, e.g. k1:read,k2:write"

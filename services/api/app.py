@@ -7,7 +7,6 @@ from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
 from fastapi_offline import FastAPIOffline
-from redis import Redis
 
 from services.api import errors
 from services.api.keys import resolve_keys
@@ -26,6 +25,7 @@ from services.api.routes import (
     whoami,
 )
 from services.metrics.api import ApiMetrics, TimingMiddleware
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 
@@ -42,7 +42,7 @@ DOCS_ASSETS = "/static/docs"
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     engine = make_engine(settings.db_url)
-    redis = Redis.from_url(settings.redis_url, socket_connect_timeout=2, socket_timeout=5)
+    redis = redis_client(settings)
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:

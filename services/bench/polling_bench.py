@@ -27,13 +27,13 @@ from typing import Any
 
 import httpx
 import numpy as np
-from redis import Redis
 from rq import Worker
 from sqlalchemy import func, select
 
 from prism_core.errors import PrismError
 from services.bench.service_bench import KEY, Services, _answers, _cleanup_queue, _free_port, _wait
 from services.queueing import queue
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 from services.store.migrate import upgrade
@@ -345,7 +345,7 @@ def run(
     upgrade(settings.db_url)
     engine = make_engine(settings.db_url)
     sessions = session_factory(engine)
-    redis = Redis.from_url(settings.redis_url)
+    redis = redis_client(settings)
     with tempfile.TemporaryDirectory(prefix="prism-bench-poll-") as tmp:
         svc = Services(settings, Path(tmp), "block_brake", scopes="write")
         svc.env["PRISM_CHUNK_SIZE"] = str(chunk_size)

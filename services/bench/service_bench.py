@@ -38,6 +38,7 @@ from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import build_config
 from services.queueing import queue
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
 from services.store.db import make_engine, session_factory
@@ -194,7 +195,7 @@ def run(
     upgrade(settings.db_url)
     engine = make_engine(settings.db_url)
     sessions = session_factory(engine)
-    redis = Redis.from_url(settings.redis_url)
+    redis = redis_client(settings)
     figures = []
     with tempfile.TemporaryDirectory(prefix="prism-bench-") as tmp:
         svc = Services(settings, Path(tmp), scenario)

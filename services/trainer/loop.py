@@ -12,6 +12,7 @@ from sqlalchemy import select, update
 from sqlalchemy.exc import DBAPIError, OperationalError
 
 from prism_core.errors import PrismError
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 from services.store.models import CampaignRow, CampaignStatus
@@ -70,7 +71,7 @@ def _fail(sessions, cid: int, exc: Exception, planners: Planners) -> str:
 def run_trainer(settings: Settings, *, until: Callable[[dict[int, str]], bool] | None = None) -> None:
     engine = make_engine(settings.db_url)
     sessions = session_factory(engine)
-    redis = Redis.from_url(settings.redis_url, socket_connect_timeout=3, socket_timeout=10)
+    redis = redis_client(settings)
     planners = Planners()
     lock = TrainerLock(redis, settings.queue_name, settings.trainer_lock_ttl)
     waiting_logged = False

@@ -8,6 +8,7 @@ from redis import Redis
 from sqlalchemy.orm import Session, sessionmaker
 
 from prism_core.scenarios import get_scenario
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 
@@ -36,7 +37,7 @@ def configure(settings: Settings) -> WorkerContext:
     _current = WorkerContext(
         settings=settings,
         sessions=session_factory(make_engine(settings.db_url)),
-        redis=Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=10),
+        redis=redis_client(settings),
     )
     return _current
 

@@ -31,6 +31,7 @@ from rq import SimpleWorker
 from sqlalchemy import text
 
 from services.queueing import queue, replay_queue
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.worker.context import WorkerContext, configure, preload
 
@@ -45,7 +46,7 @@ REDIS_RETRY_SECONDS = 5.0
 _RETRY_STEP = 0.25
 
 
-def worker_redis(url: str) -> Redis:
+def worker_redis(settings: Settings) -> Redis:
     """The worker's Redis client: a restart of a few seconds is invisible to rq.
 
     A client built from a URL retries nothing by default, so a command that met Redis down,
@@ -58,7 +59,7 @@ def worker_redis(url: str) -> Redis:
         int(REDIS_RETRY_SECONDS / _RETRY_STEP),
         supported_errors=(RedisConnectionError,),
     )
-    return Redis.from_url(url, socket_connect_timeout=5, socket_timeout=30, retry=retry)
+    return redis_client(settings, retry=retry)
 
 
 class PrismWorker(SimpleWorker):
@@ -133,7 +134,7 @@ def run_worker(settings: Settings, *, scenarios: list[str], burst: bool = False)
     warm_up(configure(settings), scenarios)
     own_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     while True:
-        redis = worker_redis(settings.redis_url)
+        redis = worker_redis(settings)
         worker: AnnouncingWorker | None = None
         try:
             # replays first (someone waits for one), then chunks; it names itself in Redis

@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from redis import Redis
 from sqlalchemy import text
 
 from prism_core.engine.trajectory import Trajectory
 from services.queueing import queue
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 from services.store.models import Base
@@ -63,7 +63,7 @@ def drive_in_process(settings: Settings, max_passes: int = 50) -> list[dict[int,
     """Trainer passes with a burst SimpleWorker in between, until no campaign is active."""
     engine = make_engine(settings.db_url)
     sessions = session_factory(engine)
-    redis = Redis.from_url(settings.redis_url)
+    redis = redis_client(settings)
     configure(settings)
     planners = Planners()
     history = []
