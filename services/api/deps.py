@@ -1,4 +1,5 @@
-"""Annotated dependencies: settings, a database session per request, Redis, and API-key scopes."""
+"""Annotated dependencies: settings, a database session per request, Redis, API-key scopes, and the
+path and query parameters several routes share."""
 
 from __future__ import annotations
 
@@ -6,13 +7,14 @@ import hmac
 from collections.abc import Callable, Iterator
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request, status
+from fastapi import Depends, HTTPException, Path, Query, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from redis import Redis
 from sqlalchemy.orm import Session
 
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.base import Scenario
+from services.api.schemas import MAX_ID
 from services.settings import Settings
 
 bearer = HTTPBearer(auto_error=False, description="an API key from PRISM_API_KEYS (or data_dir/api_key)")
@@ -34,6 +36,11 @@ def get_redis(request: Request) -> Redis:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 SessionDep = Annotated[Session, Depends(get_session)]
 RedisDep = Annotated[Redis, Depends(get_redis)]
+
+MAX_ITERATION = 1_000_000
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
+IterPath = Annotated[int, Path(ge=0, le=MAX_ITERATION)]
+IterQuery = Annotated[int | None, Query(ge=0, le=MAX_ITERATION, description="default: the latest")]
 
 
 def require(scope: str) -> Callable[..., str]:

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Path, status
+from fastapi import APIRouter, status
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import defer
 
 from prism_core.errors import InputError
 from services.api.bodies import CampaignIn
-from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
+from services.api.deps import IdPath, IterPath, ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
 from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import PageDep
 from services.api.schemas import (
-    MAX_ID,
     CampaignDetail,
     CampaignOut,
     ChunkCounts,
@@ -37,8 +34,6 @@ from services.store.models import (
 from services.store.repo import scenario_id
 
 router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"], route_class=StrictJsonRoute)
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
-IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
 
 
 @router.post(

@@ -3,14 +3,14 @@ Fig. 3 curves and the Fig. 4 map of the test trajectories, with the latest monit
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter
 from sqlalchemy import func, select
 
-from services.api.deps import ReadKey, SessionDep
+from services.api.deps import IdPath, ReadKey, SessionDep
 from services.api.errors import responses
-from services.api.schemas import MAX_ID, FiguresOut
+from services.api.schemas import FiguresOut
 from services.api.strict_json import StrictJsonRoute
 from services.api.views import get_campaign
 from services.campaign_config import load_config
@@ -18,7 +18,6 @@ from services.store.campaign_store import SqlCampaignStore
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
 @router.get("/{campaign_id}/figures", response_model=FiguresOut, dependencies=[ReadKey],

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Path, Response
+from fastapi import APIRouter, Header, Response
 from fastapi.responses import JSONResponse
 from sqlalchemy import select
 
-from services.api.deps import ReadKey, RedisDep, SessionDep, SettingsDep
+from services.api.deps import IdPath, ReadKey, RedisDep, SessionDep, SettingsDep
 from services.api.errors import NotFound, responses
-from services.api.schemas import MAX_ID, ReplayStatusOut
+from services.api.schemas import ReplayStatusOut
 from services.api.strict_json import StrictJsonRoute
 from services.api.views import require_campaign
 from services.queueing import enqueue_replay, replay_queue
@@ -23,7 +23,6 @@ from services.store.models import LabelRow, ReplayStatus
 from services.store.replays import request_replay, stale, touch
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 POLL_AFTER = 2.0  # seconds: a short clip renders in a few seconds to a minute
 
 

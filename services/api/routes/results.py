@@ -6,14 +6,14 @@ import json
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from fastapi import APIRouter, Body, Path, Query, Response
+from fastapi import APIRouter, Body, Query, Response
 from sqlalchemy import Text, cast, select, text
 from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 from services.api.bodies import ScoreIn, score_example
-from services.api.deps import ReadKey, SessionDep
+from services.api.deps import MAX_ITERATION, IdPath, IterQuery, ReadKey, SessionDep
 from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import AfterId, PageDep
 from services.api.schemas import MAX_ID, LabelPage, ScoreOut
@@ -23,8 +23,6 @@ from services.store.counters import totals, totals_table
 from services.store.models import LabelRow, MonitorRow, TriggerStateRow
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
-IterQuery = Annotated[int | None, Query(ge=0, le=1_000_000, description="default: the latest")]
 
 
 @router.get(
@@ -35,7 +33,7 @@ def list_labels(
     session: SessionDep,
     page: PageDep,
     after_id: AfterId = None,
-    iteration: Annotated[int | None, Query(ge=0, le=1_000_000)] = None,
+    iteration: Annotated[int | None, Query(ge=0, le=MAX_ITERATION)] = None,
     safe: bool | None = None,
     reason: Annotated[str | None, Query(max_length=32)] = None,
     trajectory_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,

@@ -13,18 +13,17 @@ import tempfile
 from collections.abc import Iterator
 from typing import IO, Annotated, Any, Literal
 
-from fastapi import APIRouter, File, Form, Path, UploadFile
+from fastapi import APIRouter, File, Form, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, StreamingResponse
 
 from prism_core.logs.limits import MAX_RATE_HZ
 from prism_core.scenarios import get_scenario
-from services.api.deps import ReadKey, SessionDep
+from services.api.deps import MAX_ITERATION, IdPath, ReadKey, SessionDep
 from services.api.errors import responses
 from services.api.mcap_schemas import ScoredLogOut
 from services.api.routes.mcap import display_name, scene_from_form
 from services.api.routes.results import _monitor
-from services.api.schemas import MAX_ID
 from services.api.views import get_campaign, scenario_of
 
 PATH_PATTERN = "*/score/mcap"  # BodyLimit: the upload limit for every campaign's route
@@ -47,7 +46,7 @@ MCAP_MEDIA = "application/x-mcap"
     summary="V̂ and the stoppable decision along a robot log (MCAP), with a monitor of the campaign",
 )
 async def score_mcap(
-    campaign_id: Annotated[int, Path(ge=1, le=MAX_ID)],
+    campaign_id: IdPath,
     session: SessionDep,
     file: Annotated[UploadFile, File(description="the .mcap robot log")],
     scene: Annotated[
@@ -55,7 +54,7 @@ async def score_mcap(
     ] = None,
     rate_hz: Annotated[float | None, Form(gt=0, le=MAX_RATE_HZ, description="resampling rate")] = None,
     alpha: Annotated[float | None, Form(gt=0, lt=1, description="default: the monitor's α")] = None,
-    iteration: Annotated[int | None, Form(ge=0, le=1_000_000, description="default: the latest")] = None,
+    iteration: Annotated[int | None, Form(ge=0, le=MAX_ITERATION, description="default: the latest")] = None,
     encoding: Annotated[Literal["json", "ros2"] | None, Form(description="default: the log's")] = None,
     output: Annotated[Literal["mcap", "json"], Form()] = "mcap",
 ):

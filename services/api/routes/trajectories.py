@@ -5,23 +5,22 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, Body, Path, Response, status
+from fastapi import APIRouter, Body, Response, status
 from sqlalchemy import func, select
 
 from prism_core.engine.trajectory import Trajectory
 from prism_core.scenarios.base import Scenario
 from services.api.bodies import TrajectoryIn, trajectory_example
-from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
+from services.api.deps import IdPath, ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
 from services.api.errors import NotFound, responses
 from services.api.pagination import PageDep
-from services.api.schemas import MAX_ID, Page, TrajectoryCreated, TrajectoryOut
+from services.api.schemas import Page, TrajectoryCreated, TrajectoryOut
 from services.api.strict_json import StrictJsonRoute
 from services.api.views import trajectory_out
 from services.store.models import TrajectoryRow
 from services.store.repo import add_trajectory
 
 router = APIRouter(prefix="/v1/trajectories", tags=["trajectories"], route_class=StrictJsonRoute)
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
 @router.post(
