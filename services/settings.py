@@ -51,7 +51,9 @@ class Settings(BaseSettings):
     max_campaign_labels: int = Field(
         default=2_000_000, gt=0, description="the most labels one campaign may request (checked at creation)"
     )
-    page_limit_max: int = 1000
+    page_limit_max: int = Field(
+        default=1000, gt=0, description="the largest `limit` of a list page (a larger one is a 422 naming it)"
+    )
     scenarios: str = Field(
         default="",
         description="comma-separated scenarios this process serves; empty = every available scenario",

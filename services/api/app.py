@@ -11,6 +11,7 @@ from fastapi_offline import FastAPIOffline
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
+from services.api.pagination import state_page_limit
 from services.api.query import reject_unknown_query
 from services.api.routes import (
     campaigns,
@@ -65,6 +66,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (mcap, trajectories, campaigns, results, score_mcap, figures, replays, whoami, health, ui):
         app.include_router(module.router)
     ui.mount(app)
+    state_page_limit(app, settings.page_limit_max)
     app.add_middleware(
         BodyLimit,
         max_bytes=settings.max_request_bytes,

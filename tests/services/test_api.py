@@ -84,6 +84,28 @@ def test_trajectory_upload_is_stored_once_and_paged(client):
     assert client.get("/v1/trajectories?limit=0", headers=auth()).status_code == 422
 
 
+def test_page_limit_is_the_setting(db_url, redis_url, tmp_path):
+    """PRISM_PAGE_LIMIT_MAX bounds every list page: past it a 422 naming it; the schema states it."""
+    s = make_settings(db_url, redis_url, tmp_path, page_limit_max=7)
+    with TestClient(create_app(s)) as c:
+        assert c.get("/v1/trajectories?limit=7", headers=auth(READ)).status_code == 200
+        for url in ("/v1/trajectories?limit=8", "/v1/campaigns?limit=8", "/v1/campaigns/1/labels?limit=8"):
+            r = c.get(url, headers=auth(READ))
+            assert r.status_code == 422, url
+            (err,) = r.json()["detail"]
+            assert err["loc"] == ["query", "limit"]
+            assert "7" in err["msg"] and "PRISM_PAGE_LIMIT_MAX" in err["msg"]
+        schema = c.get("/openapi.json").json()
+        limits = [
+            p["schema"]
+            for item in schema["paths"].values()
+            for op in item.values()
+            for p in op.get("parameters", [])
+            if p["name"] == "limit"
+        ]
+        assert len(limits) == 3 and all(lim["maximum"] == 7 for lim in limits)
+
+
 def test_campaign_runs_to_done_and_exposes_labels_monitor_and_score(client, settings):
     up = client.post("/v1/trajectories", headers=auth(), json=_upload_body(7)).json()
     r = client.post(
