@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from prism_core.engine.dr_apply import DRPlan
-from prism_core.engine.labeling import StateRef, label_states, stop_probability, wilson_interval
+from prism_core.engine.labeling import StateRef, label_states, stop_probability
 from prism_core.engine.labels import Reason
 from prism_core.engine.randomization import DRDraw
 from prism_core.engine.rollout import EngineStats
+from prism_core.learning.metrics import wilson
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.block_brake import KV, BlockBrakeScenario
 
@@ -143,8 +144,8 @@ def test_stop_probability_wilson():
     k, n, p, lo, hi = stop_probability([lab(True)] * 7 + [lab(False)] * 3)
     assert (k, n, p) == (7, 10, 0.7)
     assert lo < 0.7 < hi
-    assert (lo, hi) == wilson_interval(7, 10)
-    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == pytest.approx(1.0)
+    assert (lo, hi) == wilson(7, 10)
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == pytest.approx(1.0)
     # known value: Wilson 95 % interval of 7/10 is about (0.397, 0.892)
     assert lo == pytest.approx(0.3968, abs=1e-3) and hi == pytest.approx(0.8922, abs=1e-3)
 

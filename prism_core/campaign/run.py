@@ -30,6 +30,7 @@ from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.monitor import Monitor, train_monitor
+from prism_core.progress import Progress
 from prism_core.provenance import provenance
 
 
@@ -152,9 +153,6 @@ def class_warnings(role: str, y: np.ndarray) -> list[str]:
         return [f"the {role} set holds no labels"]
     missing = [name for name, present in (("unsafe", (~y).any()), ("safe", y.any())) if not present]
     return [f"the {role} set holds no {name} label ({y.size} labels)" for name in missing]
-
-
-Progress = Callable[[str, int, int], None]
 
 
 def drive(

@@ -37,10 +37,10 @@ def fetch_cmd(
 
 @assets_app.command("verify")
 @friendly_errors
-def verify_cmd(json: bool = typer.Option(False, "--json", help="Machine-readable result.")) -> None:
+def verify_cmd(as_json: bool = typer.Option(False, "--json", help="Machine-readable result.")) -> None:
     """Check every pinned file's sha256; exit non-zero naming what is missing or corrupted."""
     path = assets.g1_asset_dir()
-    if json:
+    if as_json:
         n = len(assets.G1_FILES)
         print_json({"path": str(path), "files": n, "ok": True, "commit": assets.UPSTREAM_COMMIT})
     else:

@@ -32,7 +32,7 @@ def rollouts_cmd(
     trajectory: list[Path] | None = typer.Option(
         None, "--trajectory", help="Take trigger states from these files instead of running nominal seeds."
     ),
-    json: bool = typer.Option(False, "--json", help="Machine-readable figures on stdout."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable figures on stdout."),
 ) -> None:
     """Bare physics steps/s vs steps/s while labeling (efficiency_ratio), rollouts/s, time shares."""
     from prism_core.errors import InputError
@@ -50,7 +50,7 @@ def rollouts_cmd(
     with console.status(f"benchmarking {scenario} rollouts ..."):
         r = run_bench(sc, states=states, slots=slots, nthread=nthread, groups=groups, dr=dr,
                       rounds=rounds, trajectories=trajs)
-    if json:
+    if as_json:
         print_json(r)
         return
     t = Table(title=f"prism bench rollouts: {r['scenario']} ({r['states']} rollouts, {r['slots']} slots, "

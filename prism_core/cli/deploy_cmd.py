@@ -47,7 +47,7 @@ def export_cmd(
     check: list[Path] | None = typer.Option(
         None, "--check", help="Trajectory files (.npz): compare the ONNX with the monitor on their states."
     ),
-    json: bool = typer.Option(False, "--json"),
+    as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Write the deployable ONNX (observation in; features, calibration, V̂ and decision inside)."""
     from prism_core.deploy.export import card_paths, check_deployable, export_deployable
@@ -72,7 +72,7 @@ def export_cmd(
             {"trajectory": str(f), "states": a.states, "max_abs_diff": a.max_abs_diff,
              "decisions_differ": a.decisions_differ}
         )  # fmt: skip
-    print_json(summary) if json else out.print(summary)
+    print_json(summary) if as_json else out.print(summary)
 
 
 @app.command(
@@ -94,7 +94,7 @@ def score_cmd(
         None, "--alpha", help="Decision threshold (default: the monitor's α)."
     ),
     encoding: str | None = typer.Option(None, "--encoding", help="json or ros2 (default: the log's)."),
-    json: bool = typer.Option(False, "--json"),
+    as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """V̂ and the decision along a robot log, as MCAP channels beside the log's own, and a PNG."""
     from prism_core.score.files import score_files
@@ -119,7 +119,7 @@ def score_cmd(
             alpha=alpha,
         )
     rep = scored.report()
-    if json:
+    if as_json:
         print_json(rep)
         return
     t = Table(
@@ -163,7 +163,7 @@ def _read_scene(path: Path | None) -> dict[str, Any] | None:
 def bench_onnx_cmd(
     model: Path = typer.Argument(..., help="A deployable ONNX, or a monitor (.pt) to export first."),
     runs: int = typer.Option(20000, "--runs", help="Timed batch-1 calls."),
-    json: bool = typer.Option(False, "--json"),
+    as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Batch-1 latency of the deployable monitor, run as the robot would: onnxruntime alone, one
     thread, in a process that imports neither PRISM nor MuJoCo nor torch (goal ≤ 50 µs)."""
@@ -193,7 +193,7 @@ def bench_onnx_cmd(
             f"{model} could not be run: {proc.stderr.strip().splitlines()[-1] if proc.stderr else ''}"
         )
     rep = jsonlib.loads(proc.stdout)
-    if json:
+    if as_json:
         print_json(rep)
         return
     b = rep["batch1"]

@@ -51,7 +51,7 @@ def label_cmd(
         True, "--exclude-nominal-contact/--count-nominal-contact",
         help="Leave states that already touch the scene (reason nominal_contact) out of the unsafe ratio.",
     ),
-    json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Run the fallback from every stride-th state; print count, unsafe ratio per phase, reasons
     and their severity (contact force and depth, lowest pelvis, largest tilt, falls after a verdict)."""
@@ -103,7 +103,7 @@ def label_cmd(
         "steps_per_rollout": stats.steps_simulated / max(1, stats.rollouts),
         "out": str(out_path) if out_path else None,
     })
-    if json:
+    if as_json:
         print_json(summary)
         return
     _print_summary(summary)

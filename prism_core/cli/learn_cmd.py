@@ -73,7 +73,7 @@ def refine_cmd(
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
-    json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
+    as_json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
 ) -> None:
     """Table I over repeated campaigns: PRISM vs uniform at matched volume and exposure, the
     pre-registered headline, the calibrated V̂ and the risk at the button."""
@@ -102,7 +102,7 @@ def refine_cmd(
             nthread=nthread,
             progress=p,
         )
-    print_json(data) if json else _show(out_dir / "refine.md")
+    print_json(data) if as_json else _show(out_dir / "refine.md")
 
 
 @experiment_app.command(
@@ -199,7 +199,7 @@ def real_cmd(
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
-    json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
+    as_json: bool = typer.Option(False, "--json", help="Print the JSON result instead of the table."),
 ) -> None:
     """Table V: PRISM vs uniform on MCAP robot logs of a dynamics-shifted stand-in robot."""
     from prism_core.experiments.real import real
@@ -209,7 +209,7 @@ def real_cmd(
     cfg = _config(scenario, iterations=iterations, n0=n0, n_i=n_i, n_val=n_val, n_test=n_test, seed=seed)
     with stage_progress() as p:
         data = real(cfg, out_dir, cache_dir=_cache(cache), shift=shift, nthread=nthread, progress=p)
-    print_json(data) if json else _show(out_dir / "real.md")
+    print_json(data) if as_json else _show(out_dir / "real.md")
 
 
 def _n_train(scenario: str, n_train: int | None) -> int:
@@ -339,7 +339,7 @@ def train_cmd(
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
-    json: bool = typer.Option(False, "--json"),
+    as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Label nominal seeds uniformly and train a monitor on them."""
     from prism_core.learning.monitor import MonitorConfig, train_monitor
@@ -364,7 +364,7 @@ def train_cmd(
     if onnx is not None:
         mon.export_onnx(onnx)
         summary |= {"onnx": str(onnx), "onnx_max_abs_diff": mon.check_onnx(onnx, x[: min(len(x), 4096)])}
-    print_json(summary) if json else out.print(summary)
+    print_json(summary) if as_json else out.print(summary)
 
 
 @app.command(
@@ -396,7 +396,7 @@ def calibrate_cmd(
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
-    json: bool = typer.Option(False, "--json"),
+    as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Choose α so the false-safe rate is <= ε with confidence 1 - δ; report bound and Safe accuracy."""
     from prism_core.learning.calibration import calibrate
@@ -430,7 +430,7 @@ def calibrate_cmd(
         mon.alpha = cal.alpha
         mon.metrics["calibration"] = cal.to_dict()
         mon.save(out_path)
-    if json:
+    if as_json:
         print_json(cal.to_dict())
         return
     out.print(f"certified α = {cal.alpha:.6f}: {cal.statement}, with confidence {1 - delta:.0%}")

@@ -60,7 +60,7 @@ def inspect_cmd(
     file: Path = typer.Argument(..., help="An MCAP robot log."),
     scenario: str | None = typer.Option(None, help="Match joints and rate to this scenario."),
     rate: float | None = typer.Option(None, help="Resample at this rate (Hz)."),
-    json: bool = typer.Option(False, "--json", help="Machine-readable summary."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable summary."),
 ) -> None:
     """Read a log as an upload would and print what was found (or why it is rejected)."""
     if scenario is not None:
@@ -68,7 +68,7 @@ def inspect_cmd(
     else:
         log = read_mcap(file, rate_hz=rate)
     assert log.summary is not None
-    if json:
+    if as_json:
         print_json(log.summary.to_dict())
     else:
         _print_summary(log.summary)

@@ -48,7 +48,7 @@ def nominal_cmd(
     scenario: str = typer.Option(..., "--scenario", help="Scenario name (see `prism label --help`)."),
     seeds: str = typer.Option("0:10", "--seeds", help="Seeds: 0:10 (half-open), 3,5,8 or 7."),
     out_dir: Path = typer.Option(..., "--out", help="Directory for one .npz trajectory per seed."),
-    json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Run the nominal task for each seed and write its trajectory (every state, phase, scene)."""
     sc = get_scenario(scenario)
@@ -72,7 +72,7 @@ def nominal_cmd(
             })
             progress.advance(task)
     wall = time.perf_counter() - t0
-    if json:
+    if as_json:
         print_json({"scenario": scenario, "count": len(rows), "states": sum(r["states"] for r in rows),
                     "wall_s": wall, "trajectories": rows})
         return

@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
+from rich.progress import Progress as Bars
 
 from prism_core.cli import console
-
-StageProgress = Callable[[str, int, int], None]
+from prism_core.progress import Progress
 
 
 @contextmanager
-def stage_progress() -> Iterator[StageProgress]:
-    with Progress(
+def stage_progress() -> Iterator[Progress]:
+    with Bars(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),

@@ -66,7 +66,7 @@ def replay_cmd(
     size: str = typer.Option("320x240", "--size", help="Frame size WIDTHxHEIGHT (even, for H.264)."),
     fps: float = typer.Option(25.0, "--fps", help="Frames per second of simulated time."),
     tail: float = typer.Option(1.0, "--tail", help="Seconds shown after the decision."),
-    json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable summary on stdout."),
 ) -> None:
     """Re-run a label's fallback rollout (same state, same DR draw: the same decision, checked) and
     draw it: the camera follows the robot, the first offending contact is coloured and marked,
@@ -82,7 +82,7 @@ def replay_cmd(
         target, strip = replay_target(out_path, frames, count)
         results = [run_replay(sc, req, target, strip, opts)]
     summaries = [r.summary() for r in results]
-    if json:
+    if as_json:
         print_json(summaries[0] if len(summaries) == 1 and not mistakes else summaries)
         return
     for s in summaries:

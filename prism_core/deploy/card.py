@@ -10,10 +10,10 @@ the monitor does not carry is stated as absent, never filled in.
 from __future__ import annotations
 
 import contextlib
-import math
 from typing import TYPE_CHECKING, Any
 
 from prism_core.deploy.layout import ObservationLayout
+from prism_core.finite import finite_or_none
 from prism_core.provenance import provenance
 
 if TYPE_CHECKING:
@@ -28,15 +28,11 @@ OUTPUTS = ("v_hat", "stoppable")
 _ITERATION_METRICS = ("safe_acc", "unsafe_acc", "false_safe_rate", "auroc", "n_test", "test_unsafe_ratio")
 
 
-def _finite(v: Any) -> Any:
-    return None if isinstance(v, float) and not math.isfinite(v) else v
-
-
 def _metrics(mon: Monitor) -> dict[str, Any]:
     out: dict[str, Any] = {}
     it = mon.metrics.get("iteration")
     if isinstance(it, dict):
-        out["test"] = {k: _finite(it.get(k)) for k in _ITERATION_METRICS if k in it}
+        out["test"] = {k: finite_or_none(it.get(k)) for k in _ITERATION_METRICS if k in it}
         for k in ("safe_acc_ci", "unsafe_acc_ci"):
             if it.get(k) is not None:
                 out["test"][k] = list(it[k])
@@ -45,7 +41,7 @@ def _metrics(mon: Monitor) -> dict[str, Any]:
     cal = mon.metrics.get("calibration")
     if isinstance(cal, dict):
         out["at_alpha_on_calibration"] = {
-            "safe_acc": _finite(cal.get("safe_acc")),
+            "safe_acc": finite_or_none(cal.get("safe_acc")),
             "safe_acc_ci": cal.get("safe_acc_ci"),
             "false_safe_on_calibration": cal.get("false_safe_on_calibration"),
             "false_safe_bound": cal.get("false_safe_bound"),

@@ -20,6 +20,7 @@ from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
+from prism_core.learning.metrics import wilson  # numpy only: labeling workers still load no torch
 from prism_core.scenarios.base import Scenario
 
 
@@ -198,20 +199,9 @@ def label_trajectory(
     )
 
 
-def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % by default)."""
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
 def stop_probability(labels: Sequence[Label]) -> tuple[int, int, float, float, float]:
     """V_stop of one state from its repeated rollouts: (k safe, n, p_hat, wilson_low, wilson_high)."""
     n = len(labels)
     k = sum(1 for lab in labels if lab.safe)
-    lo, hi = wilson_interval(k, n)
+    lo, hi = wilson(k, n)
     return k, n, (k / n if n else float("nan")), lo, hi

@@ -18,12 +18,12 @@ from prism_core.campaign.labelcache import CachedExecutor, LabelCache
 from prism_core.campaign.run import LocalExecutor
 from prism_core.engine.trajectory import Trajectory
 from prism_core.experiments.monitorcache import MonitorCache
+from prism_core.finite import finite_or_none
 from prism_core.learning.metrics import pct
 from prism_core.learning.monitor import train_monitor
+from prism_core.progress import Progress
 from prism_core.provenance import provenance, summary_line
 from prism_core.scenarios import get_scenario
-
-Progress = Callable[[str, int, int], None]
 
 #: the paper's G1 trajectories have ~7500 states; strides quoted in it are scaled by our length
 PAPER_TRAJECTORY_STATES = 7500
@@ -98,18 +98,6 @@ def scaled_stride(paper_stride: int, mean_states: float) -> int:
     return max(1, round(paper_stride * mean_states / PAPER_TRAJECTORY_STATES))
 
 
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float) and (math.isnan(obj) or math.isinf(obj)):
-        return None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _clean(obj.item())
-    return obj
-
-
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
@@ -129,7 +117,7 @@ def write_report(
     prov = provenance(get_scenario(scenario_name) if scenario_name else None)
     data["provenance"] = prov  # the caller's dict too: what it returns says the same
     paths = [out / f"{name}.json", out / f"{name}.md"]
-    paths[0].write_text(json.dumps(_clean(data), indent=2, sort_keys=True) + "\n")
+    paths[0].write_text(json.dumps(finite_or_none(data), indent=2, sort_keys=True) + "\n")
     body = markdown.rstrip("\n") + f"\n\n{summary_line(prov)}\n"
     for fname, fig in figures.items():
         p = out / f"{fname}.png"

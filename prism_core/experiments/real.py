@@ -19,7 +19,6 @@ from prism_core.campaign.baselines import BaselineResult, matched_volume_traject
 from prism_core.engine.trajectory import Trajectory
 from prism_core.experiments.common import (
     TABLE_I_HEADER,
-    Progress,
     Session,
     baseline_dict,
     baseline_row,
@@ -33,6 +32,7 @@ from prism_core.learning.metrics import pct
 from prism_core.logs.convert import import_log
 from prism_core.logs.dynamics_shift import DynamicsShift, shifted_log
 from prism_core.logs.writer import write_mcap
+from prism_core.progress import Progress
 from prism_core.scenarios import get_scenario
 
 #: seeds of the stand-in robot's runs: far from the simulated seeds other experiments use

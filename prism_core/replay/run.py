@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from prism_core.finite import finite_or_none
+from prism_core.progress import Progress
 from prism_core.replay.encode import write_strip, write_video
 from prism_core.replay.record import Recording, ReplayRequest, check_reproduces, record
 from prism_core.replay.render import RenderOptions, ReplayRenderer, strip_times
 from prism_core.scenarios.base import Scenario
 
 #: (stage, done, total): "rollout" then "frames"
-Progress = Callable[[str, int, int], None]
 
 
 @dataclass(frozen=True)
@@ -36,7 +36,8 @@ class ReplayResult:
             "s_per_frame": round(self.seconds_per_frame, 4), "reason": str(lab.reason),
             "decision_time": lab.decision_time, "contact": list(lab.contact) if lab.contact else None,
             "fell_after": lab.fell_after, "phase": lab.phase, "state_index": lab.state_index,
-            "trajectory": lab.trajectory, "dr_seed": lab.dr_seed, "v_hat": _finite(self.recording.v_hat),
+            "trajectory": lab.trajectory, "dr_seed": lab.dr_seed,
+            "v_hat": finite_or_none(self.recording.v_hat),  # NaN (no monitor) is no number in JSON
             "reproduced": True,
         }
 
@@ -79,6 +80,3 @@ def replay(scenario: Scenario, req: ReplayRequest, out: Path, *, strip: int = 0,
             count = counted[0]
     return ReplayResult(path, path.suffix.lstrip(".").lower(), count, time.perf_counter() - t0, rec)
 
-
-def _finite(v: float | None) -> float | None:
-    return None if v is None or v != v else v  # NaN (no monitor) is no number in JSON

@@ -36,7 +36,7 @@ def service_cmd(
         str, typer.Option(help="where to create the temporary database")
     ] = "postgresql://127.0.0.1/test",
     redis_url: Annotated[str | None, typer.Option(help="default: PRISM_REDIS_URL")] = None,
-    json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
 ) -> None:
     """Labels/s through API + Redis + N workers + PostgreSQL, divided by the embedded labeler's."""
     from contextlib import nullcontext
@@ -58,7 +58,7 @@ def service_cmd(
             redis_url=redis_url or Settings().redis_url,
             progress=lambda m: status.update(m),
         )
-    if json:
+    if as_json:
         print_json([as_dict(f) for f in figures])
         return
     t = Table(
@@ -92,7 +92,7 @@ def worker_start_cmd(
     ] = None,
     repeats: Annotated[int, typer.Option(min=1, help="starts per scenario set")] = 3,
     redis_url: Annotated[str | None, typer.Option(help="default: PRISM_REDIS_URL")] = None,
-    json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
 ) -> None:
     """Seconds from `prism worker` process start to ready (listening on its queue)."""
     from prism_core.scenarios import available
@@ -102,7 +102,7 @@ def worker_start_cmd(
     sets = [[s] for s in (scenario or available())]
     with console.status("starting workers ..."):
         figures = run(sets, repeats, redis_url or Settings().redis_url)
-    if json:
+    if as_json:
         print_json([as_dict(f) for f in figures])
         return
     t = Table(title=f"prism bench worker-start: process start -> ready, {repeats} starts each (medians)")
@@ -144,7 +144,7 @@ def polling_cmd(
         str, typer.Option(help="where to create the temporary database")
     ] = "postgresql://127.0.0.1/test",
     redis_url: Annotated[str | None, typer.Option(help="default: PRISM_REDIS_URL")] = None,
-    json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
 ) -> None:
     """Latency of status and listing routes at a fixed request rate beside a running campaign."""
     from contextlib import nullcontext
@@ -169,7 +169,7 @@ def polling_cmd(
             seed=seed,
             progress=lambda m: status.update(m),
         )
-    if json:
+    if as_json:
         print_json(as_dict(f))
         return
     running = "still running at the end" if f.campaign_active_at_end else "NOT running at the end (too small)"
@@ -221,7 +221,7 @@ def logs_cmd(
     database_url: Annotated[
         str | None, typer.Option(help="database of the API (default: a temporary SQLite)")
     ] = None,
-    json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable figures on stdout")] = False,
 ) -> None:
     """A long G1 log imported through the API: time over the mcap library's own iteration of the
     same file, and the API's peak memory over the file's size (figures only; nothing asserted)."""
@@ -242,7 +242,7 @@ def logs_cmd(
             database_url=database_url,
             progress=lambda m: status.update(m),
         )
-    if json:
+    if as_json:
         print_json([as_dict(f) for f in figures])
         return
     t = Table(

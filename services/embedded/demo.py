@@ -18,9 +18,9 @@ from typing import Any
 
 from prism_core.campaign import CampaignConfig, scenario_config
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache
-from prism_core.campaign.run import Progress
 from prism_core.experiments.common import Session
 from prism_core.experiments.refine import refine
+from prism_core.progress import Progress
 from prism_core.scenarios import get_scenario
 from services.embedded.pool import ProcessExecutor
 from services.embedded.runner import campaign_store

@@ -16,11 +16,12 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from prism_core.campaign import CampaignConfig, CampaignPlanner, Done, IterationResult, LabelKey
-from prism_core.campaign.run import Progress, drive
+from prism_core.campaign.run import drive
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.learning.monitor import Monitor
+from prism_core.progress import Progress
 from prism_core.scenarios import get_scenario
 from services.embedded.pool import ProcessExecutor
 from services.store.campaign_store import SqlCampaignStore
