@@ -177,7 +177,7 @@ class SqlCampaignStore:
     def get_iteration(self, iteration: int) -> IterationResult | None:
         row = self.session.scalar(
             select(IterationRow).where(
-                IterationRow.campaign_id == self.campaign.id, IterationRow.k == iteration
+                IterationRow.campaign_id == self.campaign.id, IterationRow.iteration == iteration
             )
         )
         return IterationResult.model_validate(row.row) if row is not None and row.finished_at else None
@@ -185,11 +185,11 @@ class SqlCampaignStore:
     def put_iteration(self, result: IterationResult) -> None:
         row = self.session.scalar(
             select(IterationRow).where(
-                IterationRow.campaign_id == self.campaign.id, IterationRow.k == result.iteration
+                IterationRow.campaign_id == self.campaign.id, IterationRow.iteration == result.iteration
             )
         )
         if row is None:
-            row = IterationRow(campaign_id=self.campaign.id, k=result.iteration)
+            row = IterationRow(campaign_id=self.campaign.id, iteration=result.iteration)
             self.session.add(row)
         row.row = json_safe(result.model_dump(mode="json"))
         row.finished_at = utcnow()

@@ -172,11 +172,11 @@ class CampaignTrajectoryRow(Base):
 
 class IterationRow(Base):
     __tablename__ = "iterations"
-    __table_args__ = (UniqueConstraint("campaign_id", "k"),)
+    __table_args__ = (UniqueConstraint("campaign_id", "iteration"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
-    k: Mapped[int] = mapped_column(Integer)
+    iteration: Mapped[int] = mapped_column(Integer)
     row: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # the Table I row (metrics, counts)
     created_at: Mapped[datetime] = _ts()
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))

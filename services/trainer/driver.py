@@ -136,8 +136,8 @@ def _trained(session: Session, campaign_id: int) -> int:
 
 def _open_iteration(session: Session, campaign_id: int, k: int) -> None:
     exists = session.scalar(
-        select(IterationRow.id).where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
+        select(IterationRow.id).where(IterationRow.campaign_id == campaign_id, IterationRow.iteration == k)
     )
     if exists is None:
-        session.add(IterationRow(campaign_id=campaign_id, k=k, row={}))
+        session.add(IterationRow(campaign_id=campaign_id, iteration=k, row={}))
         session.flush()

@@ -117,7 +117,7 @@ def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> Ite
     it = session.execute(
         select(IterationRow.row, IterationRow.finished_at, *(t.c[c] for c in TOTAL_COLUMNS))
         .outerjoin(t, t.c.campaign_id == IterationRow.campaign_id)
-        .where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
+        .where(IterationRow.campaign_id == campaign_id, IterationRow.iteration == k)
     ).first()
     if it is None:
         require_campaign(session, campaign_id)  # which 404: the campaign's or the iteration's
@@ -161,11 +161,11 @@ def _detail(
 ) -> CampaignDetail:
     counts = counts or totals(session, row.id)  # counters kept by the writes, not a count
     its = session.execute(
-        select(IterationRow.k, IterationRow.row)
+        select(IterationRow.iteration, IterationRow.row)
         .where(IterationRow.campaign_id == row.id)
-        .order_by(IterationRow.k)
+        .order_by(IterationRow.iteration)
     ).all()
-    rows = [{"k": it.k, **(it.row or {})} for it in its]
+    rows = [{"k": it.iteration, **(it.row or {})} for it in its]
     return CampaignDetail(
         **campaign_out(session, row, scenario).model_dump(),
         config=row.config,
