@@ -11,7 +11,7 @@ from prism_core.engine.labeling import StateRef, label_states, stop_probability
 from prism_core.engine.labels import Reason
 from prism_core.engine.randomization import DRDraw
 from prism_core.engine.rollout import EngineStats
-from prism_core.learning.metrics import wilson
+from prism_core.intervals import wilson
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.block_brake import KV, BlockBrakeScenario
 

@@ -20,7 +20,7 @@ from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.learning.metrics import wilson  # numpy only: labeling workers still load no torch
+from prism_core.intervals import wilson
 from prism_core.scenarios.base import Scenario
 
 

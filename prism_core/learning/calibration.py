@@ -47,7 +47,7 @@ from typing import Any, Literal
 import numpy as np
 
 from prism_core.errors import InputError
-from prism_core.learning.metrics import wilson
+from prism_core.intervals import wilson
 
 Unit = Literal["state", "trajectory"]
 Guarantee = Literal["mean", "any"]

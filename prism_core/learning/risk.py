@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from prism_core.errors import InputError
-from prism_core.learning.metrics import wilson
+from prism_core.intervals import wilson
 from prism_core.learning.stats import N_BOOT, Interval, clustered_proportion, clustered_ratio
 
 
