@@ -10,12 +10,12 @@ import time
 
 import pytest
 from fastapi.testclient import TestClient
-from redis import Redis
 from sqlalchemy import case, func, select, update
 from svc_helpers import READ, SMALL, auth, drive_in_process, make_settings, stored_labels
 
 from services.api.app import create_app
 from services.queueing import queue
+from services.redis_client import redis_client
 from services.store.db import make_engine, session_factory
 from services.store.migrate import upgrade
 from services.store.models import (
@@ -94,7 +94,7 @@ def env(db_url, redis_url, tmp_path):
     settings = make_settings(db_url, redis_url, tmp_path, chunk_size=10)
     engine = make_engine(db_url)
     sessions = session_factory(engine)
-    redis = Redis.from_url(redis_url)
+    redis = redis_client(settings)
     configure(settings)
     yield settings, sessions, redis
     queue(redis, settings).delete(delete_jobs=True)

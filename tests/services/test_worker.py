@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import pytest
 from fastapi.testclient import TestClient
-from redis import Redis
 from redis.exceptions import ConnectionError as RedisConnectionError
 from rq.job import Job, JobStatus
 from sqlalchemy import func, select, update
@@ -18,6 +17,7 @@ from prism_core.scenarios import get_scenario
 from services.api.app import create_app
 from services.campaign_config import load_config
 from services.queueing import enqueue_chunk, queue
+from services.redis_client import redis_client
 from services.store.blobs import rows_from_bytes
 from services.store.db import make_engine, session_factory
 from services.store.models import CampaignRow, ChunkKind, ChunkRow, ChunkStatus, LabelRow, TriggerStateRow
@@ -40,7 +40,7 @@ def env(db_url, redis_url, tmp_path):
         ).json()["id"]
     engine = make_engine(db_url)
     sessions = session_factory(engine)
-    redis = Redis.from_url(redis_url)
+    redis = redis_client(settings)
     configure(settings)
     yield settings, sessions, redis, cid
     queue(redis, settings).delete(delete_jobs=True)
