@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Path, status
+from fastapi import APIRouter, status
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import defer
 
 from prism_core.errors import InputError
 from services.api.bodies import CampaignIn
-from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
+from services.api.deps import IdPath, IterPath, ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
 from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import PageDep
 from services.api.schemas import (
-    MAX_ID,
     CampaignDetail,
     CampaignOut,
     ChunkCounts,
@@ -37,8 +34,6 @@ from services.store.models import (
 from services.store.repo import scenario_id
 
 router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"], route_class=StrictJsonRoute)
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
-IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
 
 
 @router.post(
@@ -122,7 +117,7 @@ def read_iteration(campaign_id: IdPath, k: IterPath, session: SessionDep) -> Ite
     it = session.execute(
         select(IterationRow.row, IterationRow.finished_at, *(t.c[c] for c in TOTAL_COLUMNS))
         .outerjoin(t, t.c.campaign_id == IterationRow.campaign_id)
-        .where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
+        .where(IterationRow.campaign_id == campaign_id, IterationRow.iteration == k)
     ).first()
     if it is None:
         require_campaign(session, campaign_id)  # which 404: the campaign's or the iteration's
@@ -166,11 +161,11 @@ def _detail(
 ) -> CampaignDetail:
     counts = counts or totals(session, row.id)  # counters kept by the writes, not a count
     its = session.execute(
-        select(IterationRow.k, IterationRow.row)
+        select(IterationRow.iteration, IterationRow.row)
         .where(IterationRow.campaign_id == row.id)
-        .order_by(IterationRow.k)
+        .order_by(IterationRow.iteration)
     ).all()
-    rows = [{"k": it.k, **(it.row or {})} for it in its]
+    rows = [{"k": it.iteration, **(it.row or {})} for it in its]
     return CampaignDetail(
         **campaign_out(session, row, scenario).model_dump(),
         config=row.config,
