@@ -7,11 +7,11 @@ from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
 from fastapi_offline import FastAPIOffline
-from redis import Redis
 
 from services.api import errors
 from services.api.keys import resolve_keys
 from services.api.limits import BodyLimit
+from services.api.pagination import state_page_limit
 from services.api.query import reject_unknown_query
 from services.api.routes import (
     campaigns,
@@ -26,6 +26,7 @@ from services.api.routes import (
     whoami,
 )
 from services.metrics.api import ApiMetrics, TimingMiddleware
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 
@@ -42,7 +43,7 @@ DOCS_ASSETS = "/static/docs"
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     engine = make_engine(settings.db_url)
-    redis = Redis.from_url(settings.redis_url, socket_connect_timeout=2, socket_timeout=5)
+    redis = redis_client(settings)
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
@@ -65,6 +66,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (mcap, trajectories, campaigns, results, score_mcap, figures, replays, whoami, health, ui):
         app.include_router(module.router)
     ui.mount(app)
+    state_page_limit(app, settings.page_limit_max)
     app.add_middleware(
         BodyLimit,
         max_bytes=settings.max_request_bytes,

@@ -14,10 +14,10 @@ from services.store.models import IterationRow
 def open_iteration(session: Session, campaign_id: int, k: int) -> None:
     """The (campaign, k) row, created empty if missing."""
     exists = session.scalar(
-        select(IterationRow.id).where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
+        select(IterationRow.id).where(IterationRow.campaign_id == campaign_id, IterationRow.iteration == k)
     )
     if exists is None:
-        session.add(IterationRow(campaign_id=campaign_id, k=k, row={}))
+        session.add(IterationRow(campaign_id=campaign_id, iteration=k, row={}))
         session.flush()
 
 
@@ -34,11 +34,11 @@ def trained_iterations(session: Session, campaign_id: int) -> int:
 def iteration_rows(session: Session, campaign_id: int) -> list[dict[str, Any]]:
     """Every iteration's Table I row with its ``k``, in order."""
     its = session.execute(
-        select(IterationRow.k, IterationRow.row)
+        select(IterationRow.iteration, IterationRow.row)
         .where(IterationRow.campaign_id == campaign_id)
-        .order_by(IterationRow.k)
+        .order_by(IterationRow.iteration)
     ).all()
-    return [{"k": it.k, **(it.row or {})} for it in its]
+    return [{"k": it.iteration, **(it.row or {})} for it in its]  # the API still answers k
 
 
 def iteration_with_totals(session: Session, campaign_id: int, k: int) -> Row[Any] | None:
@@ -47,5 +47,5 @@ def iteration_with_totals(session: Session, campaign_id: int, k: int) -> Row[Any
     return session.execute(
         select(IterationRow.row, IterationRow.finished_at, *(t.c[c] for c in TOTAL_COLUMNS))
         .outerjoin(t, t.c.campaign_id == IterationRow.campaign_id)
-        .where(IterationRow.campaign_id == campaign_id, IterationRow.k == k)
+        .where(IterationRow.campaign_id == campaign_id, IterationRow.iteration == k)
     ).first()

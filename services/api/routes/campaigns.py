@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Path, status
+from fastapi import APIRouter, status
 from sqlalchemy.orm import Session
 
 from prism_core.errors import InputError
 from services.api.bodies import CampaignIn
-from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
+from services.api.deps import IdPath, IterPath, ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
 from services.api.errors import Conflict, NotFound, responses
 from services.api.pagination import PageDep
 from services.api.schemas import (
-    MAX_ID,
     CampaignDetail,
     CampaignOut,
     ChunkCounts,
@@ -31,8 +28,6 @@ from services.store.scenarios import scenario_of
 from services.store.trajectories import get_trajectory
 
 router = APIRouter(prefix="/v1/campaigns", tags=["campaigns"], route_class=StrictJsonRoute)
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
-IterPath = Annotated[int, Path(ge=0, le=1_000_000)]
 
 
 @router.post(
