@@ -4,20 +4,21 @@ from __future__ import annotations
 
 from typing import Any
 
-from prism_core.campaign import CampaignConfig, scenario_config
+from prism_core.campaign.config import CampaignConfig, scenario_config
+from prism_core.campaign.keys import TrajectoryKey
 
 
 def build_config(
-    scenario: str, settings: dict[str, Any], seeds: list[int], trajectory_ids: list[int]
+    scenario: str, settings: dict[str, Any], seeds: list[int], uploads: list[TrajectoryKey]
 ) -> CampaignConfig:
-    """The scenario's defaults, the client's settings, its seeds and uploads; raises InputError
-    naming a bad field (the same path as ``prism campaign run``, so both run the same campaign)."""
+    """The scenario's defaults, the client's settings, its seeds and uploads (by content key, never
+    by row id: DR seeds hash the key); raises InputError naming a bad field (the same path as
+    ``prism campaign run``, so both run the same campaign)."""
     owned: dict[str, Any] = {}
     if seeds:
         owned["sim_seeds"] = list(seeds)
-    if trajectory_ids:
-        # campaign-local key of an uploaded trajectory: its id as text (see SqlCampaignStore)
-        owned["uploaded"] = [str(t) for t in trajectory_ids]
+    if uploads:
+        owned["uploaded"] = [str(k) for k in uploads]
     return scenario_config(scenario, **settings, **owned)
 
 

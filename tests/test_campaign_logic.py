@@ -5,19 +5,17 @@ import itertools
 import numpy as np
 import pytest
 
-from prism_core.campaign import (
-    CampaignConfig,
-    CampaignPlanner,
-    Done,
-    LabelKey,
-    MemoryStore,
-    NeedLabels,
-    NeedTrajectories,
-    Train,
-)
+from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.planner import CampaignPlanner
+from prism_core.campaign.store import MemoryStore
 from prism_core.campaign.run import LocalExecutor, drive
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
+
+sim = TrajectoryKey.sim
+LOG_A = TrajectoryKey.upload("a" * 40)  # an uploaded robot log, named by its content
 
 SMALL = dict(
     scenario="block_brake",
@@ -59,17 +57,18 @@ def _run(cfg, scenario, store=None, max_actions=None):
 def test_first_actions_follow_the_roles(scenario):
     cfg = CampaignConfig(**SMALL)
     roles = cfg.roles()
-    assert roles.val == ["sim-0", "sim-1"] and roles.test == ["sim-2", "sim-3"]
-    assert cfg.new_keys(0) == ["sim-4", "sim-5"] and cfg.new_keys(2) == ["sim-8", "sim-9"]
+    assert roles.val == [sim(0), sim(1)] and roles.test == [sim(2), sim(3)]
+    assert cfg.new_keys(0) == [sim(4), sim(5)] and cfg.new_keys(2) == [sim(8), sim(9)]
+    assert [str(k) for k in roles.val] == ["sim-0", "sim-1"]
     store, planner = MemoryStore(), CampaignPlanner(cfg, scenario)
     a = planner.next_action(store)
     assert isinstance(a, NeedTrajectories) and a.seeds == [0, 1, 2, 3, 4, 5]
     for s in a.seeds:
-        store.put_trajectory(f"sim-{s}", scenario.nominal(s))
+        store.put_trajectory(sim(s), scenario.nominal(s))
     b = planner.next_action(store)
     assert isinstance(b, NeedLabels)
     # every 4th state of the 6 trajectories, once each (repeats = 1)
-    expected = sum(len(range(0, len(store.trajectories[f"sim-{s}"]), 4)) for s in range(6))
+    expected = sum(len(range(0, len(store.trajectories[sim(s)]), 4)) for s in range(6))
     assert len(b.requests) == expected == len(set(b.requests))
 
 
@@ -149,12 +148,12 @@ def test_label_free_acquisition_asks_for_coarse_and_fine_at_once(scenario, acq):
 
 
 def test_uploaded_trajectories_come_first_and_must_be_stored(scenario):
-    cfg = CampaignConfig(**{**SMALL, "uploaded": ["robot-log-a"]})
-    assert cfg.roles().val == ["robot-log-a", "sim-0"]
-    with pytest.raises(InputError, match="robot-log-a"):
+    cfg = CampaignConfig(**{**SMALL, "uploaded": [str(LOG_A)]})
+    assert cfg.roles().val == [LOG_A, sim(0)]
+    with pytest.raises(InputError, match=str(LOG_A)):
         CampaignPlanner(cfg, scenario).next_action(MemoryStore())
     store = MemoryStore()
-    store.put_trajectory("robot-log-a", scenario.nominal(99))
+    store.put_trajectory(LOG_A, scenario.nominal(99))
     a = CampaignPlanner(cfg, scenario).next_action(store)
     assert isinstance(a, NeedTrajectories) and 99 not in a.seeds and a.seeds[0] == 0
 
@@ -178,7 +177,7 @@ def test_bad_configs_name_the_field(patch, match):
 def test_config_round_trips_through_dict():
     cfg = CampaignConfig(**SMALL)
     assert CampaignConfig.from_dict(cfg.to_dict()) == cfg
-    assert isinstance(LabelKey("sim-1", 2, 3), tuple)
+    assert isinstance(LabelKey(sim(1), 2, 3), tuple)
     assert np.isfinite(cfg.rule().fine_budget(10))
 
 
@@ -210,5 +209,5 @@ def test_nominal_contacts_are_left_out_of_training_and_metrics_unless_kept(scena
     coarse = planner.requests(traj, range(0, len(store.trajectories[traj]), cfg.coarse_stride))
     for key in coarse:
         store.labels[key] = replace(store.labels[key], safe=False, reason=Reason.NOMINAL_CONTACT)
-    chosen, _ = planner.refinement(store, 1)
+    chosen = planner.refinement(store, 1).requests
     assert [k for k in chosen if k.trajectory == traj] == coarse

@@ -46,7 +46,7 @@ def test_label_trajectory_reproducible_with_dr_and_repeats():
     assert len({x.dr_seed for x in a}) == len(a)
     for lab in a:
         assert DRDraw.draw(DRRanges(), lab.dr_seed).factors() == lab.dr_factors
-        assert lab.trajectory == "block_brake/seed=4"
+        assert lab.trajectory == "sim-4"
     c = label_trajectory(sc, traj, stride=5, dr=DRRanges(), seed=12, repeats=3)
     assert [x.dr_seed for x in c] != [x.dr_seed for x in a]
 

@@ -43,7 +43,7 @@ def test_experiment_real_writes_table_v_from_mcap_logs(tmp_path):
         assert (out / f).is_file(), f
     data = json.loads((out / "real.json").read_text())
     keys = [x["key"] for x in data["logs"]]
-    assert len(keys) == 1 + 2 + 2 + 1 and all(k.startswith("real-") for k in keys)
+    assert len(keys) == 1 + 2 + 2 + 1 and all(k.startswith("up:") for k in keys)
     assert {x["encoding"] for x in data["logs"]} == {"ros2", "json"}
     # the campaign ran on the logs only, and its test set is held-out logs
     assert data["config"]["uploaded"] == keys

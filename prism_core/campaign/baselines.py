@@ -14,17 +14,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from prism_core.campaign import CampaignPlanner, CampaignStore, LabelKey, NeedLabels, sim_key
+from prism_core.campaign.actions import NeedLabels
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import Executor, label_requests, nominals
+from prism_core.campaign.store import CampaignStore
+from prism_core.errors import InputError
 from prism_core.learning.metrics import Metrics, evaluate
 from prism_core.learning.monitor import Monitor, train_monitor
 from prism_core.learning.sampling import class_balanced, uniform_indices
 
 
-def ensure_trajectories(store: CampaignStore, executor: Executor, keys: Sequence[str]) -> None:
-    missing = [int(k.removeprefix("sim-")) for k in keys if store.get_trajectory(k) is None]
-    for seed, traj in nominals(executor, missing):
-        store.put_trajectory(sim_key(seed), traj)
+def ensure_trajectories(store: CampaignStore, executor: Executor, keys: Sequence[TrajectoryKey]) -> None:
+    """Simulate the missing ones of ``keys``; an uploaded one that is missing cannot be made."""
+    absent = [k for k in keys if store.get_trajectory(k) is None]
+    for k in absent:
+        if not k.is_sim:
+            raise InputError(f"uploaded trajectory '{k}' is not in the campaign store")
+    for seed, traj in nominals(executor, [k.seed for k in absent]):
+        store.put_trajectory(TrajectoryKey.sim(seed), traj)
 
 
 def ensure_labels(
@@ -37,7 +45,7 @@ def ensure_labels(
 
 
 def uniform_requests(
-    planner: CampaignPlanner, store: CampaignStore, keys: Sequence[str], stride: int
+    planner: CampaignPlanner, store: CampaignStore, keys: Sequence[TrajectoryKey], stride: int
 ) -> list[LabelKey]:
     out: list[LabelKey] = []
     for k in keys:
@@ -79,7 +87,7 @@ def train_on(
         feature_names=list(planner.scenario.feature_names()),
         scenario=planner.scenario.name,
         scenario_version=planner.scenario.version,
-        config=cfg.monitor.config(seed=seed),
+        config=cfg.monitor_config(seed),
         alpha=cfg.alpha,
     )
     xt, yt, gt = planner.xyg(store, test)

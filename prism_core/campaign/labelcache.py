@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prism_core.campaign import LabelKey
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
 from prism_core.campaign.run import Executor, nominals
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRRanges
@@ -66,7 +66,7 @@ class LabelCache:
     def close(self) -> None:
         self._db.close()
 
-    def trajectory_path(self, key: str) -> Path:
+    def trajectory_path(self, key: TrajectoryKey) -> Path:
         # nominal runs depend on the engine too: one folder per scenario version and engine
         return self.root / f"{self.scenario}-v{self.version}-{self.engine}" / f"{key}.npz"
 
@@ -114,7 +114,7 @@ class CachedExecutor:
         self.computed_labels = 0
 
     def nominal(self, seed: int) -> Trajectory:
-        path = self.cache.trajectory_path(f"sim-{seed}")
+        path = self.cache.trajectory_path(TrajectoryKey.sim(seed))
         if path.is_file():
             return Trajectory.load(path)
         traj = self.inner.nominal(seed)
@@ -125,16 +125,16 @@ class CachedExecutor:
         """Cached runs first, then the missing ones, in parallel where the inner executor can."""
         missing = []
         for seed in seeds:
-            path = self.cache.trajectory_path(f"sim-{seed}")
+            path = self.cache.trajectory_path(TrajectoryKey.sim(seed))
             if path.is_file():
                 yield seed, Trajectory.load(path)
             else:
                 missing.append(seed)
         for seed, traj in nominals(self.inner, missing):
-            traj.save(self.cache.trajectory_path(f"sim-{seed}"))
+            traj.save(self.cache.trajectory_path(TrajectoryKey.sim(seed)))
             yield seed, traj
 
-    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
         content = content_digest(trajectory)
         have = self.cache.get_labels(content, requests)
         todo = [r for r in requests if r not in have]

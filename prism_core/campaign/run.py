@@ -9,34 +9,30 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from prism_core.campaign import (
-    CampaignConfig,
-    CampaignPlanner,
-    CampaignStore,
-    Done,
-    IterationResult,
-    LabelKey,
-    NeedLabels,
-    NeedTrajectories,
-    Train,
-    draw_for,
-    sim_key,
-)
+from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
+from prism_core.campaign.config import CampaignConfig, draw_for
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.planner import CampaignPlanner
+from prism_core.campaign.results import IterationResult
+from prism_core.campaign.store import CampaignStore
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.monitor import Monitor, train_monitor
 from prism_core.provenance import provenance
 
+if TYPE_CHECKING:
+    from prism_core.scenarios.base import Scenario
+
 
 class Executor(Protocol):
     def nominal(self, seed: int) -> Trajectory: ...
 
-    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
         """Labels of the requests (all on trajectory ``key``), in order."""
         ...
 
@@ -44,7 +40,7 @@ class Executor(Protocol):
 class LocalExecutor:
     """Nominal runs and labels with the in-process labeling engine (prism_core.engine.labeling)."""
 
-    def __init__(self, scenario: Any, config: CampaignConfig, nthread: int | None = None) -> None:
+    def __init__(self, scenario: Scenario, config: CampaignConfig, nthread: int | None = None) -> None:
         self.scenario = scenario
         self.config = config
         self.nthread = nthread
@@ -52,11 +48,11 @@ class LocalExecutor:
     def nominal(self, seed: int) -> Trajectory:
         return self.scenario.nominal(seed)
 
-    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
         from prism_core.engine.labeling import StateRef, label_states
 
         idx = np.array([r.state_index for r in requests], dtype=np.int64)
-        refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
+        refs = [StateRef(str(key), int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
         return label_states(
             self.scenario,
             trajectory.physics[idx],
@@ -88,7 +84,7 @@ def execute_train(
             feature_names=list(planner.scenario.feature_names()),
             scenario=planner.scenario.name,
             scenario_version=planner.scenario.version,
-            config=cfg.monitor.config(seed=cfg.seed + k),
+            config=cfg.monitor_config(cfg.seed + k),
             alpha=cfg.alpha,
         )
     val_req, test_req, _ = planner.base_requests(store)
@@ -178,7 +174,7 @@ def drive(
             return action
         if isinstance(action, NeedTrajectories):
             for i, (seed, traj) in enumerate(nominals(executor, action.seeds)):
-                store.put_trajectory(sim_key(seed), traj)
+                store.put_trajectory(TrajectoryKey.sim(seed), traj)
                 if progress:
                     progress("nominal trajectories", i + 1, len(action.seeds))
         elif isinstance(action, NeedLabels):
@@ -209,7 +205,7 @@ def label_requests(
     progress: Progress | None = None,
 ) -> None:
     """Label the action's requests through the executor, storing them chunk by chunk."""
-    by_traj: dict[str, list[LabelKey]] = {}
+    by_traj: dict[TrajectoryKey, list[LabelKey]] = {}
     for r in action.requests:
         by_traj.setdefault(r.trajectory, []).append(r)
     done = 0

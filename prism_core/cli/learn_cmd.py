@@ -29,7 +29,7 @@ def _cache(cache: Path | None) -> Path:
 
 
 def _config(scenario: str, **kw: Any):
-    from prism_core.campaign import scenario_config
+    from prism_core.campaign.config import scenario_config
 
     return scenario_config(scenario, **kw)  # an unknown name fails here, listing the known ones
 
@@ -308,14 +308,14 @@ def _labeled(
     scenario: str, seeds: str, stride: int, seed: int, cache: Path | None, nthread: int | None, p: Any
 ):
     """Features and labels of every stride-th state of the given nominal seeds (cached)."""
-    from prism_core.campaign import sim_key
+    from prism_core.campaign.keys import TrajectoryKey
     from prism_core.experiments.common import Session
 
     if stride < 1:
         raise InputError(f"--stride must be >= 1, got {stride}")
     cfg = _config(scenario, seed=seed)
     sess = Session(cfg, _cache(cache), nthread, p)
-    keys = [sim_key(s) for s in parse_seeds(seeds)]
+    keys = [TrajectoryKey.sim(s) for s in parse_seeds(seeds)]
     sel = sess.uniform(keys, stride, "labels")
     x, y = sess.planner.xy(sess.store, sel)
     return sess, x, y, [k.trajectory for k in sel]

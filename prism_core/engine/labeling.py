@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
@@ -48,12 +49,11 @@ def derive_dr_seed(*parts: int | str) -> int:
     return int.from_bytes(h.digest(), "little") & ((1 << 63) - 1)
 
 
-def trajectory_key(traj: Trajectory) -> str:
-    """A name for a trajectory that is stable across runs: scenario and seed, else a content hash."""
+def trajectory_key(traj: Trajectory) -> TrajectoryKey:
+    """A trajectory's name, stable across runs: its nominal seed, else its content (an upload)."""
     if traj.seed is not None:
-        return f"{traj.scenario}/seed={traj.seed}"
-    digest = hashlib.sha256(np.ascontiguousarray(traj.physics).tobytes()).hexdigest()[:16]
-    return f"{traj.scenario}/sha256={digest}"
+        return TrajectoryKey.sim(traj.seed)
+    return TrajectoryKey.of_upload(traj)
 
 
 def check_inputs(scenario: Scenario, physics: np.ndarray, controller: np.ndarray,
@@ -158,7 +158,7 @@ def trajectory_requests(
             raise InputError(f"state indices must lie in [0, {n}), got {idx.min()}..{idx.max()}")
     if repeats < 1:
         raise InputError(f"repeats must be >= 1, got {repeats}")
-    key = trajectory_key(traj)
+    key = str(trajectory_key(traj))
     phases = traj.phase_labels
     rows, refs, draws = [], [], []
     for i in idx.tolist():

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig
 from prism_core.campaign.baselines import train_on
+from prism_core.campaign.config import CampaignConfig
 from prism_core.engine.randomization import DRRanges
 from prism_core.errors import InputError
 from prism_core.experiments.common import (

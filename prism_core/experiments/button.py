@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignStore, LabelKey
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.store import CampaignStore
 from prism_core.experiments.evidence import Scored, scored
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.reliability import (
@@ -164,18 +165,18 @@ class RiskPair:
     campaign: int
     iteration: int
     test: Scored
-    test_lengths: dict[str, int]
+    test_lengths: dict[TrajectoryKey, int]
     prism: Scored
     prism_keys: list[LabelKey]
-    prism_lengths: dict[str, int]
+    prism_lengths: dict[TrajectoryKey, int]
     prism_kind: list[str]  # "coarse" | "fine" per PRISM label
 
 
 def pair_labels(
     planner: Any, store: CampaignStore, monitor: Any, k_next: int
-) -> tuple[Scored, list[LabelKey], dict[str, int], list[str]]:
+) -> tuple[Scored, list[LabelKey], dict[TrajectoryKey, int], list[str]]:
     """PRISM's labels of iteration k_next (drawn with monitor k_next - 1's proposal), scored by it."""
-    chosen, _ = planner.refinement(store, k_next)
+    chosen = planner.refinement(store, k_next).requests
     labels = store.get_labels(chosen)
     keys = [r for r in chosen if not planner.excluded(labels[r])]
     s = scored(planner, store, monitor, keys)
@@ -213,7 +214,7 @@ def risk_section(pairs: Sequence[RiskPair], alpha: float, seed: int = 0) -> dict
                 {
                     "campaign": p.campaign,
                     "monitor_iteration": p.iteration,
-                    "trajectory": key.trajectory,
+                    "trajectory": str(key.trajectory),
                     "state_index": key.state_index,
                     "dr_seed": key.dr_seed,
                     "kind": kind,

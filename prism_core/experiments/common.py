@@ -12,10 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig, CampaignPlanner, CampaignStore, LabelKey, MemoryStore
 from prism_core.campaign.baselines import ensure_labels, ensure_trajectories, uniform_requests
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache
+from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor
+from prism_core.campaign.store import CampaignStore, MemoryStore
 from prism_core.engine.trajectory import Trajectory
 from prism_core.experiments.monitorcache import MonitorCache
 from prism_core.learning.metrics import pct
@@ -61,7 +64,7 @@ class Session:
             self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
             self.train = MonitorCache(self.cache_dir / "monitors").train
 
-    def trajectory(self, key: str) -> Trajectory:
+    def trajectory(self, key: TrajectoryKey) -> Trajectory:
         traj = self.store.get_trajectory(key)
         if traj is None:
             self.trajectories([key])
@@ -76,10 +79,10 @@ class Session:
             s.store.trajectories.update(self.store.trajectories)
         return s
 
-    def trajectories(self, keys: Sequence[str]) -> None:
+    def trajectories(self, keys: Sequence[TrajectoryKey]) -> None:
         ensure_trajectories(self.store, self.executor, keys)
 
-    def uniform(self, keys: Sequence[str], stride: int, purpose: str) -> list[LabelKey]:
+    def uniform(self, keys: Sequence[TrajectoryKey], stride: int, purpose: str) -> list[LabelKey]:
         self.trajectories(keys)
         sel = uniform_requests(self.planner, self.store, keys, stride)
         ensure_labels(self.store, self.executor, sel, purpose)
@@ -88,7 +91,7 @@ class Session:
     def test_requests(self) -> list[LabelKey]:
         return self.uniform(self.config.roles().test, self.config.test_stride, "test set")
 
-    def mean_length(self, keys: Sequence[str]) -> float:
+    def mean_length(self, keys: Sequence[TrajectoryKey]) -> float:
         self.trajectories(keys)
         return float(np.mean([len(self.trajectory(k)) for k in keys]))
 
@@ -101,8 +104,10 @@ def scaled_stride(paper_stride: int, mean_states: float) -> int:
 def _clean(obj: Any) -> Any:
     if isinstance(obj, float) and (math.isnan(obj) or math.isinf(obj)):
         return None
+    if isinstance(obj, TrajectoryKey):  # JSON names a trajectory by its key's text
+        return str(obj)
     if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
+        return {_clean(k): _clean(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [_clean(v) for v in obj]
     if isinstance(obj, np.generic):

@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignPlanner, CampaignStore
+from prism_core.campaign.planner import CampaignPlanner
+from prism_core.campaign.store import CampaignStore
 from prism_core.experiments.figures import plane_coordinates
 from prism_core.learning.monitor import Monitor
 
@@ -37,7 +38,7 @@ def figure_data(planner: CampaignPlanner, store: CampaignStore, monitor: Monitor
         step = max(1, len(traj) // MAX_POINTS)
         idx = np.array([r.state_index for r in done], dtype=np.int64)
         curves.append({
-            "trajectory": key,
+            "trajectory": str(key),
             "t": _round(t[::step]),
             "v_hat": _round(v[::step]) if v is not None else None,
             "phases": _phase_runs(t, traj.phase, traj.phase_names),

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig
+from prism_core.campaign.config import CampaignConfig
 from prism_core.experiments.button import _clustered_score, _wbrier, weighted_ece
 from prism_core.experiments.common import Session, markdown_table, write_report
 from prism_core.learning.metrics import evaluate, pct
@@ -42,7 +42,7 @@ def overconfidence(
     xt, yt, gt = sess.planner.xyg(sess.store, test)
     rows, data_rows = [], []
     for name, change in RECIPES.items():
-        mcfg = replace(config.monitor.config(seed=config.seed), **change)
+        mcfg = replace(config.monitor_config(config.seed), **change)
         mon = sess.train(
             x,
             y,

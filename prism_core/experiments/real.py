@@ -10,12 +10,13 @@ labels of the same training logs at matched volume and matched exposure.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Any
 
-from prism_core.campaign import CampaignConfig, IterationResult
 from prism_core.campaign.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.keys import TrajectoryKey
+from prism_core.campaign.results import IterationResult
 from prism_core.engine.trajectory import Trajectory
 from prism_core.experiments.common import (
     TABLE_I_HEADER,
@@ -47,11 +48,11 @@ def robot_logs(
     *,
     seed_start: int = REAL_SEED_START,
     progress: Progress | None = None,
-) -> tuple[dict[str, Trajectory], list[dict[str, Any]]]:
+) -> tuple[dict[TrajectoryKey, Trajectory], list[dict[str, Any]]]:
     """Write ``config.n_trajectories`` stand-in logs as MCAP and import them; key -> trajectory."""
     sc = get_scenario(config.scenario)
     n = config.n_trajectories
-    trajs: dict[str, Trajectory] = {}
+    trajs: dict[TrajectoryKey, Trajectory] = {}
     info: list[dict[str, Any]] = []
     for i in range(n):
         seed = seed_start + i
@@ -60,13 +61,12 @@ def robot_logs(
         path = log_dir / f"robot_{seed}.mcap"
         write_mcap(log, path, encoding)
         traj, summary = import_log(path, sc, scene)
-        # the key names the content: the label cache must never mix logs of different shifts
-        digest = hashlib.sha256(traj.physics.tobytes() + traj.controller.tobytes()).hexdigest()[:12]
-        key = f"real-{seed}-{digest}"
+        # an upload is named by its content: the label cache never mixes logs of different shifts
+        key = TrajectoryKey.of_upload(traj)
         trajs[key] = traj
         info.append(
             {
-                "key": key,
+                "key": str(key),
                 "file": path.name,
                 "encoding": encoding,
                 "states": len(traj),
@@ -93,7 +93,8 @@ def real(
     shift = shift or DynamicsShift()
     out = Path(out)
     trajs, logs = robot_logs(config, out / "logs", shift, seed_start=seed_start, progress=progress)
-    cfg = CampaignConfig.from_dict(config.to_dict() | {"uploaded": list(trajs), "sim_seeds": None})
+    uploaded = [str(k) for k in trajs]
+    cfg = CampaignConfig.from_dict(config.to_dict() | {"uploaded": uploaded, "sim_seeds": None})
     session = Session(cfg, cache_dir, nthread, progress)
     for key, traj in trajs.items():
         session.store.put_trajectory(key, traj)

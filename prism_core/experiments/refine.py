@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig, IterationResult
 from prism_core.campaign.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.results import IterationResult
 from prism_core.campaign.run import drive
 from prism_core.errors import InputError
 from prism_core.experiments.button import (

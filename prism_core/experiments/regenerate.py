@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from prism_core.campaign import scenario_config
+from prism_core.campaign.config import scenario_config
 from prism_core.provenance import provenance
 
 SCENARIOS = ("g1_conveyor", "g1_warehouse")

@@ -10,7 +10,7 @@ training label and monitor because their trajectories differ.
 
 from __future__ import annotations
 
-from prism_core.campaign import CampaignConfig
+from prism_core.campaign.config import CampaignConfig
 from prism_core.errors import InputError
 
 #: seeds between the starts of two campaigns' training streams (more than any campaign needs)

@@ -1,26 +1,45 @@
 """Hyper-parameters of monitor training, kept apart from the torch code that uses them: a campaign
-config validates them without importing torch (labeling workers never load it)."""
+config validates them without importing torch (labeling workers never load it).
+
+``MonitorConfig`` is both what ``train_monitor`` takes and the ``monitor`` section of a campaign
+config: the bounds below are checked where pydantic validates a config (``CampaignConfig``, the
+API); a direct construction checks the basics in ``__post_init__``.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated, ClassVar
+
+from pydantic import ConfigDict, Field
 
 from prism_core.errors import InputError
+
+MAX_LAYERS = 8
+MAX_WIDTH = 1024
+MAX_EPOCHS = 10_000
+MAX_MEMBERS = 16
+MAX_BATCH = 65_536
+
+Width = Annotated[int, Field(ge=1, le=MAX_WIDTH)]
 
 
 @dataclass(frozen=True)
 class MonitorConfig:
     """Hyper-parameters of monitor training; defaults train a few thousand samples in seconds."""
 
-    hidden: tuple[int, ...] = (64, 64)
-    lr: float = 3e-3
-    weight_decay: float = 1e-4
-    batch_size: int = 256
-    max_epochs: int = 200
-    patience: int = 20
-    holdout: float = 0.2
-    members: int = 1
-    seed: int = 0
+    __pydantic_config__: ClassVar[ConfigDict] = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    hidden: Annotated[tuple[Width, ...], Field(min_length=1, max_length=MAX_LAYERS)] = (64, 64)
+    lr: Annotated[float, Field(gt=0, le=1)] = 3e-3
+    weight_decay: Annotated[float, Field(ge=0, le=1)] = 1e-4
+    batch_size: Annotated[int, Field(ge=1, le=MAX_BATCH)] = 256
+    max_epochs: Annotated[int, Field(ge=1, le=MAX_EPOCHS)] = 200
+    patience: Annotated[int, Field(ge=1, le=MAX_EPOCHS)] = 20
+    holdout: Annotated[float, Field(gt=0, lt=0.9)] = 0.2
+    members: Annotated[int, Field(ge=1, le=MAX_MEMBERS)] = 1
+    #: training seed; a campaign sets it per monitor (campaign seed + iteration)
+    seed: Annotated[int, Field(ge=0)] = 0
 
     def __post_init__(self) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):

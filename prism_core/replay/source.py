@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.labeling import StateRef, trajectory_key
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRDraw, DRRanges
@@ -37,10 +38,11 @@ def find_trajectory(trajs: list[Trajectory], key: str | None) -> Trajectory:
         if len(trajs) == 1:
             return trajs[0]
         raise InputError("the label names no trajectory: give exactly one --trajectory file")
+    want = TrajectoryKey.parse(key)
     for t in trajs:
-        if trajectory_key(t) == key:
+        if trajectory_key(t) == want:
             return t
-    known = ", ".join(trajectory_key(t) for t in trajs[:5])
+    known = ", ".join(str(trajectory_key(t)) for t in trajs[:5])
     raise InputError(f"no --trajectory is {key!r} (given: {known})")
 
 
@@ -62,4 +64,4 @@ def from_index(traj: Trajectory, index: int, dr_seed: int, ranges: DRRanges | No
     draw = DRDraw.draw(ranges, dr_seed) if ranges is not None else DRDraw(seed=dr_seed)
     phase = traj.phase_labels[index]
     return ReplayRequest(traj.physics[index], traj.controller[index], draw,
-                         StateRef(trajectory_key(traj), index, phase), None, v_hat)
+                         StateRef(str(trajectory_key(traj)), index, phase), None, v_hat)

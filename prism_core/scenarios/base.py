@@ -134,7 +134,7 @@ class Scenario(ABC):
     controller_dim: ClassVar[int | None] = None
     #: the most states one nominal run can record (bounds a campaign's work before it runs)
     max_nominal_states: ClassVar[int]
-    #: this task's campaign settings (``prism_core.campaign.scenario_config`` starts from them): a
+    #: this task's campaign settings (``prism_core.campaign.config.scenario_config`` starts from them): a
     #: campaign started with only the scenario's name is the same whichever front end starts it
     campaign_defaults: ClassVar[dict[str, Any]] = {}
 

@@ -10,15 +10,18 @@ ensemble needing two members, the label cap) is checked when the config is built
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from functools import cache
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 from pydantic.fields import FieldInfo
 
-from prism_core.campaign import CampaignConfig, MonitorSettings
+from prism_core.campaign.config import CampaignConfig
 from prism_core.engine.randomization import MAX_DR_FACTOR
 from prism_core.engine.trajectory import MAX_PHASE_NAME
+from prism_core.learning.monitor_config import MonitorConfig
 from prism_core.scenarios import available, get_scenario
 from services.api.schemas import Id, Seed
 
@@ -31,6 +34,8 @@ MAX_STATES = 100_000
 MAX_ITERATION = 1_000_000
 #: config fields the API sets itself (from ``seeds`` and ``trajectory_ids``), never the client
 _API_OWNED = {"scenario", "sim_seeds", "uploaded"}
+#: settings of a nested section the campaign sets itself (monitor k trains with seed + k)
+_SECTION_OWNED: dict[type, set[str]] = {MonitorConfig: {"seed"}}
 
 
 def _camel(name: str) -> str:
@@ -178,15 +183,27 @@ def _optional(name: str, info: FieldInfo) -> tuple[Any, Any]:
     if name in _OVERRIDE_TYPES:
         return (_OVERRIDE_TYPES[name] | None, Field(None, description=info.description))
     ann = info.annotation
-    if isinstance(ann, type) and issubclass(ann, BaseModel):
+    if isinstance(ann, type) and (issubclass(ann, BaseModel) or dataclasses.is_dataclass(ann)):
         ann = _overrides(ann)
     typed = Annotated[ann, *info.metadata] if info.metadata else ann
     return (typed | None, Field(None, description=info.description))
 
 
+def _fields(model: type) -> dict[str, FieldInfo]:
+    """A pydantic model's fields, or those pydantic reads off a dataclass (its annotations)."""
+    if issubclass(model, BaseModel):
+        return dict(model.model_fields)
+    hints = typing.get_type_hints(model, include_extras=True)
+    return {
+        f.name: FieldInfo.from_annotated_attribute(hints[f.name], f.default)
+        for f in dataclasses.fields(model)
+    }
+
+
 @cache
-def _overrides(model: type[BaseModel]) -> type[BaseModel]:
-    fields = {name: _optional(name, f) for name, f in model.model_fields.items() if name not in _API_OWNED}
+def _overrides(model: type) -> type[BaseModel]:
+    owned = _API_OWNED | _SECTION_OWNED.get(model, set())
+    fields = {name: _optional(name, f) for name, f in _fields(model).items() if name not in owned}
     return create_model(
         f"{model.__name__}Overrides",
         __config__=ConfigDict(extra="forbid", allow_inf_nan=False),
@@ -195,7 +212,7 @@ def _overrides(model: type[BaseModel]) -> type[BaseModel]:
 
 
 CampaignSettings = _overrides(CampaignConfig)
-MonitorOverrides = _overrides(MonitorSettings)
+MonitorOverrides = _overrides(MonitorConfig)
 ScenarioName = Literal[SCENARIOS]  # type: ignore[valid-type]
 
 

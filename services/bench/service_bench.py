@@ -32,7 +32,8 @@ from redis import Redis
 from rq import Worker
 from rq.worker import WorkerStatus
 
-from prism_core.campaign import LabelKey, dr_seed_for, draw_for, sim_key
+from prism_core.campaign.config import draw_for
+from prism_core.campaign.keys import LabelKey, TrajectoryKey, dr_seed_for
 from prism_core.engine.labeling import label_states
 from prism_core.engine.randomization import DRDraw
 from prism_core.errors import PrismError
@@ -167,7 +168,7 @@ def make_states(scenario_name: str, n_traj: int, progress: Callable[[str], None]
     for s in range(n_traj):
         if progress:
             progress(f"nominal trajectory {s + 1}/{n_traj}")
-        trajs[sim_key(s)] = sc.nominal(s)
+        trajs[TrajectoryKey.sim(s)] = sc.nominal(s)
     return sc, trajs
 
 

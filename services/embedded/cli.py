@@ -18,7 +18,7 @@ app.add_typer(campaign_app, name="campaign")
 
 
 def _load_config(scenario: str, config_file: Path | None, overrides: dict[str, int | None]):
-    from prism_core.campaign import merge_settings, scenario_config
+    from prism_core.campaign.config import merge_settings, scenario_config
 
     extra: dict = {}
     if config_file is not None:

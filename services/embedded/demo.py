@@ -16,7 +16,7 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
-from prism_core.campaign import CampaignConfig, scenario_config
+from prism_core.campaign.config import CampaignConfig, scenario_config
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache
 from prism_core.campaign.run import Progress
 from prism_core.experiments.common import Session

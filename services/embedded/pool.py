@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig, LabelKey, draw_for
+from prism_core.campaign.config import CampaignConfig, draw_for
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 
@@ -87,11 +88,11 @@ class ProcessExecutor:
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
 
-    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
         from prism_core.engine.labeling import StateRef
 
         idx = np.array([r.state_index for r in requests], dtype=np.int64)
-        refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
+        refs = [StateRef(str(key), int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
         draws = [draw_for(self.config, r) for r in requests]
         parts = np.array_split(np.arange(len(requests)), min(self.workers, len(requests)))
         futures = []

@@ -15,7 +15,11 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from prism_core.campaign import CampaignConfig, CampaignPlanner, Done, IterationResult, LabelKey
+from prism_core.campaign.actions import Done
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.planner import CampaignPlanner
+from prism_core.campaign.results import IterationResult
 from prism_core.campaign.run import Progress, drive
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
@@ -33,7 +37,7 @@ from services.store.repo import scenario_id
 class CommittingStore(SqlCampaignStore):
     """The SQL campaign store, committing after every write: an interruption loses one chunk at most."""
 
-    def put_trajectory(self, key: str, trajectory: Trajectory) -> None:
+    def put_trajectory(self, key: TrajectoryKey, trajectory: Trajectory) -> None:
         super().put_trajectory(key, trajectory)
         self.session.commit()
 

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import hashlib
-import io
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.trajectory import Trajectory
 
 
@@ -37,11 +36,6 @@ def rows_from_bytes(blobs: list[bytes]) -> np.ndarray:
 
 
 def content_key(traj: Trajectory) -> str:
-    """Uploads are named by content, so posting the same log twice stores it once."""
-    h = hashlib.sha256()
-    buf = io.BytesIO()
-    for arr in (traj.time, traj.physics, traj.controller, traj.phase):
-        buf.write(np.ascontiguousarray(arr).tobytes())
-    h.update(buf.getvalue())
-    h.update(traj.scenario.encode())
-    return "up:" + h.hexdigest()[:40]
+    """Uploads are named by content (``TrajectoryKey.of_upload``), so posting the same log twice
+    stores it once, and its labels' DR seeds never depend on where it is stored."""
+    return str(TrajectoryKey.of_upload(traj))

@@ -1,9 +1,10 @@
 """prism_core's CampaignStore protocol on SQL, for one campaign.
 
-Campaign-local trajectory keys map to rows: ``sim-<seed>`` -> the campaign's simulated
-trajectory (global key ``sim:<campaign>:<seed>``); any other key is the id of an uploaded
-trajectory attached to the campaign. Stored data is immutable, so one instance caches what it
-read; the trainer makes a fresh one per pass to see new labels.
+A campaign's ``TrajectoryKey`` maps to a row through ``prism_core.campaign.keys.row_key``:
+``sim-<seed>`` -> the campaign's simulated trajectory (row key ``sim:<campaign>:<seed>``),
+``up:<sha40>`` -> the uploaded trajectory of that content, attached to the campaign. Stored data
+is immutable, so one instance caches what it read; the trainer makes a fresh one per pass to see
+new labels.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ from typing import TYPE_CHECKING
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from prism_core.campaign import SIM_PREFIX, IterationResult, LabelKey
+from prism_core.campaign.keys import LabelKey, TrajectoryKey, from_row_key, row_key
+from prism_core.campaign.results import IterationResult
 from prism_core.engine.labels import Label, Reason
 from prism_core.engine.trajectory import Trajectory
 from services.store.blobs import trajectory_from_bytes
@@ -35,15 +37,11 @@ if TYPE_CHECKING:  # torch: imported where a monitor is read, never by workers t
     from prism_core.learning.monitor import Monitor
 
 
-def sim_row_key(campaign_id: int, seed: int) -> str:
-    return f"sim:{campaign_id}:{seed}"
-
-
 class SqlCampaignStore:
     def __init__(self, session: Session, campaign: CampaignRow) -> None:
         self.session = session
         self.campaign = campaign
-        self._traj: dict[str, tuple[TrajectoryRow, Trajectory]] = {}
+        self._traj: dict[TrajectoryKey, tuple[TrajectoryRow, Trajectory]] = {}
         self._labels: dict[LabelKey, Label] | None = None
         sc = session.get(ScenarioRow, campaign.scenario_id)
         assert sc is not None
@@ -51,21 +49,17 @@ class SqlCampaignStore:
 
     # -- trajectories ------------------------------------------------------------------------
 
-    def trajectory_row(self, key: str) -> TrajectoryRow | None:
-        if key.startswith(SIM_PREFIX):
-            seed = int(key[len(SIM_PREFIX) :])
-            return self.session.scalar(
-                select(TrajectoryRow).where(TrajectoryRow.key == sim_row_key(self.campaign.id, seed))
-            )
-        if not key.isdigit():
-            return None
-        return self.session.scalar(
+    def trajectory_row(self, key: TrajectoryKey) -> TrajectoryRow | None:
+        stored = row_key(self.campaign.id, key)
+        if key.is_sim:
+            return self.session.scalar(select(TrajectoryRow).where(TrajectoryRow.key == stored))
+        return self.session.scalar(  # an upload is the campaign's only if attached to it
             select(TrajectoryRow)
             .join(CampaignTrajectoryRow, CampaignTrajectoryRow.trajectory_id == TrajectoryRow.id)
-            .where(CampaignTrajectoryRow.campaign_id == self.campaign.id, TrajectoryRow.id == int(key))
+            .where(CampaignTrajectoryRow.campaign_id == self.campaign.id, TrajectoryRow.key == stored)
         )
 
-    def get_trajectory(self, key: str) -> Trajectory | None:
+    def get_trajectory(self, key: TrajectoryKey) -> Trajectory | None:
         if key not in self._traj:
             row = self.trajectory_row(key)
             if row is None:
@@ -73,13 +67,11 @@ class SqlCampaignStore:
             self._traj[key] = (row, trajectory_from_bytes(row.data))
         return self._traj[key][1]
 
-    def put_trajectory(self, key: str, trajectory: Trajectory) -> None:
-        if not key.startswith(SIM_PREFIX):
-            raise ValueError(f"only simulated trajectories are put through the campaign store, not {key!r}")
-        seed = int(key[len(SIM_PREFIX) :])
-        add_trajectory(
-            self.session, trajectory, key=sim_row_key(self.campaign.id, seed), campaign_id=self.campaign.id
-        )
+    def put_trajectory(self, key: TrajectoryKey, trajectory: Trajectory) -> None:
+        if not key.is_sim:
+            raise ValueError(f"only simulated trajectories are put through the campaign store, not '{key}'")
+        stored = row_key(self.campaign.id, key)
+        add_trajectory(self.session, trajectory, key=stored, campaign_id=self.campaign.id)
 
     # -- labels ------------------------------------------------------------------------------
 
@@ -91,15 +83,14 @@ class SqlCampaignStore:
                     TriggerStateRow.state_index,
                     TriggerStateRow.phase,
                     TrajectoryRow.key,
-                    TrajectoryRow.id,
                 )
                 .join(TriggerStateRow, TriggerStateRow.id == LabelRow.state_id)
                 .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
                 .where(LabelRow.campaign_id == self.campaign.id)
             ).all()
             self._labels = {}
-            for lab, index, phase, row_key, row_id in rows:
-                key = self.local_key(row_key, row_id)
+            for lab, index, phase, stored in rows:
+                key = from_row_key(self.campaign.id, stored)
                 self._labels[LabelKey(key, index, lab.dr_seed)] = Label(
                     scenario=self.scenario_name,
                     scenario_version=self.scenario_version,
@@ -112,29 +103,25 @@ class SqlCampaignStore:
                     steps=lab.steps,
                     contact=tuple(lab.contact) if lab.contact else None,  # type: ignore[arg-type]
                     margins=lab.margins,
-                    trajectory=key,
+                    trajectory=str(key),
                     phase=phase,
                 )
         return self._labels
-
-    def local_key(self, row_key: str, row_id: int) -> str:
-        prefix = f"sim:{self.campaign.id}:"
-        return SIM_PREFIX + row_key[len(prefix) :] if row_key.startswith(prefix) else str(row_id)
 
     def get_labels(self, keys: Sequence[LabelKey]) -> dict[LabelKey, Label]:
         have = self.all_labels()
         return {k: have[k] for k in keys if k in have}
 
-    def state_ids(self, keys: Sequence[LabelKey]) -> dict[tuple[str, int], int]:
+    def state_ids(self, keys: Sequence[LabelKey]) -> dict[tuple[TrajectoryKey, int], int]:
         """Trigger-state ids of the requests' (trajectory, index), created where missing."""
-        out: dict[tuple[str, int], int] = {}
-        by_traj: dict[str, set[int]] = {}
+        out: dict[tuple[TrajectoryKey, int], int] = {}
+        by_traj: dict[TrajectoryKey, set[int]] = {}
         for k in keys:
             by_traj.setdefault(k.trajectory, set()).add(k.state_index)
         for key, indices in by_traj.items():
             traj = self.get_trajectory(key)
             if traj is None:
-                raise ValueError(f"trajectory {key!r} is not stored for campaign {self.campaign.id}")
+                raise ValueError(f"trajectory '{key}' is not stored for campaign {self.campaign.id}")
             row = self._traj[key][0]
             for index, sid in ensure_states(self.session, self.campaign.id, row, traj, indices).items():
                 out[(key, index)] = sid

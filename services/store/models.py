@@ -88,7 +88,8 @@ class TrajectoryRow(Base):
     __table_args__ = (UniqueConstraint("key"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    # stable name: "sim:<campaign>:<seed>" for simulated seeds, "up:<sha256 prefix>" for uploads
+    # stable name, from prism_core.campaign.keys.row_key: "sim:<campaign>:<seed>" for simulated
+    # seeds, "up:<sha40>" (TrajectoryKey.of_upload / an MCAP import's file + options) for uploads
     key: Mapped[str] = mapped_column(String(96))
     scenario_id: Mapped[int] = mapped_column(ForeignKey("scenarios.id"))
     campaign_id: Mapped[int | None] = mapped_column(ForeignKey("campaigns.id"), index=True)

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from prism_core.campaign import CampaignPlanner, Done, NeedLabels, NeedTrajectories, Train
+from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
+from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import execute_train
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario

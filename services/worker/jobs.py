@@ -11,6 +11,7 @@ from typing import Any
 
 from sqlalchemy import select
 
+from prism_core.campaign.keys import TrajectoryKey, from_row_key, row_key
 from prism_core.engine.labeling import StateRef, label_states
 from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.errors import PrismError
@@ -18,7 +19,6 @@ from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
 from services.metrics.worker import worker_metrics
 from services.store.blobs import rows_from_bytes
-from services.store.campaign_store import sim_row_key
 from services.store.counters import chunk_moved, lock_chunk
 from services.store.models import (
     CampaignRow,
@@ -124,7 +124,8 @@ def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
         rows_from_bytes([r.physics for r in rows]),
         rows_from_bytes([r.controller for r in rows]).reshape(len(rows), -1),
         draws,
-        refs=[StateRef(r.key, r.state_index, r.phase) for r in rows],
+        # labels name the campaign's key (sim-<seed> / up:<sha40>), as the embedded runner's do
+        refs=[StateRef(str(from_row_key(campaign.id, r.key)), r.state_index, r.phase) for r in rows],
         nthread=1,  # one worker process per core; threads would only contend
         slots=min(len(rows), MAX_SLOTS),  # the whole chunk in flight: the engine batches better
     )
@@ -156,7 +157,7 @@ def _nominal(chunk: ChunkRow, campaign: CampaignRow) -> int:
         added = 0
         for seed, traj in trajs:
             _, created = add_trajectory(
-                session, traj, key=sim_row_key(campaign.id, seed), campaign_id=campaign.id
+                session, traj, key=row_key(campaign.id, TrajectoryKey.sim(seed)), campaign_id=campaign.id
             )
             added += int(created)
         mark_chunk(session, chunk.id, ChunkStatus.FINISHED)

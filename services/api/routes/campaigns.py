@@ -8,6 +8,7 @@ from fastapi import APIRouter, Path, status
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import defer
 
+from prism_core.campaign.keys import TrajectoryKey, is_upload_key
 from prism_core.errors import InputError
 from services.api.bodies import CampaignIn
 from services.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario
@@ -60,8 +61,11 @@ def create_campaign(body: CampaignIn, session: SessionDep, settings: SettingsDep
         if sc is None or (sc.name, sc.version) != (scenario.name, scenario.version):
             want = f"scenario '{scenario.name}' version {scenario.version}"
             raise Conflict(f"trajectory {tid} is not of {want}")
+        if not is_upload_key(traj.key):
+            raise Conflict(f"trajectory {tid} is not an uploaded trajectory")
         uploads.append(traj)
-    config = build_config(scenario.name, body.settings(), body.seeds, [t.id for t in uploads])
+    keys = [TrajectoryKey.parse(t.key) for t in uploads]
+    config = build_config(scenario.name, body.settings(), body.seeds, keys)
     lengths = [t.n_states for t in uploads][: config.n_trajectories]
     lengths += [scenario.max_nominal_states] * (config.n_trajectories - len(lengths))
     bound = config.label_bound(lengths)

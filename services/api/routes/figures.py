@@ -24,7 +24,7 @@ IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
 @router.get("/{campaign_id}/figures", response_model=FiguresOut, dependencies=[ReadKey],
             responses=responses(404), summary="Labels by phase and reason, Figs. 3 and 4 as data")
 def get_figures(campaign_id: IdPath, session: SessionDep) -> dict[str, Any]:
-    from prism_core.campaign import CampaignPlanner
+    from prism_core.campaign.planner import CampaignPlanner
     from prism_core.experiments.figure_data import figure_data
     from prism_core.scenarios import get_scenario
 

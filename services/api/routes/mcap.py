@@ -23,6 +23,7 @@ from sqlalchemy import insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
 from prism_core.logs.convert import check_options, check_scene, import_log, scenario_rate_hz
@@ -117,9 +118,10 @@ def _hashed(src: IO[bytes], filename: str) -> _Upload:
 
 
 def upload_key(sha256: str, options: dict[str, Any]) -> str:
-    """The trajectory key of a log upload: the file's content and the import options."""
+    """The trajectory key of a log upload (an upload key, ``up:<sha40>``): a hash of the file's
+    content and the import options, so a repeated import is found before the file is decoded."""
     text = json.dumps({"file": sha256, **options}, sort_keys=True, separators=(",", ":"))
-    return "log:" + hashlib.sha256(text.encode()).hexdigest()
+    return str(TrajectoryKey.upload(hashlib.sha256(text.encode()).hexdigest()))
 
 
 def import_options(sc: Scenario, rate_hz: float | None, scene: dict[str, Any]) -> dict[str, Any]:
