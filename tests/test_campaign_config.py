@@ -9,8 +9,8 @@ import pytest
 from prism_core.campaign.config import MAX_TRAJECTORIES, CampaignConfig, scenario_config
 from prism_core.campaign.keys import TrajectoryKey
 from prism_core.campaign.planner import CampaignPlanner
-from prism_core.campaign.store import MemoryStore
 from prism_core.campaign.run import LocalExecutor, drive
+from prism_core.campaign.store import MemoryStore
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 
@@ -90,7 +90,7 @@ def test_label_bound_is_an_upper_bound_of_what_a_campaign_requests():
 @pytest.mark.parametrize("bad", ["17", "sim-3", "up:xyz", "robot-log-a"])
 def test_uploaded_trajectories_are_named_by_content_key_only(bad):
     # a row id ("17") is no name of an upload, and never a seed
-    with pytest.raises(InputError, match="campaign config: uploaded.0:"):
+    with pytest.raises(InputError, match=r"campaign config: uploaded\.0:"):
         CampaignConfig.from_dict({"scenario": "block_brake", "uploaded": [bad]})
     key = TrajectoryKey.upload("0123456789abcdef" * 4)
     cfg = CampaignConfig.from_dict({"scenario": "block_brake", "uploaded": [str(key)]})
@@ -103,5 +103,5 @@ def test_the_monitor_section_is_the_training_config_and_its_seed_the_campaigns()
     cfg = CampaignConfig.from_dict({"scenario": "block_brake", "seed": 4, "monitor": {"hidden": [8]}})
     trained = cfg.monitor_config(cfg.seed + 2)
     assert (trained.hidden, trained.seed, trained.lr) == ((8,), 6, cfg.monitor.lr)
-    with pytest.raises(InputError, match="monitor.seed is set by the campaign"):
+    with pytest.raises(InputError, match=r"monitor\.seed is set by the campaign"):
         CampaignConfig.from_dict({"scenario": "block_brake", "monitor": {"seed": 1}})

@@ -7,7 +7,7 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from prism_core.campaign import scenario_config
+from prism_core.campaign.config import scenario_config
 from prism_core.cli import app
 from prism_core.experiments.refine import refine
 from prism_core.learning.monitor import Monitor

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from prism_core.campaign import LabelKey
+from prism_core.campaign.keys import LabelKey, TrajectoryKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache, content_digest
 from prism_core.engine.randomization import DRRanges
 from prism_core.scenarios import get_scenario
@@ -14,7 +14,7 @@ class _Counting:
     """An executor that labels for real (block_brake) and counts what it was asked."""
 
     def __init__(self) -> None:
-        from prism_core.campaign import CampaignConfig
+        from prism_core.campaign.config import CampaignConfig
         from prism_core.campaign.run import LocalExecutor
 
         self.inner = LocalExecutor(get_scenario("block_brake"), CampaignConfig(scenario="block_brake"), 1)
@@ -37,11 +37,12 @@ def test_a_changed_trajectory_under_the_same_key_is_relabeled(tmp_path):
     assert content_digest(traj) != content_digest(changed)
     inner = _Counting()
     cached = CachedExecutor(inner, LabelCache(tmp_path, sc.name, sc.version, DRRanges()))
-    reqs = [LabelKey("sim-4", i, 100 + i) for i in range(0, len(traj), 20)]
-    first = cached.label(traj, "sim-4", reqs)
+    reqs = [LabelKey(TrajectoryKey.sim(4), i, 100 + i) for i in range(0, len(traj), 20)]
+    key = TrajectoryKey.sim(4)
+    first = cached.label(traj, key, reqs)
     assert inner.asked == len(reqs)
-    assert cached.label(traj, "sim-4", reqs) == first and inner.asked == len(reqs)  # served from cache
-    again = cached.label(changed, "sim-4", reqs)
+    assert cached.label(traj, key, reqs) == first and inner.asked == len(reqs)  # served from cache
+    again = cached.label(changed, key, reqs)
     assert inner.asked == 2 * len(reqs)  # nothing served from the other trajectory's labels
     assert [a.to_dict() for a in again] != [f.to_dict() for f in first]
 
@@ -49,13 +50,13 @@ def test_a_changed_trajectory_under_the_same_key_is_relabeled(tmp_path):
 def test_labels_of_another_engine_version_are_not_served(tmp_path, monkeypatch):
     sc = get_scenario("block_brake")
     traj = sc.nominal(2)
-    reqs = [LabelKey("sim-2", i, i) for i in (0, 10)]
+    reqs = [LabelKey(TrajectoryKey.sim(2), i, i) for i in (0, 10)]
     cache = LabelCache(tmp_path, sc.name, sc.version, DRRanges())
-    labels = _Counting().label(traj, "sim-2", reqs)
+    labels = _Counting().label(traj, TrajectoryKey.sim(2), reqs)
     cache.put_labels(content_digest(traj), list(zip(reqs, labels, strict=True)))
     assert len(cache.get_labels(content_digest(traj), reqs)) == 2
     monkeypatch.setattr("prism_core.campaign.labelcache.physics_tag", lambda: "mujoco-0.0.0")
     other = LabelCache(tmp_path, sc.name, sc.version, DRRanges())
     assert other.get_labels(content_digest(traj), reqs) == {}
-    assert other.trajectory_path("sim-2") != cache.trajectory_path("sim-2")
+    assert other.trajectory_path(TrajectoryKey.sim(2)) != cache.trajectory_path(TrajectoryKey.sim(2))
     assert np.array_equal(traj.physics, sc.nominal(2).physics)  # nominal runs themselves are deterministic

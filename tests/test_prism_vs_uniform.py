@@ -11,9 +11,11 @@ own trajectories) before asking how many labels each method needs to reach the t
 import numpy as np
 import pytest
 
-from prism_core.campaign import CampaignConfig, CampaignPlanner, MemoryStore
 from prism_core.campaign.baselines import ensure_labels, labels_to_reach, train_on, uniform_requests
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor, drive
+from prism_core.campaign.store import MemoryStore
 from prism_core.learning.metrics import evaluate
 from prism_core.scenarios import get_scenario
 

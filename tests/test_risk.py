@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from prism_core.campaign import CampaignConfig, CampaignPlanner, MemoryStore
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor, drive
+from prism_core.campaign.store import MemoryStore
 from prism_core.learning.risk import button_risk, design_weights, voronoi_cells
 from prism_core.learning.sampling import WindowRule, uniform_indices, window_candidates
 from prism_core.scenarios import get_scenario
@@ -72,7 +74,7 @@ def test_block_brake_weighted_risk_recovers_the_closed_form_rate(campaign):
     v, y, runs, w, true_unsafe, true_fs = [], [], [], [], [], []
     for k in range(cfg.iterations):
         mon = store.monitors[k]
-        chosen, _ = planner.refinement(store, k + 1)
+        chosen = planner.refinement(store, k + 1).requests
         keys = [r.trajectory for r in chosen]
         wk, _ = design_weights(
             keys, [r.state_index for r in chosen], {t: len(store.trajectories[t]) for t in keys}

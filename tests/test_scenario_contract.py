@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import pytest
 
-from prism_core.campaign import scenario_config
+from prism_core.campaign.config import scenario_config
 from prism_core.scenarios import available, get_scenario
 
 

@@ -66,7 +66,8 @@ def test_an_upload_key_is_its_content_prefix_and_has_no_seed():
      "up:" + "a" * 39, "up:" + "a" * 41, "sim:3:4", "log:" + "a" * 64, "block_brake/seed=4"],
 )
 def test_malformed_text_is_refused_with_a_clear_error(text):
-    with pytest.raises(InputError, match="not a trajectory key.*expected 'sim-<seed>' or 'up:<40 hex digits>'"):
+    expected = r"not a trajectory key.*expected 'sim-<seed>' or 'up:<40 hex digits>'"
+    with pytest.raises(InputError, match=expected):
         TrajectoryKey.parse(text)
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from sqlalchemy import delete
+from sqlalchemy import delete, select
 
 from prism_core.errors import PrismError
 from prism_core.logs import RobotLog, RobotStates
@@ -201,10 +201,11 @@ def _clear(database_url: str) -> None:
     """Forget what the imports stored, so that the next one reads and stores the file again."""
     engine = make_engine(database_url)
     with session_factory(engine)() as s:
+        imported = s.scalars(select(LogImportRow.trajectory_id)).all()
         s.execute(delete(LogImportRow))
         s.execute(delete(LogFilePartRow))
         s.execute(delete(LogFileRow))
-        s.execute(delete(TrajectoryRow).where(TrajectoryRow.key.like("log:%")))
+        s.execute(delete(TrajectoryRow).where(TrajectoryRow.id.in_(imported)))
         s.commit()
     engine.dispose()
 

@@ -93,7 +93,7 @@ def test_campaign_runs_to_done_and_exposes_labels_monitor_and_score(client, sett
     )
     assert r.status_code == 201, r.text
     cid = r.json()["id"]
-    assert r.json()["config"]["uploaded"] == [str(up["id"])]
+    assert r.json()["config"]["uploaded"] == [up["key"]]  # by content, never by row id
     drive_in_process(settings)
 
     detail = client.get(f"/v1/campaigns/{cid}", headers=auth(READ)).json()

@@ -17,7 +17,7 @@ from sqlalchemy import func, select
 from svc_helpers import READ, SMALL, WRITE, auth, drive_in_process, make_settings, trajectory_body
 from svc_procs import Proc, free_port, service_env, wait_until
 
-from prism_core.campaign import scenario_config
+from prism_core.campaign.config import scenario_config
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
 from services.store.db import make_engine, session_factory

@@ -25,7 +25,7 @@ from hypothesis.errors import Unsatisfiable
 from schemathesis.generation import GenerationMode
 from svc_helpers import SMALL, WRITE, auth, drive_in_process, make_settings, truncate
 
-from prism_core.campaign import MAX_SIM_SEED, MAX_TRAJECTORIES, CampaignConfig, merge_settings
+from prism_core.campaign.config import MAX_SIM_SEED, MAX_TRAJECTORIES, CampaignConfig, merge_settings
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
 

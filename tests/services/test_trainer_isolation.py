@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 from svc_helpers import SMALL, auth, drive_in_process, make_settings
 
 from prism_core import scenarios
-from prism_core.campaign import scenario_config
+from prism_core.campaign.config import scenario_config
 from prism_core.scenarios.block_brake import BlockBrakeScenario
 from services.api.app import create_app
 from services.embedded.runner import open_campaign

@@ -12,7 +12,7 @@ from rq.job import Job, JobStatus
 from sqlalchemy import func, select, update
 from svc_helpers import SMALL, auth, make_settings
 
-from prism_core.campaign import draw_for
+from prism_core.campaign.config import draw_for
 from prism_core.engine.labeling import label_states
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
@@ -90,14 +90,14 @@ def test_stored_labels_are_reproduced_by_the_engine(env):
             select(LabelRow, TriggerStateRow).join(TriggerStateRow).where(LabelRow.chunk_id == chunk.id)
         ).all()
         cfg = load_config(s.get(CampaignRow, cid).config)
-    from prism_core.campaign import LabelKey
+    from prism_core.campaign.keys import LabelKey, TrajectoryKey
 
     sc = get_scenario("block_brake")
     again = label_states(
         sc,
         rows_from_bytes([st.physics for _, st in rows]),
         rows_from_bytes([st.controller for _, st in rows]),
-        [draw_for(cfg, LabelKey("x", st.state_index, lab.dr_seed)) for lab, st in rows],
+        [draw_for(cfg, LabelKey(TrajectoryKey.sim(0), st.state_index, lab.dr_seed)) for lab, st in rows],
     )
     assert [(lab.safe, lab.reason, lab.steps) for lab, _ in rows] == [
         (a.safe, str(a.reason), a.steps) for a in again

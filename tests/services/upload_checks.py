@@ -43,7 +43,9 @@ def check_log_invariant(db_url: str) -> None:
     (its parts hash to its sha256); every file and import row belongs to a trajectory."""
     engine = make_engine(db_url)
     with session_factory(engine)() as s:
-        logs = s.scalars(select(TrajectoryRow.id).where(TrajectoryRow.key.like("log:%"))).all()
+        # a trajectory made from a log carries the log's summary (its key is an upload key like any)
+        rows = s.execute(select(TrajectoryRow.id, TrajectoryRow.meta)).all()
+        logs = [t for t, meta in rows if "log" in ((meta or {}).get("extra") or {})]
         imports = s.execute(select(LogImportRow.trajectory_id, LogImportRow.log_file_id)).all()
         by_traj: dict[int, list[int]] = {}
         for t, f in imports:
