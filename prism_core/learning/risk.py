@@ -25,7 +25,7 @@ times over.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,7 +55,7 @@ def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndar
 
 
 def design_weights(
-    trajectories: Sequence[str], indices: Sequence[int], n_states: dict[str, int]
+    trajectories: Sequence[Hashable], indices: Sequence[int], n_states: Mapping[Hashable, int]
 ) -> tuple[np.ndarray, np.ndarray]:
     """(importance weight p_nom / q, proposal density q) of every label.
 

@@ -237,7 +237,8 @@ class CampaignIn(BaseModel):
     trajectory_ids: list[Id] = Field(
         default_factory=list,
         max_length=10_000,
-        description="uploaded trajectories to draw from, first; repeats are ignored",
+        description="ids of uploaded trajectories to draw from, first; repeats are ignored. The "
+        "campaign's config lists them by content key (up:<sha40>), so their labels never depend on ids",
     )
     config: CampaignSettings = Field(  # type: ignore[valid-type]
         default_factory=CampaignSettings,
