@@ -6,6 +6,7 @@ import json
 
 from typer.testing import CliRunner
 
+from prism_core.campaign.keys import TrajectoryKey
 from prism_core.cli import app
 from prism_core.logs.convert import import_log
 from prism_core.scenarios import get_scenario
@@ -59,7 +60,8 @@ def test_experiment_real_writes_table_v_from_mcap_logs(tmp_path):
     first = out / "logs" / data["logs"][0]["file"]
     traj, summary = import_log(first, sc, {})
     assert len(traj) == data["logs"][0]["states"] and summary.encoding == data["logs"][0]["encoding"]
-    nominal = sc.nominal(int(keys[0].split("-")[1]))
+    assert str(TrajectoryKey.of_upload(traj)) == keys[0]  # an upload is named by its content
+    nominal = sc.nominal(data["logs"][0]["seed"])
     assert len(traj) != len(nominal) or abs(traj.physics - nominal.physics).max() > 1e-3
 
     again = runner.invoke(app, args)  # labels come from the cache on a rerun

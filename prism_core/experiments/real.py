@@ -67,6 +67,7 @@ def robot_logs(
         info.append(
             {
                 "key": str(key),
+                "seed": seed,
                 "file": path.name,
                 "encoding": encoding,
                 "states": len(traj),
