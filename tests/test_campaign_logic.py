@@ -211,3 +211,14 @@ def test_nominal_contacts_are_left_out_of_training_and_metrics_unless_kept(scena
         store.labels[key] = replace(store.labels[key], safe=False, reason=Reason.NOMINAL_CONTACT)
     chosen = planner.refinement(store, 1).requests
     assert [k for k in chosen if k.trajectory == traj] == coarse
+
+
+def test_baselines_never_read_an_uploaded_key_as_a_seed():
+    from prism_core.campaign.baselines import ensure_trajectories
+
+    class _NoSimulation:
+        def nominal(self, seed):
+            raise AssertionError(f"simulated seed {seed} for an uploaded key")
+
+    with pytest.raises(InputError, match="not in the campaign store"):
+        ensure_trajectories(MemoryStore(), _NoSimulation(), [LOG_A])
