@@ -6,6 +6,7 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from prism_core.campaign.keys import from_row_key
 from prism_core.engine.labeling import StateRef
 from prism_core.engine.labels import Label, Reason
 from prism_core.engine.randomization import DRDraw
@@ -32,7 +33,9 @@ def stored_label_request(session: Session, label_id: int) -> tuple[str, ReplayRe
     campaign_id = lab.campaign_id
     state = session.get(TriggerStateRow, lab.state_id)
     assert state is not None  # a label's state is never deleted (foreign key)
-    traj_key = session.scalar(select(TrajectoryRow.key).where(TrajectoryRow.id == state.trajectory_id))
+    row_key = session.scalar(select(TrajectoryRow.key).where(TrajectoryRow.id == state.trajectory_id))
+    assert row_key is not None  # a state's trajectory is never deleted (foreign key)
+    traj_key = str(from_row_key(campaign_id, row_key))  # named as the campaign names it
     sc_row = session.scalar(
         select(ScenarioRow).join(CampaignRow, CampaignRow.scenario_id == ScenarioRow.id)
         .where(CampaignRow.id == campaign_id)
