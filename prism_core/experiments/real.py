@@ -20,7 +20,6 @@ from prism_core.campaign.results import IterationResult
 from prism_core.engine.trajectory import Trajectory
 from prism_core.experiments.common import (
     TABLE_I_HEADER,
-    Progress,
     Session,
     baseline_dict,
     baseline_row,
@@ -34,6 +33,7 @@ from prism_core.experiments.refine import run_prism
 from prism_core.learning.metrics import pct
 from prism_core.logs.convert import import_log
 from prism_core.logs.writer import write_mcap
+from prism_core.progress import Progress
 from prism_core.scenarios import get_scenario
 
 #: seeds of the stand-in robot's runs: far from the simulated seeds other experiments use
