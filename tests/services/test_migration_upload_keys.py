@@ -1,4 +1,4 @@
-"""Migration 0006: log imports get upload keys and campaign configs list uploads by key instead
+"""Migration 0007: log imports get upload keys and campaign configs list uploads by key instead
 of row id, and back, on SQLite and PostgreSQL."""
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def _state(engine) -> tuple[dict[int, str], dict]:
 
 
 def test_uploads_are_renamed_by_key_and_back(empty_url):
-    upgrade(empty_url, "0005")
+    upgrade(empty_url, "0006")
     engine = make_engine(empty_url)
     with engine.begin() as c:
         c.execute(text("INSERT INTO scenarios (id, name, version) VALUES (1, 'block_brake', '1')"))
@@ -85,7 +85,7 @@ def test_uploads_are_renamed_by_key_and_back(empty_url):
             ),
             {"c": json.dumps(CONFIG)},
         )
-    upgrade(empty_url, "0006")
+    upgrade(empty_url, "0007")
     keys, config = _state(engine)
     log_key = "up:" + LOG_KEY[len("log:") :][:40]
     assert keys == {7: log_key, 8: DIRECT_KEY}
@@ -94,7 +94,7 @@ def test_uploads_are_renamed_by_key_and_back(empty_url):
     assert all(TrajectoryKey.parse(k).kind == "upload" for k in keys.values())
     assert [str(k) for k in load_config(config).uploaded] == [log_key, DIRECT_KEY]
 
-    command.downgrade(alembic_config(empty_url), "0005")
+    command.downgrade(alembic_config(empty_url), "0006")
     keys, config = _state(engine)
     assert keys == {7: LOG_KEY, 8: DIRECT_KEY} and config["uploaded"] == ["7", "8"]
     engine.dispose()

@@ -1,8 +1,8 @@
 """upload keys: every uploaded trajectory is named ``up:<sha40>``; campaign configs list uploads by key
 
-Revision ID: 0006
-Revises: 0005
-Create Date: 2026-12-16 20:10:00
+Revision ID: 0007
+Revises: 0006
+Create Date: 2026-12-16 20:40:00
 
 Data only, no schema change. Log imports were keyed ``log:<sha256 of file + options>``; they
 become upload keys, ``up:`` + the first 40 hex digits of that same hash, so
@@ -21,8 +21,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0006"
-down_revision: str | None = "0005"
+revision: str = "0007"
+down_revision: str | None = "0006"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
