@@ -128,7 +128,7 @@ class CampaignConfig(BaseModel):
         if self.sim_seed_start + self.n_trajectories > MAX_SIM_SEED:
             raise ValueError(f"sim_seed_start + trajectories exceeds the largest seed {MAX_SIM_SEED}")
         if len(set(self.uploaded)) != len(self.uploaded):
-            raise ValueError("uploaded trajectory ids contain duplicates")
+            raise ValueError("uploaded trajectory keys contain duplicates")
         if self.monitor.seed != 0:
             raise ValueError("monitor.seed is set by the campaign (seed + iteration): set 'seed' instead")
         if self.sim_seeds is not None:
