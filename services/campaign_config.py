@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from prism_core.campaign.config import CampaignConfig, scenario_config
-from prism_core.campaign.keys import TrajectoryKey
+from prism_core.engine.trajectory_key import TrajectoryKey
 
 
 def build_config(

@@ -7,10 +7,10 @@ import math
 import pytest
 
 from prism_core.campaign.config import MAX_TRAJECTORIES, CampaignConfig, scenario_config
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor, drive
 from prism_core.campaign.store import MemoryStore
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 

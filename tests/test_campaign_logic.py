@@ -7,10 +7,11 @@ import pytest
 
 from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
 from prism_core.campaign.config import CampaignConfig
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor, drive
 from prism_core.campaign.store import MemoryStore
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.scenarios import get_scenario
 

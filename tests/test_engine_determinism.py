@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from prism_core.engine.labeling import derive_dr_seed, label_states, label_trajectory
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.labeling import label_states, label_trajectory
+from prism_core.engine.randomization import DRDraw, DRRanges, derive_dr_seed
 from prism_core.scenarios import get_scenario
 
 

@@ -9,9 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from prism_core.engine.labeling import derive_dr_seed, label_states
+from prism_core.engine.labeling import label_states
 from prism_core.engine.labels import REASONS, Reason
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.randomization import DRDraw, DRRanges, derive_dr_seed
 from prism_core.scenarios import get_scenario
 
 pytestmark = pytest.mark.g1

@@ -6,8 +6,8 @@ import json
 
 from typer.testing import CliRunner
 
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.cli import app
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.logs.convert import import_log
 from prism_core.scenarios import get_scenario
 

@@ -32,9 +32,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from prism_core.engine.labeling import derive_dr_seed, label_states
+from prism_core.engine.labeling import label_states
 from prism_core.engine.labels import Label, Reason
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.randomization import DRDraw, DRRanges, derive_dr_seed
 from prism_core.engine.state_layout import state_slices
 from prism_core.robots.g1 import constants as C
 from prism_core.scenarios import get_scenario

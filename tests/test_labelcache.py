@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache, content_digest
 from prism_core.engine.randomization import DRRanges
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.scenarios import get_scenario
 
 

@@ -7,15 +7,9 @@ import hashlib
 import numpy as np
 import pytest
 
-from prism_core.campaign.keys import (
-    LabelKey,
-    TrajectoryKey,
-    dr_seed_for,
-    from_row_key,
-    is_upload_key,
-    row_key,
-)
+from prism_core.campaign.keys import LabelKey, dr_seed_for, from_row_key, row_key
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey, is_upload_key
 from prism_core.errors import InputError
 
 SHA = hashlib.sha256(b"a robot log").hexdigest()

@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from prism_core.campaign.actions import NeedLabels
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import Executor, label_requests, nominals
 from prism_core.campaign.store import CampaignStore
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.learning.metrics import Metrics, evaluate
 from prism_core.learning.monitor import Monitor, train_monitor

@@ -20,8 +20,9 @@ from pydantic import (
     model_validator,
 )
 
-from prism_core.campaign.keys import UPLOAD_DIGEST_LEN, UPLOAD_PREFIX, LabelKey, Roles, TrajectoryKey
+from prism_core.campaign.keys import LabelKey, Roles
 from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.trajectory_key import UPLOAD_DIGEST_LEN, UPLOAD_PREFIX, TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.learning.monitor_config import MonitorConfig
 from prism_core.learning.sampling import WindowRule

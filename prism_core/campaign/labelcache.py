@@ -20,11 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.run import Executor, nominals
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRRanges
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.provenance import physics_tag
 
 _SCHEMA = """

@@ -15,12 +15,13 @@ import numpy as np
 
 from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
 from prism_core.campaign.config import CampaignConfig, draw_for
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.results import IterationResult
 from prism_core.campaign.store import CampaignStore
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.monitor import Monitor, train_monitor
 from prism_core.progress import Progress

@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Protocol
 
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.results import IterationResult
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 
 if TYPE_CHECKING:  # the monitor (torch) is only handled here, never built: workers import this module
     from prism_core.learning.monitor import Monitor

@@ -315,7 +315,7 @@ def _labeled(
     scenario: str, seeds: str, stride: int, seed: int, cache: Path | None, nthread: int | None, p: Any
 ):
     """Features and labels of every stride-th state of the given nominal seeds (cached)."""
-    from prism_core.campaign.keys import TrajectoryKey
+    from prism_core.engine.trajectory_key import TrajectoryKey
     from prism_core.experiments.common import Session
 
     if stride < 1:

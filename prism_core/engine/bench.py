@@ -22,8 +22,7 @@ import numpy as np
 from mujoco.batch import Batch, SimulationError
 
 from prism_core.engine.dr_apply import BatchDR
-from prism_core.engine.labeling import derive_dr_seed
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.randomization import DRDraw, DRRanges, derive_dr_seed
 from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError

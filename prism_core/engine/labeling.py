@@ -1,13 +1,12 @@
 """Labeling: trigger states in, reproducible safe/unsafe labels out (the public API).
 
 A label is a pure function of (trigger state, scenario version, DR draw); the DR draw is a pure
-function of (DR ranges, dr_seed), and ``derive_dr_seed`` makes the seed a stable hash of where the
-state came from, so any label can be recomputed from what is stored with it.
+function of (DR ranges, dr_seed), and ``randomization.derive_dr_seed`` makes the seed a stable
+hash of where the state came from, so any label can be recomputed from what is stored with it.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -15,11 +14,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.labels import Label
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.randomization import DRDraw, DRRanges, derive_dr_seed
 from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.intervals import wilson
 from prism_core.scenarios.base import Scenario
@@ -32,22 +31,6 @@ class StateRef:
     trajectory: str | None
     state_index: int
     phase: str | None = None
-
-
-def derive_dr_seed(*parts: int | str) -> int:
-    """A stable 63-bit seed from e.g. (campaign seed, trajectory key, state index, repeat).
-
-    blake2b of a type-tagged encoding: independent of Python's hash randomization and platform,
-    and 1 != "1".
-    """
-    h = hashlib.blake2b(digest_size=8, person=b"prism-dr")
-    for p in parts:
-        if isinstance(p, bool) or not isinstance(p, int | str):
-            raise TypeError(f"derive_dr_seed takes ints and strs, got {type(p).__name__}")
-        tag = b"i" if isinstance(p, int) else b"s"
-        data = str(p).encode()
-        h.update(tag + len(data).to_bytes(4, "little") + data)
-    return int.from_bytes(h.digest(), "little") & ((1 << 63) - 1)
 
 
 def trajectory_key(traj: Trajectory) -> TrajectoryKey:

@@ -7,6 +7,7 @@ stiffness kp, actuator damping kd and geometry friction. A draw is a pure functi
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -72,3 +73,19 @@ class DRDraw:
 
     def factors(self) -> dict[str, float]:
         return {name: getattr(self, name) for name in FACTORS}
+
+
+def derive_dr_seed(*parts: int | str) -> int:
+    """A stable 63-bit seed from e.g. (campaign seed, trajectory key, state index, repeat).
+
+    blake2b of a type-tagged encoding: independent of Python's hash randomization and platform,
+    and 1 != "1".
+    """
+    h = hashlib.blake2b(digest_size=8, person=b"prism-dr")
+    for p in parts:
+        if isinstance(p, bool) or not isinstance(p, int | str):
+            raise TypeError(f"derive_dr_seed takes ints and strs, got {type(p).__name__}")
+        tag = b"i" if isinstance(p, int) else b"s"
+        data = str(p).encode()
+        h.update(tag + len(data).to_bytes(4, "little") + data)
+    return int.from_bytes(h.digest(), "little") & ((1 << 63) - 1)

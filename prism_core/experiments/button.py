@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.store import CampaignStore
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.experiments.evidence import Scored, scored
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.reliability import (

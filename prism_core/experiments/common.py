@@ -14,12 +14,13 @@ import numpy as np
 
 from prism_core.campaign.baselines import ensure_labels, ensure_trajectories, uniform_requests
 from prism_core.campaign.config import CampaignConfig
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor
 from prism_core.campaign.store import CampaignStore, MemoryStore
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.experiments.monitorcache import MonitorCache
 from prism_core.finite import finite_or_none
 from prism_core.learning.metrics import pct

@@ -15,9 +15,9 @@ from typing import Any
 
 from prism_core.campaign.baselines import BaselineResult, matched_volume_trajectories, uniform_baseline
 from prism_core.campaign.config import CampaignConfig
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.campaign.results import IterationResult
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.experiments.common import (
     TABLE_I_HEADER,
     Session,

@@ -6,11 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.labeling import StateRef, trajectory_key
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.replay.record import ReplayRequest
 

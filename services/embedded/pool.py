@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 
 from prism_core.campaign.config import CampaignConfig, draw_for
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 
 _SCENARIO: Any = None  # the worker process's scenario, built once by _init
 

@@ -17,12 +17,13 @@ from sqlalchemy.orm import Session
 
 from prism_core.campaign.actions import Done
 from prism_core.campaign.config import CampaignConfig
-from prism_core.campaign.keys import LabelKey, TrajectoryKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.results import IterationResult
 from prism_core.campaign.run import drive
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.learning.monitor import Monitor
 from prism_core.progress import Progress

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 
 
 def trajectory_to_bytes(traj: Trajectory) -> bytes:

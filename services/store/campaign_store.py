@@ -15,10 +15,11 @@ from typing import TYPE_CHECKING
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from prism_core.campaign.keys import LabelKey, TrajectoryKey, from_row_key, row_key
+from prism_core.campaign.keys import LabelKey, from_row_key, row_key
 from prism_core.campaign.results import IterationResult
 from prism_core.engine.labels import Label, Reason
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from services.store.blobs import trajectory_from_bytes
 from services.store.models import (
     CampaignRow,

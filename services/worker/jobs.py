@@ -11,9 +11,10 @@ from typing import Any
 
 from sqlalchemy import select
 
-from prism_core.campaign.keys import TrajectoryKey, from_row_key, row_key
+from prism_core.campaign.keys import from_row_key, row_key
 from prism_core.engine.labeling import StateRef, label_states
 from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config

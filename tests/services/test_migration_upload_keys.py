@@ -12,7 +12,7 @@ import pytest
 from alembic import command
 from sqlalchemy import text
 
-from prism_core.campaign.keys import TrajectoryKey
+from prism_core.engine.trajectory_key import TrajectoryKey
 from services.campaign_config import load_config
 from services.store.db import make_engine
 from services.store.migrate import alembic_config, upgrade

@@ -8,9 +8,9 @@ from fastapi.testclient import TestClient
 from svc_helpers import SMALL, auth, make_settings, trajectory_body
 
 from prism_core.campaign.actions import NeedLabels
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
 from services.campaign_config import load_config

@@ -90,7 +90,8 @@ def test_stored_labels_are_reproduced_by_the_engine(env):
             select(LabelRow, TriggerStateRow).join(TriggerStateRow).where(LabelRow.chunk_id == chunk.id)
         ).all()
         cfg = load_config(s.get(CampaignRow, cid).config)
-    from prism_core.campaign.keys import LabelKey, TrajectoryKey
+    from prism_core.campaign.keys import LabelKey
+    from prism_core.engine.trajectory_key import TrajectoryKey
 
     sc = get_scenario("block_brake")
     again = label_states(

@@ -6,7 +6,7 @@ from fastapi import APIRouter, status
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import defer
 
-from prism_core.campaign.keys import TrajectoryKey, is_upload_key
+from prism_core.engine.trajectory_key import TrajectoryKey, is_upload_key
 from prism_core.errors import InputError
 from services.api.bodies import CampaignIn
 from services.api.deps import IdPath, IterPath, ReadKey, SessionDep, SettingsDep, WriteKey, served_scenario

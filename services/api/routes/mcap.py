@@ -23,8 +23,8 @@ from sqlalchemy import insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from prism_core.campaign.keys import TrajectoryKey
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.logs.convert import check_options, check_scene, import_log, scenario_rate_hz
 from prism_core.logs.limits import MAX_RATE_HZ
