@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from sqlalchemy.orm import Session
 
+from prism_core.campaign.keys import from_row_key
 from prism_core.engine.labeling import StateRef
 from prism_core.engine.labels import Label, Reason
 from prism_core.engine.randomization import DRDraw
@@ -23,8 +24,9 @@ def stored_label_request(session: Session, label_id: int) -> tuple[str, ReplayRe
     found = label_with_state(session, label_id)
     if found is None:
         raise InputError(f"no label {label_id} in this database")
-    lab, state, traj_key = found
+    lab, state, row_key = found
     campaign_id = lab.campaign_id
+    traj_key = str(from_row_key(campaign_id, row_key))  # named as the campaign names it
     sc_row = campaign_scenario(session, campaign_id)
     physics = rows_from_bytes([state.physics])[0]
     controller = rows_from_bytes([state.controller]).reshape(1, -1)[0]

@@ -7,6 +7,7 @@ import json
 from typer.testing import CliRunner
 
 from prism_core.cli import app
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.logs.convert import import_log
 from prism_core.scenarios import get_scenario
 
@@ -43,7 +44,7 @@ def test_experiment_real_writes_table_v_from_mcap_logs(tmp_path):
         assert (out / f).is_file(), f
     data = json.loads((out / "real.json").read_text())
     keys = [x["key"] for x in data["logs"]]
-    assert len(keys) == 1 + 2 + 2 + 1 and all(k.startswith("real-") for k in keys)
+    assert len(keys) == 1 + 2 + 2 + 1 and all(k.startswith("up:") for k in keys)
     assert {x["encoding"] for x in data["logs"]} == {"ros2", "json"}
     # the campaign ran on the logs only, and its test set is held-out logs
     assert data["config"]["uploaded"] == keys
@@ -59,7 +60,8 @@ def test_experiment_real_writes_table_v_from_mcap_logs(tmp_path):
     first = out / "logs" / data["logs"][0]["file"]
     traj, summary = import_log(first, sc, {})
     assert len(traj) == data["logs"][0]["states"] and summary.encoding == data["logs"][0]["encoding"]
-    nominal = sc.nominal(int(keys[0].split("-")[1]))
+    assert str(TrajectoryKey.of_upload(traj)) == keys[0]  # an upload is named by its content
+    nominal = sc.nominal(data["logs"][0]["seed"])
     assert len(traj) != len(nominal) or abs(traj.physics - nominal.physics).max() > 1e-3
 
     again = runner.invoke(app, args)  # labels come from the cache on a rerun

@@ -63,8 +63,9 @@ def read_log_file(session: Session, file_id: int) -> bytes:
 
 
 def forget_log_imports(session: Session) -> None:
-    """Every stored log, its imports and the trajectories imported from logs (``log:`` keys)."""
+    """Every stored log, its imports and the trajectories imported from logs."""
+    imported = session.scalars(select(LogImportRow.trajectory_id)).all()
     session.execute(delete(LogImportRow))
     session.execute(delete(LogFilePartRow))
     session.execute(delete(LogFileRow))
-    session.execute(delete(TrajectoryRow).where(TrajectoryRow.key.like("log:%")))
+    session.execute(delete(TrajectoryRow).where(TrajectoryRow.id.in_(imported)))
