@@ -45,8 +45,8 @@ def rollouts_cmd(
     trajs = None
     if trajectory:
         trajs = [Trajectory.load(p) for p in trajectory]
-        for t in trajs:
-            sc.check_trajectory(t)
+        for traj in trajs:
+            sc.check_trajectory(traj)
     with console.status(f"benchmarking {scenario} rollouts ..."):
         r = run_bench(sc, states=states, slots=slots, nthread=nthread, groups=groups, dr=dr,
                       rounds=rounds, trajectories=trajs)

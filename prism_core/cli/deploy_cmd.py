@@ -6,7 +6,7 @@ import json as jsonlib
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.table import Table
@@ -15,14 +15,18 @@ from prism_core.cli import app, console, examples, friendly_errors, out, print_j
 from prism_core.cli.bench_cmd import bench_app
 from prism_core.errors import InputError
 
+if TYPE_CHECKING:  # torch and the scenarios are imported only by the commands that use them
+    from prism_core.learning.monitor import Monitor
+    from prism_core.scenarios.base import Scenario
 
-def _load_monitor(path: Path):
+
+def _load_monitor(path: Path) -> Monitor:
     from prism_core.learning.monitor import Monitor
 
     return Monitor.load(path)
 
 
-def _scenario_of(mon):
+def _scenario_of(mon: Monitor) -> Scenario:
     from prism_core.scenarios import get_scenario
     from prism_core.score.run import check_monitor_for
 

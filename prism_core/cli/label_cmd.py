@@ -5,6 +5,7 @@ from __future__ import annotations
 import json as jsonlib
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import typer
@@ -140,11 +141,11 @@ def trajectory_files(paths: list[Path]) -> list[Path]:
     return out
 
 
-def _fmt(d: dict | None, stat: str, scale: float = 1.0, digits: int = 2) -> str:
+def _fmt(d: dict[str, float] | None, stat: str, scale: float = 1.0, digits: int = 2) -> str:
     return "" if d is None else f"{d[stat] * scale:.{digits}f}"
 
 
-def _print_summary(s: dict) -> None:
+def _print_summary(s: dict[str, Any]) -> None:
     table = Table(title=f"{s['scenario']}: {s['count']} labels from {s['states']} states ({s['trajectory']})")
     for col in ("phase", "labels", "unsafe", "unsafe ratio"):
         table.add_column(col, justify="left" if col == "phase" else "right")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -12,6 +12,12 @@ from prism_core.cli import app, console, examples, friendly_errors, out, print_j
 from prism_core.cli.nominal_cmd import parse_seeds
 from prism_core.cli.progress import stage_progress
 from prism_core.errors import InputError
+
+if TYPE_CHECKING:  # the campaign layer and torch are imported only by the commands that use them
+    import numpy as np
+
+    from prism_core.campaign import CampaignConfig
+    from prism_core.experiments.common import Session
 
 #: below this many trajectories the state-level bound overstates its confidence (correlated states)
 MIN_CALIBRATION_TRAJECTORIES = 20
@@ -28,7 +34,7 @@ def _cache(cache: Path | None) -> Path:
     return cache or default_cache_dir()
 
 
-def _config(scenario: str, **kw: Any):
+def _config(scenario: str, **kw: Any) -> CampaignConfig:
     from prism_core.campaign import scenario_config
 
     return scenario_config(scenario, **kw)  # an unknown name fails here, listing the known ones
@@ -306,7 +312,7 @@ def alpha_cmd(
 
 def _labeled(
     scenario: str, seeds: str, stride: int, seed: int, cache: Path | None, nthread: int | None, p: Any
-):
+) -> tuple[Session, np.ndarray, np.ndarray, list[str]]:
     """Features and labels of every stride-th state of the given nominal seeds (cached)."""
     from prism_core.campaign import sim_key
     from prism_core.experiments.common import Session
@@ -342,7 +348,8 @@ def train_cmd(
     json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Label nominal seeds uniformly and train a monitor on them."""
-    from prism_core.learning.monitor import MonitorConfig, train_monitor
+    from prism_core.learning.monitor import train_monitor
+    from prism_core.learning.monitor_config import MonitorConfig
     from prism_core.learning.sampling import class_balanced
 
     with stage_progress() as p:

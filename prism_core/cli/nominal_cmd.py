@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import typer
@@ -55,7 +56,7 @@ def nominal_cmd(
     seed_list = parse_seeds(seeds)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"--out {out_dir} exists and is not a directory")
-    rows = []
+    rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     # the bar draws on stderr, so --json stdout stays clean
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

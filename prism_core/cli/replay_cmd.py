@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
@@ -20,6 +21,9 @@ from prism_core.replay.run import ReplayResult, replay
 from prism_core.replay.source import find_trajectory, from_index, from_label, read_labels
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.base import Scenario
+
+if TYPE_CHECKING:  # torch is imported only when a monitor is asked for
+    from prism_core.learning.monitor import Monitor
 
 
 def parse_size(size: str) -> tuple[int, int]:
@@ -106,7 +110,7 @@ def replay_target(out_path: Path | None, frames: Path | None, count: int) -> tup
     return out_path, 0
 
 
-def _load_monitor(path: Path | None):  # -> Monitor | None (torch is imported only when asked for)
+def _load_monitor(path: Path | None) -> Monitor | None:
     if path is None:
         return None
     from prism_core.learning.monitor import Monitor
@@ -114,14 +118,15 @@ def _load_monitor(path: Path | None):  # -> Monitor | None (torch is imported on
     return Monitor.load(path)
 
 
-def _v_hat(sc: Scenario, mon, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
+def _v_hat(sc: Scenario, mon: Monitor | None, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
     if mon is None:
         return np.full(len(physics), np.nan)
     return mon.predict(sc.features(physics, controller))
 
 
 def _request(sc: Scenario, trajs: list[Trajectory], labels: Path | None, line: int | None,
-             state_index: int | None, dr_seed: int, dr: bool, dr_range: list[str], mon) -> ReplayRequest:
+             state_index: int | None, dr_seed: int, dr: bool, dr_range: list[str],
+             mon: Monitor | None) -> ReplayRequest:
     if (labels is None) == (state_index is None):
         raise InputError("give --labels FILE --line N (a stored label) or --state-index I (any state)")
     if labels is not None:
@@ -147,7 +152,7 @@ def run_replay(sc: Scenario, req: ReplayRequest, target: Path, strip: int,
         return replay(sc, req, target, strip=strip, opts=opts, progress=update)
 
 
-def _replay_mistakes(sc: Scenario, trajs: list[Trajectory], labels: Path | None, mon, k: int,
+def _replay_mistakes(sc: Scenario, trajs: list[Trajectory], labels: Path | None, mon: Monitor | None, k: int,
                      out_dir: Path | None, frames: Path | None, count: int,
                      opts: RenderOptions) -> list[ReplayResult]:
     if labels is None or mon is None or out_dir is None:

@@ -70,7 +70,7 @@ def model_card(mon: Monitor, layout: ObservationLayout) -> dict[str, Any]:
 
     cert = _certificate(mon)
     certified = cert is not None and cert["certified_alpha"] == mon.alpha
-    training = {
+    training: dict[str, Any] = {
         k: mon.metrics[k] for k in ("n_train", "n_unsafe", "data_sha256", "config") if k in mon.metrics
     }
     if "data_sha256" not in training:

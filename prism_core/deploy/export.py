@@ -123,7 +123,8 @@ def export_deployable(
 
 
 def deployable_bytes(mon: Monitor, feature_names: list[str] | None = None) -> bytes:
-    return deployable_graph(mon, feature_names)[0].SerializeToString()
+    serialized: bytes = deployable_graph(mon, feature_names)[0].SerializeToString()
+    return serialized
 
 
 @dataclass(frozen=True)
@@ -133,7 +134,9 @@ class Agreement:
     decisions_differ: int  # states whose decision differs (only possible within float rounding of α)
 
 
-def check_deployable(path: str | Path, mon: Monitor, scenario: Scenario, physics, controller) -> Agreement:
+def check_deployable(
+    path: str | Path, mon: Monitor, scenario: Scenario, physics: np.ndarray, controller: np.ndarray
+) -> Agreement:
     """Run the file on the observations of simulator rows and compare with ``mon`` on their features."""
     import onnxruntime as ort
 

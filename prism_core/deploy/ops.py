@@ -8,10 +8,13 @@ computes exactly what numpy's ``arctan2`` and ``%`` do in the feature code (up t
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from onnx import NodeProto, TensorProto, helper, numpy_helper
+
+if TYPE_CHECKING:
+    import onnx
 
 ONNX_OPSET = 17
 IR_VERSION = 8
@@ -158,7 +161,13 @@ def normalize_quat(g: GraphBuilder, q: str) -> str:
     return g.div(q, norm)
 
 
-def make_model(g: GraphBuilder, name: str, inputs: list, outputs: list, meta: dict[str, str]):
+def make_model(
+    g: GraphBuilder,
+    name: str,
+    inputs: list[onnx.ValueInfoProto],
+    outputs: list[onnx.ValueInfoProto],
+    meta: dict[str, str],
+) -> onnx.ModelProto:
     import onnx
 
     graph = helper.make_graph(g.nodes, name, inputs, outputs, g.inits)
@@ -170,5 +179,5 @@ def make_model(g: GraphBuilder, name: str, inputs: list, outputs: list, meta: di
     return model
 
 
-def tensor(name: str, dtype: int, shape: list[Any]):
+def tensor(name: str, dtype: int, shape: list[Any]) -> onnx.ValueInfoProto:
     return helper.make_tensor_value_info(name, dtype, shape)

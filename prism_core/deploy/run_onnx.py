@@ -16,9 +16,13 @@ import argparse
 import json
 import sys
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import onnxruntime as ort
+
+if TYPE_CHECKING:
+    import onnx
 
 CARD_KEY = "prism_model_card"
 
@@ -30,17 +34,18 @@ def session(path: str, threads: int = 1) -> ort.InferenceSession:
     return ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
 
 
-def card(sess: ort.InferenceSession) -> dict:
-    return json.loads(sess.get_modelmeta().custom_metadata_map[CARD_KEY])
+def card(sess: ort.InferenceSession) -> dict[str, Any]:
+    parsed: dict[str, Any] = json.loads(sess.get_modelmeta().custom_metadata_map[CARD_KEY])
+    return parsed
 
 
-def onnx_nodes(path: str) -> list:
+def onnx_nodes(path: str) -> list[onnx.NodeProto]:
     import onnx
 
     return list(onnx.load(path).graph.node)
 
 
-def neutral_observation(c: dict) -> np.ndarray:
+def neutral_observation(c: dict[str, Any]) -> np.ndarray:
     """A valid observation of one row: zeros, unit quaternions where the layout has them."""
     inp = c["inputs"][0]
     row = np.zeros((1, inp["shape"][1]), dtype=np.float64)
@@ -50,7 +55,7 @@ def neutral_observation(c: dict) -> np.ndarray:
     return row
 
 
-def bench(sess: ort.InferenceSession, obs: np.ndarray, runs: int) -> dict:
+def bench(sess: ort.InferenceSession, obs: np.ndarray, runs: int) -> dict[str, float]:
     """Latency of single-row calls: median, 1st and 99th percentile (µs) after a warm-up."""
     feed = {sess.get_inputs()[0].name: obs[:1]}
     for _ in range(min(runs, 500)):
@@ -86,7 +91,7 @@ def call_overhead(runs: int) -> float:
     return bench(sess, np.zeros((1, 1)), runs)["median_us"]
 
 
-def loaded() -> dict:
+def loaded() -> dict[str, bool]:
     return {m: m in sys.modules for m in ("mujoco", "torch", "prism_core")}
 
 
@@ -99,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     sess = session(a.model)
     c = card(sess)
-    report: dict = {"scenario": c["scenario"], "alpha": c["decision"]["alpha"]}
+    report: dict[str, Any] = {"scenario": c["scenario"], "alpha": c["decision"]["alpha"]}
     if a.obs:
         obs = np.load(a.obs)
         v, stop = sess.run(["v_hat", "stoppable"], {"observation": obs})

@@ -130,7 +130,9 @@ class Replay:
             nu = self.batch.bind("ctrl").shape[1]
             control = np.empty((n, length, nu))
             for j, i in enumerate(items):
-                seq = np.repeat(outcomes[i].controls, self.decimation, axis=0)
+                recorded = outcomes[i].controls
+                assert recorded is not None  # the labeling run recorded them (record_controls)
+                seq = np.repeat(recorded, self.decimation, axis=0)
                 control[j, : len(seq)] = seq
                 control[j, len(seq) :] = seq[-1]
             ids = np.arange(n, dtype=np.int32)

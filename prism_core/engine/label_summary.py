@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,7 @@ SEVERITY: dict[str, tuple[str, ...]] = {
     "min_pelvis_z": ("min", "median"),
     "peak_tilt": ("median", "max"),
 }
-_STAT = {"min": np.min, "median": np.median, "max": np.max}
+_STAT: dict[str, Callable[[np.ndarray], Any]] = {"min": np.min, "median": np.median, "max": np.max}
 
 
 def is_excluded(label: Label, exclude_nominal_contact: bool = True) -> bool:

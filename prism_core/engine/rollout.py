@@ -225,8 +225,8 @@ class RolloutEngine:
         g.ctrl[ids] = u
         if self.record_controls:
             applied = g.ctrl[ids]
-            for r, item in enumerate(g.item[ids].tolist()):
-                self._controls.setdefault(item, []).append(applied[r])
+            for row, item in enumerate(g.item[ids].tolist()):
+                self._controls.setdefault(item, []).append(applied[row])
         self.stats.control_time += time.perf_counter() - c0
 
     def _launch(self, g: _Group) -> None:
@@ -257,8 +257,8 @@ class RolloutEngine:
         bad |= g.batch.warning[ids, :, 1].sum(axis=1) > 0
         if self.record_states:
             after = g.state[ids]  # a copy: the rows as the period left them
-            for r, item in enumerate(g.item[ids].tolist()):
-                self._states.setdefault(item, []).append(after[r])
+            for row, item in enumerate(g.item[ids].tolist()):
+                self._states.setdefault(item, []).append(after[row])
         for b in rec.values():
             b[bad] = 0  # rows of failed sims hold garbage; keep the judge's arithmetic clean
         t = (before[:, None] + np.arange(1, dec + 1)[None, :]) * h
@@ -285,7 +285,7 @@ class RolloutEngine:
             g.verdict[slot] = int(reason[r])
             g.verdict_time[slot] = float(dtime[r])
             g.verdict_steps[slot] = int(before[r] + sub[r] + 1)
-            g.offence[slot] = self._replay(g, r, slot, int(sub[r]), ctx.judge, why)
+            g.offence[slot] = self._replay(g, int(r), slot, int(sub[r]), ctx.judge, why)
         # timeout the judge left open: the period that crossed t_max ends the rollout
         late = ~decided & ~bad & (t[:, -1] >= ctx.t_max - 1e-9)
         reason[late] = REASONS.index(Reason.TIMEOUT)

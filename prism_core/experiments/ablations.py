@@ -12,7 +12,7 @@ gains ↑ = the wider kp [0.6, 1.4], kd [0.75, 1.25]. The monitor is trained und
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from prism_core.experiments.common import (
     write_report,
 )
 from prism_core.learning.metrics import alpha_sweep, evaluate, pct
+
+if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn
+    from matplotlib.figure import Figure
 
 PERTURBATIONS: dict[str, dict[str, tuple[float, float]]] = {
     "None (default)": {},
@@ -190,7 +193,7 @@ def alpha(
     return data
 
 
-def _alpha_figure(v: np.ndarray, y: np.ndarray):
+def _alpha_figure(v: np.ndarray, y: np.ndarray) -> Figure:
     import matplotlib
 
     matplotlib.use("Agg")

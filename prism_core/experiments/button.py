@@ -20,11 +20,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from prism_core.campaign import CampaignStore, LabelKey
+from prism_core.engine.trajectory import Trajectory
 from prism_core.experiments.evidence import Scored, scored
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.reliability import (
@@ -37,6 +38,9 @@ from prism_core.learning.reliability import (
 )
 from prism_core.learning.risk import ButtonRisk, button_risk, design_weights, intervals_overlap
 from prism_core.learning.stats import Interval, bootstrap_statistic, cluster_codes
+
+if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn
+    from matplotlib.figure import Figure
 
 
 def weighted_ece(p: np.ndarray, y: np.ndarray, w: np.ndarray, n_bins: int = N_BINS) -> float:
@@ -123,7 +127,7 @@ def calibration_section(cals: Sequence[CalibratedMonitor], seed: int = 0) -> dic
     return out
 
 
-def reliability_figure(section: dict[str, Any], title: str):
+def reliability_figure(section: dict[str, Any], title: str) -> Figure:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -171,6 +175,12 @@ class RiskPair:
     prism_kind: list[str]  # "coarse" | "fine" per PRISM label
 
 
+def _stored_trajectory(store: CampaignStore, key: str) -> Trajectory:
+    traj = store.get_trajectory(key)
+    assert traj is not None, key  # labels are stored only for trajectories stored before them
+    return traj
+
+
 def pair_labels(
     planner: Any, store: CampaignStore, monitor: Any, k_next: int
 ) -> tuple[Scored, list[LabelKey], dict[str, int], list[str]]:
@@ -179,7 +189,7 @@ def pair_labels(
     labels = store.get_labels(chosen)
     keys = [r for r in chosen if not planner.excluded(labels[r])]
     s = scored(planner, store, monitor, keys)
-    lengths = {t: len(store.get_trajectory(t)) for t in dict.fromkeys(r.trajectory for r in keys)}
+    lengths = {t: len(_stored_trajectory(store, t)) for t in dict.fromkeys(r.trajectory for r in keys)}
     stride = planner.cfg.coarse_stride
     kind = ["coarse" if r.state_index % stride == 0 else "fine" for r in keys]
     return s, keys, lengths, kind

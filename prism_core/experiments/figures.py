@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import matplotlib
 
@@ -11,10 +11,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
 
 from prism_core.learning.monitor import Monitor
 
-_PHASE_COLOURS = plt.get_cmap("Pastel1").colors
+
+def _listed_colours(name: str) -> Sequence[Any]:
+    cmap = plt.get_cmap(name)
+    assert isinstance(cmap, ListedColormap)  # the qualitative maps are lists of colours
+    return cast(Sequence[Any], cmap.colors)  # typed as any array-like; these are tuples of RGB tuples
+
+
+_PHASE_COLOURS = _listed_colours("Pastel1")
 
 
 def plane_coordinates(
@@ -44,7 +53,7 @@ def most_unsafe(session: Any, keys: Sequence[str]) -> str:
     return max(keys, key=lambda k: (int((~_test_labels(session, k)[1]).sum()), k))
 
 
-def safety_score_figure(session: Any, monitor: Monitor, key: str):
+def safety_score_figure(session: Any, monitor: Monitor, key: str) -> Figure:
     """V̂ over one full trajectory, phases shaded, true labels of the test states marked."""
     traj = session.trajectory(key)
     feats = session.planner.features(session.store, key)
@@ -82,7 +91,7 @@ def safety_score_figure(session: Any, monitor: Monitor, key: str):
     return fig
 
 
-def spatial_map_figure(session: Any, monitor: Monitor, keys: Sequence[str], bins: int = 40):
+def spatial_map_figure(session: Any, monitor: Monitor, keys: Sequence[str], bins: int = 40) -> Figure:
     """Left: labeled test states at their (x, y), by true label. Right: binned mean V̂, α contour."""
     sc = session.scenario
     phys, feats = [], []

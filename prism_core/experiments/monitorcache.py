@@ -25,6 +25,7 @@ from prism_core.provenance import library_versions
 def _code_digest() -> str:
     h = hashlib.sha256()
     for mod in (monitor, losses, monitor_config):
+        assert mod.__file__ is not None  # modules loaded from source files always have one
         h.update(Path(mod.__file__).read_bytes())
     return h.hexdigest()
 
@@ -32,7 +33,7 @@ def _code_digest() -> str:
 class MonitorCache:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
-        self._code = _code_digest() + library_versions()["torch"]
+        self._code = _code_digest() + str(library_versions()["torch"])  # torch is a hard dependency
         self.hits = 0
 
     def key(self, x: np.ndarray, y: np.ndarray, kw: dict[str, Any]) -> str:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -52,7 +52,11 @@ from prism_core.experiments.evidence import (
 from prism_core.experiments.figures import most_unsafe, safety_score_figure, spatial_map_figure
 from prism_core.experiments.streams import MAX_CAMPAIGNS, campaign_config
 from prism_core.learning.metrics import pct
+from prism_core.learning.risk import ButtonRisk
 from prism_core.learning.stats import N_BOOT
+
+if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn
+    from matplotlib.figure import Figure
 
 SessionFor = Callable[[int, CampaignConfig], Session]
 
@@ -336,7 +340,10 @@ def _summary_rows(summary: list[dict[str, Any]]) -> list[list[str]]:
 
 def _ratio_text(h: dict[str, Any]) -> str:
     lo, hi = h["ratio_ci"]
-    fmt = lambda x: "∞" if x is None or not np.isfinite(x) else f"{x:.2f}"  # noqa: E731
+
+    def fmt(x: float | None) -> str:
+        return "∞" if x is None or not np.isfinite(x) else f"{x:.2f}"
+
     return f"{fmt(h['ratio'])} [{fmt(lo)}, {fmt(hi)}]"
 
 
@@ -380,7 +387,19 @@ def _diff(d: dict[str, Any], metric: str) -> str:
     return f"{scale * e:+.{digits}f}{unit} [{scale * lo:+.{digits}f}, {scale * hi:+.{digits}f}]"
 
 
-def _markdown(config, n_camp, summary, head, acq, cal, risk, final_r, table, first, n_cmp) -> str:
+def _markdown(
+    config: CampaignConfig,
+    n_camp: int,
+    summary: list[dict[str, Any]],
+    head: dict[str, Any],
+    acq: dict[str, Any],
+    cal: dict[str, Any],
+    risk: dict[str, Any] | None,
+    final_r: ButtonRisk,
+    table: list[list[Any]],
+    first: dict[str, Any],
+    n_cmp: int,
+) -> str:
     n_test = first["rows"][-1].n_test
     parts = [
         f"# Table I — progressive refinement ({config.scenario}), {n_camp} campaign(s)\n",
@@ -489,7 +508,9 @@ def _calibration_md(cal: dict[str, Any]) -> str:
     )
 
 
-def _curve_figure(summary, positions, config, n_camp):
+def _curve_figure(
+    summary: list[dict[str, Any]], positions: list[list[Evaluated]], config: CampaignConfig, n_camp: int
+) -> Figure:
     import matplotlib
 
     matplotlib.use("Agg")

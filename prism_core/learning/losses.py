@@ -20,4 +20,5 @@ def bce(v_hat: np.ndarray, y: np.ndarray, eps: float = 1e-7) -> np.ndarray:
     """Per-sample binary cross-entropy ℓ(V̂, y), y = 1 for safe: the residual of Alg. 1."""
     p = np.clip(np.asarray(v_hat, dtype=np.float64), eps, 1 - eps)
     y = np.asarray(y, dtype=np.float64)
-    return -(y * np.log(p) + (1 - y) * np.log(1 - p))
+    loss: np.ndarray = -(y * np.log(p) + (1 - y) * np.log(1 - p))
+    return loss

@@ -145,11 +145,10 @@ def _clustered_cis(
 ) -> dict[str, Any]:
     safe, unsafe = y.astype(float), (~y).astype(float)
     # one seed for the three ratios: their replicates resample the same trajectories
-    kw = {"conf": conf, "seed": seed}
-    s = clustered_ratio((pred_safe & y).astype(float), safe, g, **kw)
-    u = clustered_ratio((~pred_safe & ~y).astype(float), unsafe, g, **kw)
-    f = clustered_ratio((pred_safe & ~y).astype(float), unsafe, g, **kw)
-    a = clustered_auroc(v, y, g, **kw)
+    s = clustered_ratio((pred_safe & y).astype(float), safe, g, conf=conf, seed=seed)
+    u = clustered_ratio((~pred_safe & ~y).astype(float), unsafe, g, conf=conf, seed=seed)
+    f = clustered_ratio((pred_safe & ~y).astype(float), unsafe, g, conf=conf, seed=seed)
+    a = clustered_auroc(v, y, g, conf=conf, seed=seed)
     return {
         "safe_acc_ci": (s.lo, s.hi),
         "unsafe_acc_ci": (u.lo, u.hi),
@@ -163,7 +162,7 @@ def _clustered_cis(
 def alpha_sweep(
     v_hat: np.ndarray,
     y: np.ndarray,
-    alphas: Sequence[float],
+    alphas: Sequence[float] | np.ndarray,
     groups: Sequence[Any] | np.ndarray | None = None,
 ) -> list[Metrics]:
     """Metrics at each α (Table IV); trajectory-clustered intervals when ``groups`` is given."""

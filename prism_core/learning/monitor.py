@@ -25,7 +25,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -36,6 +36,9 @@ from prism_core.learning.losses import class_weights
 from prism_core.learning.monitor_config import MonitorConfig
 from prism_core.learning.reliability import CalibrationMap
 from prism_core.provenance import provenance
+
+if TYPE_CHECKING:
+    import onnx
 
 FILE_FORMAT = "prism-monitor"
 FILE_VERSION = 1
@@ -57,7 +60,8 @@ class Standardizer:
         return cls(mean=mean, scale=np.where(std > 1e-8, std, 1.0))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return (x - self.mean) / self.scale
+        standardized: np.ndarray = (x - self.mean) / self.scale
+        return standardized
 
 
 def _mlp(n_in: int, hidden: tuple[int, ...]) -> nn.Sequential:
@@ -116,7 +120,8 @@ class Monitor:
 
     def predict_raw(self, x: np.ndarray) -> np.ndarray:
         """The ensemble's mean output before the calibration map."""
-        return self.member_scores(x).mean(axis=0)
+        mean: np.ndarray = self.member_scores(x).mean(axis=0)
+        return mean
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """V̂(x) ∈ [0, 1] for N feature rows (calibrated when a map has been fitted)."""
@@ -124,7 +129,8 @@ class Monitor:
 
     def disagreement(self, x: np.ndarray) -> np.ndarray:
         """Std of the members' V̂ (0 for a single net)."""
-        return self.member_scores(x).std(axis=0)
+        spread: np.ndarray = self.member_scores(x).std(axis=0)
+        return spread
 
     def decide(self, x: np.ndarray, alpha: float | None = None) -> np.ndarray:
         """True where the state is judged stoppable (V̂ ≥ α)."""
@@ -375,7 +381,7 @@ def _deterministic_torch() -> None:
     torch.use_deterministic_algorithms(True)
 
 
-def _onnx_graph(mon: Monitor):
+def _onnx_graph(mon: Monitor) -> onnx.ModelProto:
     """The features graph: features (N, F) float32 -> V̂ (N, 1) float32, with the deployable
     monitor's head (``prism_core.deploy.head``: standardizer, nets, mean, calibration) inside."""
     from prism_core.deploy.head import monitor_head

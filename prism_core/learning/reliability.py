@@ -73,11 +73,13 @@ class CalibrationMap:
         if self.kind == "temperature":
             q = np.clip(p, LOGIT_EPS, 1.0 - LOGIT_EPS)
             z = np.log(q / (1.0 - q)) / self.temperature + self.bias
-            return 1.0 / (1.0 + np.exp(-z))
+            calibrated: np.ndarray = 1.0 / (1.0 + np.exp(-z))
+            return calibrated
         x = np.asarray(self.knots_x, dtype=np.float64)
         y = np.asarray(self.knots_y, dtype=np.float64)
         ramps = np.clip((p[..., None] - x[:-1]) / np.diff(x), 0.0, 1.0)
-        return y[0] + ramps @ np.diff(y)
+        interpolated: np.ndarray = y[0] + ramps @ np.diff(y)
+        return interpolated
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -165,7 +167,9 @@ def fit_temperature(p_raw: np.ndarray, y: np.ndarray, ridge: float = 1e-3) -> Ca
         u = a * z + b  # -log sigmoid(±u), stably
         return float(np.sum(np.logaddexp(0.0, -u) * t + np.logaddexp(0.0, u) * (1 - t)))
 
-    nll_ridged = lambda a, b: nll(a, b) + 0.5 * ridge * ((a - 1.0) ** 2 + b * b)  # noqa: E731
+    def nll_ridged(a: float, b: float) -> float:
+        return nll(a, b) + 0.5 * ridge * ((a - 1.0) ** 2 + b * b)
+
     a, b = 1.0, 0.0  # start at the identity
     cur = nll_ridged(a, b)
     for _ in range(100):

@@ -51,7 +51,8 @@ def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndar
     mid = (uniq[1:] + uniq[:-1]) / 2.0  # boundaries half-way between neighbouring labeled states
     lo = np.r_[-0.5, mid]
     hi = np.r_[mid, n_states - 0.5]
-    return ((hi - lo) / cnt)[inv]
+    lengths: np.ndarray = ((hi - lo) / cnt)[inv]
+    return lengths
 
 
 def design_weights(

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from prism_core.replay.encode import write_strip, write_video
 from prism_core.replay.record import Recording, ReplayRequest, check_reproduces, record
-from prism_core.replay.render import RenderOptions, ReplayRenderer, strip_times
+from prism_core.replay.render import Frame, RenderOptions, ReplayRenderer, strip_times
 from prism_core.scenarios.base import Scenario
 
 #: (stage, done, total): "rollout" then "frames"
@@ -28,7 +29,7 @@ class ReplayResult:
     def seconds_per_frame(self) -> float:
         return self.render_s / max(1, self.frames)
 
-    def summary(self) -> dict[str, object]:
+    def summary(self) -> dict[str, Any]:
         lab = self.recording.label
         return {
             "out": str(self.path), "kind": self.kind, "bytes": self.path.stat().st_size,
@@ -70,7 +71,7 @@ def replay(scenario: Scenario, req: ReplayRequest, out: Path, *, strip: int = 0,
         else:
             counted = [0]
 
-            def frames():  # counts what was encoded
+            def frames() -> Iterator[Frame]:  # counts what was encoded
                 for f in renderer.frames(rec, None, tick):
                     counted[0] += 1
                     yield f

@@ -14,7 +14,7 @@ JSON messages come with a JSON Schema, ROS 2 messages (CDR) with their ``.msg`` 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -58,7 +58,7 @@ def _messages(s: ScoredLog) -> Iterator[tuple[int, str, dict[str, Any]]]:
     """(log_time_ns, topic, fields) of every PRISM message, in time order."""
     prev: bool | None = None
     for i in range(len(s)):
-        fields = {
+        fields: dict[str, Any] = {
             "stamp_ns": int(s.stamp_ns[i]),
             "v_hat": float(s.v_hat[i]),
             "stoppable": bool(s.stoppable[i]),
@@ -74,6 +74,7 @@ def _messages(s: ScoredLog) -> Iterator[tuple[int, str, dict[str, Any]]]:
 
 class _Encoder:
     def __init__(self, w: McapWriter, encoding: str) -> None:
+        self._encode: Callable[[dict[str, Any]], bytes]
         if encoding == "json":
             sid = w.register_schema(JSON_SCHEMA_NAME, "jsonschema", json.dumps(JSON_SCHEMA).encode())
             self._encode = lambda f: json.dumps(f).encode()
@@ -124,10 +125,10 @@ def write_scored_mcap(
     own = isinstance(source, str | Path)
     if isinstance(source, bytes):
         fh: IO[bytes] = io.BytesIO(source)
-    elif own:
+    elif isinstance(source, str | Path):
         fh = open(source, "rb")  # noqa: SIM115 - closed below
     else:
-        fh = source  # type: ignore[assignment]
+        fh = source
         fh.seek(0)
     w = McapWriter(out, compression=CompressionType.ZSTD)
     w.start(profile="", library="prism score")

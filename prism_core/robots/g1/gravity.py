@@ -152,9 +152,12 @@ class UpperBodyGravity:
         return axes, ps, coms, rs
 
     @staticmethod
-    def _joint_torques(axes, anchors, m_sub, mc_sub, gravity) -> np.ndarray:
+    def _joint_torques(
+        axes: np.ndarray, anchors: np.ndarray, m_sub: np.ndarray, mc_sub: np.ndarray, gravity: np.ndarray
+    ) -> np.ndarray:
         lever = mc_sub - m_sub[..., None] * anchors
-        return -np.einsum("bij,bij->bi", axes, _cross(lever, gravity))
+        torques: np.ndarray = -np.einsum("bij,bij->bi", axes, _cross(lever, gravity))
+        return torques
 
     def _torques(self, qpos: np.ndarray, weights: np.ndarray) -> np.ndarray:
         axes, anchors, coms, _ = self._kinematics(qpos)

@@ -95,7 +95,7 @@ def build_g1_spec(asset_dir: Path | None = None, visual: bool = False, floor: bo
 
 def default_qpos(model: mujoco.MjModel, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> np.ndarray:
     """qpos of the robot standing in the default pose at (x, y) facing ``yaw``."""
-    qpos = model.qpos0.copy()
+    qpos: np.ndarray = model.qpos0.copy()
     qpos[0:3] = (x, y, C.PELVIS_HEIGHT)
     qpos[3:7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
     qpos[robot_qpos_index(model)] = C.DEFAULT_POSE

@@ -27,7 +27,8 @@ def _batched_model_bytes(path: Path) -> bytes:
         dim0.ClearField("dim_value")
         dim0.dim_param = "batch"
     del model.graph.value_info[:]  # intermediate shapes recorded with batch 1
-    return model.SerializeToString()
+    serialized: bytes = model.SerializeToString()
+    return serialized
 
 
 class VelocityPolicy:
@@ -51,14 +52,18 @@ class VelocityPolicy:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(obs, dtype=np.float32)
-        return self.session.run([self.output_name], {self.input_name: x})[0].astype(np.float64)
+        actions: np.ndarray = self.session.run([self.output_name], {self.input_name: x})[0].astype(np.float64)
+        return actions
 
 
 def quat_rotate_inverse(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate world vectors v (B, 3) into the frames of unit quaternions quat (B, 4) (w, x, y, z)."""
     w = quat[:, :1]
     u = quat[:, 1:4]
-    return v * (2 * w**2 - 1) - 2 * w * np.cross(u, v) + 2 * u * np.sum(u * v, axis=1, keepdims=True)
+    rotated: np.ndarray = (
+        v * (2 * w**2 - 1) - 2 * w * np.cross(u, v) + 2 * u * np.sum(u * v, axis=1, keepdims=True)
+    )
+    return rotated
 
 
 GRAVITY_W = np.array([0.0, 0.0, -1.0])
@@ -93,4 +98,5 @@ def observation(
 
 
 def action_to_target(action: np.ndarray) -> np.ndarray:
-    return C.DEFAULT_POSE + C.ACTION_SCALE * action
+    target: np.ndarray = C.DEFAULT_POSE + C.ACTION_SCALE * action
+    return target
