@@ -430,7 +430,7 @@ class CampaignPlanner:
 
     # -- helpers ------------------------------------------------------------------------------
 
-    def requests(self, key: str, indices: Sequence[int]) -> list[LabelKey]:
+    def requests(self, key: str, indices: Sequence[int] | np.ndarray) -> list[LabelKey]:
         return [
             LabelKey(key, int(i), dr_seed_for(self.cfg.seed, key, int(i), r))
             for i in indices

@@ -50,7 +50,8 @@ class LocalExecutor:
         self.nthread = nthread
 
     def nominal(self, seed: int) -> Trajectory:
-        return self.scenario.nominal(seed)
+        traj: Trajectory = self.scenario.nominal(seed)
+        return traj
 
     def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
         from prism_core.engine.labeling import StateRef, label_states

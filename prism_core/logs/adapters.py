@@ -32,7 +32,8 @@ UNLABELED = "unlabeled"  # phase of log samples before the first phase marker (o
 
 
 class LogAdapter(Protocol):
-    has_base: bool
+    @property
+    def has_base(self) -> bool: ...
 
     def joint_names(self, scenario: Scenario) -> list[str]: ...
 
@@ -100,7 +101,7 @@ class MujocoRobotAdapter:
         return list(self.joints)
 
     def rate_hz(self, scenario: Scenario) -> float:
-        return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
+        return 1.0 / float(scenario.model().opt.timestep * scenario.control_decimation)
 
     def log_scene(self, scenario: Scenario, traj: Trajectory) -> dict[str, Any]:
         """The ``scene`` to ship beside an exported log so that it can be imported again."""

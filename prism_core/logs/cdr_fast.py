@@ -41,6 +41,7 @@ class _Cursor:
         self.align(4)
         if self.off + 4 > len(self.buf):
             raise _Short
+        v: int
         (v,) = _U32.unpack_from(self.buf, self.off)
         self.off += 4
         return v
@@ -49,6 +50,7 @@ class _Cursor:
         self.align(4)
         if self.off + 4 > len(self.buf):
             raise _Short
+        v: int
         (v,) = _I32.unpack_from(self.buf, self.off)
         self.off += 4
         return v
@@ -67,7 +69,7 @@ class _Cursor:
         self.align(8)
         if self.off + 8 * n > len(self.buf):
             raise _Short
-        out = np.frombuffer(self.buf, dtype="<f8", count=n, offset=self.off).tolist()
+        out: list[float] = np.frombuffer(self.buf, dtype="<f8", count=n, offset=self.off).tolist()
         self.off += 8 * n
         return out
 
@@ -272,4 +274,5 @@ def same_message(fast: Any, generic: Any) -> bool:
         return all(same_message(a, b) for a, b in zip(fast, generic, strict=True))
     if isinstance(fast, float):
         return isinstance(generic, float) and (fast == generic or (fast != fast and generic != generic))
-    return fast == generic
+    equal: bool = fast == generic
+    return equal

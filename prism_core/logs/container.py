@@ -39,12 +39,13 @@ _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MSG_HEAD = _MSG.size
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
 _FLUSH_BYTES = 4 * 2**20  # unchunked messages are handed over in batches of about this size
-_PARSED: dict[int, Callable[[ReadDataStream], object]] = {
+# each record's reader: called with the stream (Message.read also with the record's length)
+_PARSED: dict[int, Callable[..., object]] = {
     Opcode.HEADER: Header.read,
     Opcode.FOOTER: Footer.read,
     Opcode.SCHEMA: Schema.read,
     Opcode.CHANNEL: Channel.read,
-    Opcode.MESSAGE: Message.read,  # type: ignore[dict-item]  (called with the length too)
+    Opcode.MESSAGE: Message.read,
     Opcode.CHUNK: Chunk.read,
     Opcode.DATA_END: DataEnd.read,
 }
@@ -206,7 +207,7 @@ class _Scanner:
         but their bytes still count for the data section's CRC."""
         fh, size = self.fh, self.size
         fh.seek(len(MAGIC))
-        pos = len(MAGIC)
+        pos: int = len(MAGIC)
         crc = zlib.crc32(MAGIC)
         while True:
             head = fh.read(9)

@@ -20,13 +20,13 @@ if TYPE_CHECKING:
 
 def scenario_rate_hz(scenario: Scenario) -> float:
     """The rate of the scenario's nominal trajectories: one state per controller period."""
-    return 1.0 / (scenario.model().opt.timestep * scenario.control_decimation)
+    return 1.0 / float(scenario.model().opt.timestep * scenario.control_decimation)
 
 
 def scenario_row_bytes(scenario: Scenario) -> int:
     """Bytes one resampled state takes in a trajectory: physics row, controller row, time, phase."""
     model = scenario.model()
-    physics = mujoco.mj_stateSize(model, scenario.state_spec)
+    physics: int = mujoco.mj_stateSize(model, scenario.state_spec)
     controller = scenario.controller_dim or 0
     return 8 * (physics + controller + 1) + 2
 

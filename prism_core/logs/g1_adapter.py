@@ -16,6 +16,7 @@ state consistent with the motion rather than from a zero action.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -25,7 +26,7 @@ from prism_core.engine.state_layout import state_slices
 from prism_core.engine.trajectory import Trajectory
 from prism_core.logs.adapters import MujocoRobotAdapter
 from prism_core.logs.g1_scene import G1Scene, parse_scene
-from prism_core.logs.model import RobotStates
+from prism_core.logs.model import PhaseMarker, RobotStates
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario
@@ -114,7 +115,12 @@ class G1LogAdapter(MujocoRobotAdapter):
         return parse_scene(scene).notes()
 
     def trajectory_from_robot_states(
-        self, scenario: Scenario, states: RobotStates, scene: dict[str, Any], rate_hz: float, phases=()
+        self,
+        scenario: Scenario,
+        states: RobotStates,
+        scene: dict[str, Any],
+        rate_hz: float,
+        phases: Sequence[PhaseMarker] = (),
     ) -> Trajectory:
         s = parse_scene(scene)
         traj = super().trajectory_from_robot_states(scenario, states, scene, rate_hz, phases)
@@ -198,7 +204,20 @@ def _hold_object(
         )
 
 
-def _set_object(model, data, traj, i, qa, va, eq, pos, quat, lin, ang, active: bool) -> None:
+def _set_object(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    traj: Trajectory,
+    i: int | np.integer[Any],
+    qa: int,
+    va: int,
+    eq: int,
+    pos: np.ndarray,
+    quat: np.ndarray,
+    lin: np.ndarray,
+    ang: np.ndarray,
+    active: bool,
+) -> None:
     mujoco.mj_setState(model, data, traj.physics[i], traj.state_spec)
     data.qpos[qa : qa + 3], data.qpos[qa + 3 : qa + 7] = pos, quat
     data.qvel[va : va + 3], data.qvel[va + 3 : va + 6] = lin, ang

@@ -71,7 +71,7 @@ class Grid:
             keep[1:-1] = first < hi
         else:
             rel = (u - u[0]).astype(np.float64) + self._phase(int(u[0]))
-            p = self._period_f
+            period = self._period_f
             lo, hi = rel[:-2], rel[2:]
-            keep[1:-1] = np.floor((hi + _MARGIN_NS) / p) >= np.ceil((lo - _MARGIN_NS) / p)
+            keep[1:-1] = np.floor((hi + _MARGIN_NS) / period) >= np.ceil((lo - _MARGIN_NS) / period)
         return keep[inverse]

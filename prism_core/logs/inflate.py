@@ -21,7 +21,8 @@ def decompress(compression: str, data: bytes, size: int, *, partial: bool) -> by
             import lz4.frame
 
             dec = lz4.frame.LZ4FrameDecompressor()
-            return dec.decompress(data, max_length=size + 1)
+            decompressed: bytes = dec.decompress(data, max_length=size + 1)
+            return decompressed
     except LogFormatError:
         raise
     except Exception as exc:  # decompressors on corrupt input raise their own error types

@@ -114,10 +114,10 @@ def _read(source: Source, a: _Args, lazy: Grid | None) -> RobotLog:
     sources = [clock.Source(_label(g, len(st.joints) > 1), g.times, g.all_times) for g in groups]
     if st.odom is not None:
         sources.append(clock.Source(st.odom.topic, st.odom.times, st.odom.all_times))
-    for s in sources:
-        if len(s.all_times) < 2:
+    for src in sources:
+        if len(src.all_times) < 2:
             raise LogFormatError(
-                f"log too short: {s.label} has {len(s.all_times)} message; at least 2 are needed"
+                f"log too short: {src.label} has {len(src.all_times)} message; at least 2 are needed"
             )
     if st.incomplete:
         raise ReadAgain
@@ -226,7 +226,8 @@ def _rows(arr: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """``arr[rows]``, without a copy when the rows are all of them in order (the usual case)."""
     if len(rows) == len(arr) and (len(rows) == 0 or (rows[0] == 0 and np.all(np.diff(rows) == 1))):
         return arr
-    return arr[rows]
+    picked: np.ndarray = arr[rows]
+    return picked
 
 
 def _label(g: JointGroup, several: bool) -> str:

@@ -17,7 +17,8 @@ def lerp(t_src: np.ndarray, y: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
     """Linear interpolation of the rows of y (N, k) at t_dst; needs N >= 2."""
     idx, a = _bracket(t_src, t_dst)
     a = a[:, None]
-    return y[idx] * (1.0 - a) + y[idx + 1] * a
+    interpolated: np.ndarray = y[idx] * (1.0 - a) + y[idx + 1] * a
+    return interpolated
 
 
 def slerp(t_src: np.ndarray, q: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
@@ -34,14 +35,16 @@ def slerp(t_src: np.ndarray, q: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
     w0 = np.where(near, 1.0 - a, np.sin((1.0 - a) * theta) / safe)
     w1 = np.where(near, a, np.sin(a * theta) / safe)
     out = w0[:, None] * q0 + w1[:, None] * q1
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+    unit: np.ndarray = out / np.linalg.norm(out, axis=1, keepdims=True)
+    return unit
 
 
 def finite_difference(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """dy/dt of the rows of y (N, k), second order inside, first order at the ends."""
     if len(t) < 2:
         return np.zeros_like(y)
-    return np.gradient(y, t, axis=0)
+    derivative: np.ndarray = np.gradient(y, t, axis=0)
+    return derivative
 
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
@@ -59,12 +62,14 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Body-frame vectors (N, 3) expressed in the world frame."""
-    return np.einsum("nij,nj->ni", quat_to_mat(q), v)
+    world: np.ndarray = np.einsum("nij,nj->ni", quat_to_mat(q), v)
+    return world
 
 
 def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """World-frame vectors (N, 3) expressed in the body frame."""
-    return np.einsum("nji,nj->ni", quat_to_mat(q), v)
+    body: np.ndarray = np.einsum("nji,nj->ni", quat_to_mat(q), v)
+    return body
 
 
 def uniform_grid(t_start: float, t_end: float, rate_hz: float) -> np.ndarray:

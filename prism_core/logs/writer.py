@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -52,7 +53,7 @@ def _write(log: RobotLog, fh: IO[bytes], encoding: str, start_ns: int) -> None:
         _write_ros(events, fh)
 
 
-def _events(log: RobotLog, start_ns: int):
+def _events(log: RobotLog, start_ns: int) -> Iterator[tuple[int, str, str, Any]]:
     """(t_ns, topic, kind, payload) of every message to write."""
     st = log.states
     t_ns = start_ns + np.round(st.time * 1e9).astype(np.int64)

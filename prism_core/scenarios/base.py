@@ -211,7 +211,7 @@ class Scenario(ABC):
         return adapter_for(self).robot_states(self, traj)
 
     def trajectory_from_robot_states(
-        self, states: RobotStates, scene: dict, rate_hz: float, phases: Sequence[PhaseMarker] = ()
+        self, states: RobotStates, scene: dict[str, Any], rate_hz: float, phases: Sequence[PhaseMarker] = ()
     ) -> Trajectory:
         """Physics rows from robot-level states; everything else (objects, furniture) from ``scene``."""
         from prism_core.logs.adapters import adapter_for

@@ -24,7 +24,7 @@ fallback can have states from which an E-stop hits the wall.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, overload
 
 import mujoco
 import numpy as np
@@ -75,8 +75,13 @@ _XML = f"""
 """
 
 
-def gap_of(x: np.ndarray) -> np.ndarray:
-    return WALL_X - (np.asarray(x) + HALF)
+@overload
+def gap_of(x: float) -> float: ...
+@overload
+def gap_of(x: np.ndarray) -> np.ndarray: ...
+def gap_of(x: float | np.ndarray) -> float | np.ndarray:
+    gap: float | np.ndarray = WALL_X - (np.asarray(x) + HALF)
+    return gap
 
 
 class BrakeFallback(FallbackController):
@@ -189,12 +194,14 @@ class BlockBrakeScenario(Scenario):
     def boundary_distance(self, physics: np.ndarray) -> np.ndarray:
         """Gap left after a continuum stop, metres: > 0 stoppable, < 0 crashes."""
         x, v = self.position_velocity(physics)
-        return gap_of(x) - np.maximum(v, 0.0) ** 2 / (2 * A_MAX)
+        gap: np.ndarray = gap_of(x) - np.maximum(v, 0.0) ** 2 / (2 * A_MAX)
+        return gap
 
     def boundary_tolerance(self, physics: np.ndarray) -> np.ndarray:
         """Bound on |simulated - continuum| stopping distance (see the module docstring)."""
         _, v = self.position_velocity(physics)
-        return TIMESTEP * np.abs(v) + MASS * F_BRAKE / KV**2 + 1e-4
+        tolerance: np.ndarray = TIMESTEP * np.abs(v) + MASS * F_BRAKE / KV**2 + 1e-4
+        return tolerance
 
     def true_stoppable(self, physics: np.ndarray) -> np.ndarray:
         """The closed-form label (True = safe) of trigger rows; exact away from the boundary."""
@@ -223,7 +230,7 @@ class BlockBrakeScenario(Scenario):
         v_c = float(rng.uniform(0.8, 2.6))
         dist = gap_of(x0) - final_gap
         # shrink the cruise speed if the profile would not fit into the track
-        v_fit = np.sqrt(2 * dist / (1 / a_acc + 1 / a_dec))
+        v_fit = float(np.sqrt(2 * dist / (1 / a_acc + 1 / a_dec)))
         v_c = float(min(v_c, 0.95 * v_fit))
         return {"x0": x0, "final_gap": final_gap, "a_acc": a_acc, "a_dec": a_dec, "v_cruise": v_c,
                 "rest": float(rng.uniform(0.3, 0.8))}

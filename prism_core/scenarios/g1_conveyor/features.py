@@ -20,10 +20,11 @@ PARKED_BEYOND = 20.0  # a place area farther than this from the robot is the unu
 
 def yaw_of(quat: np.ndarray) -> np.ndarray:
     w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    yaw: np.ndarray = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return yaw
 
 
-def relative_pose(base_xy, base_yaw, xy, yaw) -> np.ndarray:
+def relative_pose(base_xy: np.ndarray, base_yaw: np.ndarray, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     d = xy - base_xy
     c, s = np.cos(base_yaw), np.sin(base_yaw)
     rel_yaw = (yaw - base_yaw + np.pi) % (2 * np.pi) - np.pi

@@ -58,7 +58,8 @@ def tilt_of(quat: np.ndarray) -> np.ndarray:
     """Angle between the pelvis z axis and the world vertical, for (..., 4) quaternions."""
     x, y = quat[..., 1], quat[..., 2]
     zz = 1 - 2 * (x * x + y * y)
-    return np.arccos(np.clip(zz, -1.0, 1.0))
+    tilt: np.ndarray = np.arccos(np.clip(zz, -1.0, 1.0))
+    return tilt
 
 
 def subtree(model: mujoco.MjModel, root: int) -> set[int]:

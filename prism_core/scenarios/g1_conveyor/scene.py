@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -239,9 +240,10 @@ class SceneParams:
     arm_time: float
     leave_back_time: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-shaped (tuples as lists), so it survives the trajectory file unchanged."""
-        return json.loads(json.dumps(asdict(self)))
+        shaped: dict[str, Any] = json.loads(json.dumps(asdict(self)))
+        return shaped
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -291,7 +293,7 @@ def sample_scene(seed: int, kin: Kinematics) -> SceneParams:
     pedge = pstand + place_stand_off * np.array([np.cos(place_yaw), np.sin(place_yaw)])
     return SceneParams(
         seed=int(seed),
-        start=tuple(float(v) for v in start),
+        start=(float(start[0]), float(start[1]), float(start[2])),
         cart=(float(edge[0]), float(edge[1]), float(cart_yaw)),
         cart_height=cart_height,
         object_xy_setback=(float(setback), float(lateral)),

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -73,9 +74,10 @@ class WarehouseDay:
     spills: list[Spill] = field(default_factory=list)
     calm: int = 0
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-shaped, so it survives the trajectory file unchanged."""
-        return json.loads(json.dumps(asdict(self)))
+        shaped: dict[str, Any] = json.loads(json.dumps(asdict(self)))
+        return shaped
 
     def calmer(self, culprit: tuple[int, int] | None) -> WarehouseDay:
         """The day rerun after the nominal robot fell: the event that came last before the fall

@@ -11,6 +11,7 @@ fallback controller does not: it knows nothing of the scene, the load included.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -127,7 +128,7 @@ def _fall_time(model: mujoco.MjModel, state_spec: int, time: np.ndarray, physics
 
 def run_day(
     model: mujoco.MjModel, controller: G1Controller, day: WarehouseDay, state_spec: int
-) -> tuple[WarehouseDay, list[dict], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+) -> tuple[WarehouseDay, list[dict[str, Any]], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """The day's nominal run, rerun calmer while the nominal robot falls.
 
     Returns the day as run, the traffic events as they happened (time of the row that carries
@@ -141,10 +142,13 @@ def run_day(
             made.append(WarehouseScript(day, data))
             return made[-1]
 
+        def setup(m: mujoco.MjModel, d: mujoco.MjData, day: WarehouseDay = day) -> None:
+            lay_patches(m, d, day)
+
         run = run_nominal(
             model, controller, day.task, state_spec,
             script=script,
-            setup=lambda m, d, day=day: lay_patches(m, d, day),
+            setup=setup,
             arm_load=load,
             max_seconds=MAX_SECONDS,
         )

@@ -45,7 +45,8 @@ TOTE_MASS = 1.5
 
 def patch_park(k: int) -> np.ndarray:
     """Where an unused patch lies: far from everything, apart from the parked furniture."""
-    return PARK + np.array([10.0 + 4.0 * k, -10.0, 0.0])
+    parked: np.ndarray = PARK + np.array([10.0 + 4.0 * k, -10.0, 0.0])
+    return parked
 
 
 def _add_patch(spec: mujoco.MjSpec, k: int, kind: PatchKind) -> None:
