@@ -28,17 +28,20 @@ install: $(BIN)/.installed
 demo: $(BIN)/.installed
 	$(BIN)/prism demo --out $(OUT)
 
-# the whole suite: lint, then every test (services started, Chromium installed if needed)
+# the whole suite: lint, type-check (mypy strict on prism_core, [tool.mypy]), then every test
+# (services started, Chromium installed if needed)
 test: $(BIN)/.installed
 	scripts/ensure-services
 	scripts/ensure-chromium
 	$(BIN)/ruff check .
+	$(BIN)/python -m mypy
 	$(BIN)/python -m pytest
 
 # the unit lane: everything but the tests marked slow (whole campaigns, real-process fault tests)
 test-fast: $(BIN)/.installed
 	scripts/ensure-services
 	$(BIN)/ruff check .
+	$(BIN)/python -m mypy
 	$(BIN)/python -m pytest -m "not slow"
 
 # re-resolve every dependency to its newest allowed version with hashes; review and commit the diff

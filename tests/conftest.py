@@ -8,6 +8,7 @@ is a failure with the asset module's own message, not a skip: a green run must m
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
 import pytest
 
@@ -19,3 +20,26 @@ def g1_assets():
     from prism_core.assets import g1_asset_dir
 
     return g1_asset_dir()
+
+
+@pytest.fixture(autouse=True)
+def _restore_registries() -> Iterator[None]:
+    """A test that registers a scenario or a log adapter leaves the registries as it found them.
+
+    ``get_scenario`` caches built scenarios; its cache is cleared only when a registration changed
+    (rebuilding the G1 scenes for every test would cost minutes)."""
+    from prism_core import scenarios
+    from prism_core.logs import adapters
+
+    # the built-in ones register on first use: load them first, or restoring would drop them for good
+    scenarios._load_builtin()
+    adapters._load_builtin()
+    factories, log_adapters = dict(scenarios._FACTORIES), dict(adapters._ADAPTERS)
+    yield
+    if factories != scenarios._FACTORIES:
+        scenarios._FACTORIES.clear()
+        scenarios._FACTORIES.update(factories)
+        scenarios.get_scenario.cache_clear()
+    if log_adapters != adapters._ADAPTERS:
+        adapters._ADAPTERS.clear()
+        adapters._ADAPTERS.update(log_adapters)
