@@ -3,7 +3,7 @@ features (gap to the wall, speed, drive) as ONNX nodes."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -12,6 +12,7 @@ from prism_core.deploy.ops import GraphBuilder
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario
+    from prism_core.scenarios.block_brake import BlockBrakeScenario
 
 
 def block_layout() -> ObservationLayout:
@@ -26,7 +27,8 @@ def block_layout() -> ObservationLayout:
 
 
 def block_observe(scenario: Scenario, physics: np.ndarray, controller: np.ndarray) -> np.ndarray:
-    x, v = scenario.position_velocity(physics)  # type: ignore[attr-defined]
+    # this layout is block_brake's own (its deployment spec names it)
+    x, v = cast("BlockBrakeScenario", scenario).position_velocity(physics)
     controller = np.atleast_2d(controller)
     drive = controller[:, 0] if controller.shape[1] else np.zeros_like(x)
     return np.column_stack([x, v, drive])

@@ -17,7 +17,7 @@ state consistent with the motion rather than from a zero action.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import mujoco
 import numpy as np
@@ -30,6 +30,7 @@ from prism_core.logs.model import PhaseMarker, RobotStates
 
 if TYPE_CHECKING:
     from prism_core.scenarios.base import Scenario
+    from prism_core.scenarios.g1_conveyor import G1ConveyorScenario
 
 COMMAND_SMOOTHING = 0.5  # s, centred moving average of the base twist used as the velocity command
 
@@ -74,7 +75,7 @@ def _policy_memory(scenario: Scenario, states: RobotStates) -> np.ndarray:
     from prism_core.robots.g1 import constants as C
     from prism_core.robots.g1.policy import observation
 
-    policy = scenario.controller.policy  # type: ignore[attr-defined]
+    policy = cast("G1ConveyorScenario", scenario).controller.policy  # the G1 adapter serves G1 scenarios only
     n = len(states)
     rate = 1.0 / float(np.median(np.diff(states.time))) if n > 1 else 50.0
     win = max(1, round(COMMAND_SMOOTHING * rate))

@@ -9,7 +9,7 @@ path that decodes a message on its own and names what is wrong with it.
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -183,7 +183,8 @@ class JointDecoder(ChannelDecoder):
         cols = timing_cols(r.stamp, r.log_time, r.index)
         check_finite(pos, topic, "position", list(names), cols["index"])
         if all(v is not None for v in r.vel):
-            vel = floats(r.vel, n, lambda i: f"{topic}: message {r.index[i]}.velocity")  # type: ignore[arg-type]
+            logged = cast(list[list[float]], r.vel)  # every message has them (checked above)
+            vel = floats(logged, n, lambda i: f"{topic}: message {r.index[i]}.velocity")
             check_finite(vel, topic, "velocity", list(names), cols["index"])
         else:
             self._without_velocity(names)

@@ -88,6 +88,7 @@ class G1WarehouseScenario(G1ConveyorScenario):
     def _features(self) -> WarehouseFeatureMap:
         return WarehouseFeatureMap(self.model(), self.state_spec)
 
+    # a day, not the conveyor's SceneParams: this scenario's own nominal() and features() consume it
     def scene(self, seed: int) -> WarehouseDay:  # type: ignore[override]
         """The randomized day of one seed, before any calmer rerun."""
         return sample_day(seed, self._kinematics)
