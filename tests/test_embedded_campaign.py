@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ARGS = ["campaign", "run", "--scenario", "block_brake", "--iterations", "2", "--workers", "2"]
 
 
@@ -51,6 +53,7 @@ def _run_to_end(db: Path, cwd: Path) -> dict:
     return json.loads(stdout)
 
 
+@pytest.mark.slow  # a whole campaign with local worker processes, killed and resumed (minutes)
 def test_killed_campaign_resumes_without_relabeling(tmp_path: Path) -> None:
     db = tmp_path / "killed.db"
     proc = _prism(*ARGS, "--db", str(db), cwd=tmp_path)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from prism_core.cli import app
@@ -13,6 +14,7 @@ from prism_core.scenarios import get_scenario
 runner = CliRunner()
 
 
+@pytest.mark.slow  # PRISM and uniform campaigns end to end
 def test_experiment_real_writes_table_v_from_mcap_logs(tmp_path):
     out = tmp_path / "real"
     args = [

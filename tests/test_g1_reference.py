@@ -39,7 +39,7 @@ from prism_core.engine.state_layout import state_slices
 from prism_core.robots.g1 import constants as C
 from prism_core.scenarios import get_scenario
 
-pytestmark = pytest.mark.g1
+pytestmark = [pytest.mark.g1, pytest.mark.slow]  # a plain mj_step loop over G1 rollouts: 10-30 s per scenario
 
 H_REST = 0.2
 FOOT = re.compile(r"(left|right)_foot\d_collision")

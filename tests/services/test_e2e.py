@@ -8,7 +8,7 @@ import pytest
 from svc_helpers import READ, SMALL, WRITE, auth, stored_labels
 from svc_procs import Proc, free_port, service_env, wait_until
 
-pytestmark = pytest.mark.services
+pytestmark = [pytest.mark.services, pytest.mark.slow]  # a campaign through real processes
 
 
 def test_campaign_completes_through_real_processes(pg_empty, redis_url, tmp_path):

@@ -21,7 +21,7 @@ from services.store.db import make_engine, session_factory
 from services.store.models import CampaignRow, ChunkKind, ChunkRow, ChunkStatus, IterationRow, LabelRow
 from services.worker.runner import REDIS_RETRY_SECONDS
 
-pytestmark = pytest.mark.services
+pytestmark = [pytest.mark.services, pytest.mark.slow]  # real processes killed and restarted: ~50 s each
 
 # every state of every trajectory: enough rollouts that a chunk runs long enough to be killed in
 DENSE = {**SMALL, "val_stride": 1, "test_stride": 1, "init_stride": 1}

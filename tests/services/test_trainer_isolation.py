@@ -17,7 +17,7 @@ from services.api.app import create_app
 from services.embedded.runner import open_campaign
 from services.store.db import make_engine, session_factory
 
-pytestmark = pytest.mark.services
+pytestmark = [pytest.mark.services, pytest.mark.slow]  # whole campaigns beside a hanging one
 
 
 class _SlowFeatures(BlockBrakeScenario):
