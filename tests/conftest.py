@@ -23,23 +23,18 @@ def g1_assets():
 
 
 @pytest.fixture(autouse=True)
-def _restore_registries() -> Iterator[None]:
-    """A test that registers a scenario or a log adapter leaves the registries as it found them.
+def _restore_scenario_registry() -> Iterator[None]:
+    """A test that registers a scenario leaves the registry as it found it.
 
     ``get_scenario`` caches built scenarios; its cache is cleared only when a registration changed
     (rebuilding the G1 scenes for every test would cost minutes)."""
     from prism_core import scenarios
-    from prism_core.logs import adapters
 
     # the built-in ones register on first use: load them first, or restoring would drop them for good
     scenarios._load_builtin()
-    adapters._load_builtin()
-    factories, log_adapters = dict(scenarios._FACTORIES), dict(adapters._ADAPTERS)
+    factories = dict(scenarios._FACTORIES)
     yield
     if factories != scenarios._FACTORIES:
         scenarios._FACTORIES.clear()
         scenarios._FACTORIES.update(factories)
         scenarios.get_scenario.cache_clear()
-    if log_adapters != adapters._ADAPTERS:
-        adapters._ADAPTERS.clear()
-        adapters._ADAPTERS.update(log_adapters)
