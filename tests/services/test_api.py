@@ -84,6 +84,7 @@ def test_trajectory_upload_is_stored_once_and_paged(client):
     assert client.get("/v1/trajectories?limit=0", headers=auth()).status_code == 422
 
 
+@pytest.mark.slow  # a whole campaign, in process
 def test_campaign_runs_to_done_and_exposes_labels_monitor_and_score(client, settings):
     up = client.post("/v1/trajectories", headers=auth(), json=_upload_body(7)).json()
     r = client.post(

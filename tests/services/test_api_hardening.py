@@ -174,6 +174,7 @@ def _parallel(n: int, call) -> list[httpx.Response]:
         return list(pool.map(lambda _: call(), range(n)))
 
 
+@pytest.mark.slow  # a real API process (~10 s to start)
 def test_concurrent_first_campaigns_share_one_scenario_row(api_process):
     base, url = api_process
     body = {"scenario": "block_brake", "config": SMALL}
@@ -185,6 +186,7 @@ def test_concurrent_first_campaigns_share_one_scenario_row(api_process):
     assert _count(url, ScenarioRow) == 1 and _count(url, CampaignRow) == 12
 
 
+@pytest.mark.slow  # a real API process (~10 s to start)
 def test_concurrent_identical_uploads_store_one_trajectory(api_process):
     base, url = api_process
     body = trajectory_body(get_scenario("block_brake").nominal(11))
@@ -197,6 +199,7 @@ def test_concurrent_identical_uploads_store_one_trajectory(api_process):
     assert _count(url, TrajectoryRow) == 1
 
 
+@pytest.mark.slow  # a real API process (~10 s to start)
 def test_concurrent_cancels_move_the_campaign_once(api_process):
     base, _ = api_process
     cid = httpx.post(f"{base}/v1/campaigns", headers=auth(WRITE), json={"scenario": "block_brake"}).json()[

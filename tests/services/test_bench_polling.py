@@ -13,7 +13,7 @@ from svc_procs import ROOT
 
 from services.bench.polling_bench import HEALTHZ, MIX
 
-pytestmark = pytest.mark.services
+pytestmark = [pytest.mark.services, pytest.mark.slow]  # a real API process polled: ~30 s each
 
 
 def _bench(redis_url: str, *args: str) -> subprocess.CompletedProcess:

@@ -12,7 +12,7 @@ import sys
 import pytest
 from svc_procs import ROOT
 
-pytestmark = pytest.mark.services
+pytestmark = [pytest.mark.services, pytest.mark.slow]  # real worker processes benchmarked: ~40 s each
 
 
 def _bench(redis_url: str, *args: str) -> list[dict]:

@@ -79,6 +79,7 @@ def breaks_a_documented_rule(body: Any) -> bool:
     )
 
 
+@pytest.mark.slow  # schemathesis over every operation: ~25 s
 def test_api_honours_its_schema_with_valid_and_invalid_data(api_schema):
     # pytest-9 breaks schemathesis' fixture integration, so each operation runs its own
     # Hypothesis test; a write key reaches every route (401/403 are covered in test_api.py)

@@ -44,6 +44,7 @@ def video_meta(settings, label_id: int) -> dict:
     return meta
 
 
+@pytest.mark.slow  # a campaign, then a replay rendered by a worker: ~16 s
 def test_a_label_replay_is_queued_rendered_once_and_served(settings, tmp_path):
     with TestClient(create_app(settings)) as c:
         body = {"scenario": "block_brake", "seeds": list(range(8)), "config": SMALL}

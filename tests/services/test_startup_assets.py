@@ -44,6 +44,7 @@ def _prism(args: list[str], tmp_path: Path, **env: str) -> subprocess.CompletedP
     )
 
 
+@pytest.mark.slow  # a real process per command
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_missing_assets_stop_the_process_first_with_one_line(command, tmp_path):
     empty = tmp_path / "no-assets"
@@ -57,6 +58,7 @@ def test_missing_assets_stop_the_process_first_with_one_line(command, tmp_path):
     assert not (tmp_path / "prism.db").exists()
 
 
+@pytest.mark.slow  # a real process per command, up to 30 s
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_present_assets_pass_the_check(command, tmp_path, g1_assets):
     env = dict(UNREACHABLE, PRISM_SCENARIOS="g1_conveyor", PRISM_ASSETS=str(g1_assets.parent))
