@@ -143,6 +143,7 @@ def test_prism_replay_refuses_a_label_that_does_not_reproduce(bb, tmp_path):
     assert r.returncode == 2 and "--line must name one of the 1 labels" in r.stderr
 
 
+@pytest.mark.slow  # a real `prism replay` process rendering several clips: ~13 s
 def test_prism_replay_mistakes_renders_the_most_confident_ones(bb, tmp_path):
     sc, traj, labels = bb
     traj_file = traj.save(tmp_path / "t.npz")
