@@ -30,7 +30,6 @@ import httpx
 import numpy as np
 from redis import Redis
 from rq import Worker
-from rq.worker import WorkerStatus
 
 from prism_core.campaign import LabelKey, dr_seed_for, draw_for, sim_key
 from prism_core.engine.labeling import label_states
@@ -39,6 +38,7 @@ from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import build_config
 from services.queueing import queue
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
 from services.store.db import make_engine, session_factory
@@ -195,7 +195,7 @@ def run(
     upgrade(settings.db_url)
     engine = make_engine(settings.db_url)
     sessions = session_factory(engine)
-    redis = Redis.from_url(settings.redis_url)
+    redis = redis_client(settings)
     figures = []
     with tempfile.TemporaryDirectory(prefix="prism-bench-") as tmp:
         svc = Services(settings, Path(tmp), scenario)
@@ -288,10 +288,6 @@ def _last_finish(sessions, cid: int) -> float:
 
         last = last.replace(tzinfo=UTC)
     return last.timestamp()
-
-
-def _idle(redis: Redis, settings: Settings) -> int:
-    return sum(w.get_state() == WorkerStatus.IDLE for w in Worker.all(queue=queue(redis, settings)))
 
 
 def _answers(http: httpx.Client) -> bool:
