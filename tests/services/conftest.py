@@ -16,7 +16,6 @@ import pytest
 import redis
 from svc_helpers import truncate as _truncate
 
-from services import settings as settings_module
 from services.store.migrate import upgrade
 from services.worker import context as worker_context
 from services.worker import jobs
@@ -31,16 +30,14 @@ def _reset_service_state() -> Iterator[None]:
     """Per-process caches that would outlive a test's database or environment.
 
     ``jobs._RANGES`` is keyed by campaign id, and ``TRUNCATE ... RESTART IDENTITY`` hands the same
-    ids to the next test's campaigns; ``get_settings`` caches the PRISM_ environment a test may
-    patch; the worker context a test configures points at that test's database (restored, not
-    cleared: a module-scoped fixture may have configured it for every test of its module)."""
+    ids to the next test's campaigns; the worker context a test configures points at that test's
+    database (restored, not cleared: a module-scoped fixture may have configured it for every test
+    of its module)."""
     jobs._RANGES.clear()
-    settings_module.get_settings.cache_clear()
     current = worker_context._current
     yield
     worker_context._current = current
     jobs._RANGES.clear()
-    settings_module.get_settings.cache_clear()
 
 
 def _admin() -> psycopg.Connection:
