@@ -178,6 +178,7 @@ def _per_trajectory(v, y, groups, alpha):
     return float(np.mean(frac)), float(np.mean([fs[groups == t].any() for t in trajs]))
 
 
+@pytest.mark.slow  # labels and trains on fresh block_brake seeds: ~23 s
 def test_calibrated_alpha_keeps_false_safe_under_epsilon_on_fresh_block_brake_data():
     sc = get_scenario("block_brake")
     x_tr, y_tr, _ = _labeled(sc, range(200, 215), 3)

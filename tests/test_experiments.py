@@ -16,6 +16,7 @@ runner = CliRunner()
 SMALL = dict(iterations=1, n_test=6, n_val=2)
 
 
+@pytest.mark.slow  # a whole (small) refinement campaign, twice: ~16 s
 def test_refine_writes_table_i_and_figures_and_reuses_the_cache(tmp_path):
     cfg = scenario_config("block_brake", **SMALL)
     cache = tmp_path / "cache"
@@ -44,6 +45,7 @@ def test_refine_writes_table_i_and_figures_and_reuses_the_cache(tmp_path):
     assert Monitor.load(tmp_path / "a" / "refine_monitor.pt").scenario == "block_brake"
 
 
+@pytest.mark.slow  # label, train and calibrate through the CLI: ~18 s
 def test_cli_train_calibrate_and_errors(tmp_path):
     cache = str(tmp_path / "cache")
     m = tmp_path / "m.pt"
