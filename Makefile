@@ -37,7 +37,8 @@ test: $(BIN)/.installed
 	$(BIN)/python -m mypy
 	$(BIN)/python -m pytest
 
-# the unit lane: everything but the tests marked slow (whole campaigns, real-process fault tests)
+# the unit lane: lint, type-check, then everything but the tests marked slow (whole campaigns,
+# real processes, the browser)
 test-fast: $(BIN)/.installed
 	scripts/ensure-services
 	$(BIN)/ruff check .
