@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from prism_core.engine.labeling import derive_dr_seed, label_states, label_trajectory
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.labeling import label_states, label_trajectory
+from prism_core.engine.randomization import DRDraw, DRRanges, derive_dr_seed
 from prism_core.scenarios import get_scenario
 
 
@@ -46,7 +46,7 @@ def test_label_trajectory_reproducible_with_dr_and_repeats():
     assert len({x.dr_seed for x in a}) == len(a)
     for lab in a:
         assert DRDraw.draw(DRRanges(), lab.dr_seed).factors() == lab.dr_factors
-        assert lab.trajectory == "block_brake/seed=4"
+        assert lab.trajectory == "sim-4"
     c = label_trajectory(sc, traj, stride=5, dr=DRRanges(), seed=12, repeats=3)
     assert [x.dr_seed for x in c] != [x.dr_seed for x in a]
 

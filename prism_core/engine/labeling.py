@@ -1,13 +1,12 @@
 """Labeling: trigger states in, reproducible safe/unsafe labels out (the public API).
 
 A label is a pure function of (trigger state, scenario version, DR draw); the DR draw is a pure
-function of (DR ranges, dr_seed), and ``derive_dr_seed`` makes the seed a stable hash of where the
-state came from, so any label can be recomputed from what is stored with it.
+function of (DR ranges, dr_seed), and ``randomization.derive_dr_seed`` makes the seed a stable
+hash of where the state came from, so any label can be recomputed from what is stored with it.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -16,9 +15,10 @@ import mujoco
 import numpy as np
 
 from prism_core.engine.labels import Label
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.engine.randomization import DRDraw, DRRanges, derive_dr_seed
 from prism_core.engine.rollout import EngineStats, Outcome, RolloutEngine
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.intervals import wilson
 from prism_core.scenarios.base import Scenario
@@ -33,28 +33,11 @@ class StateRef:
     phase: str | None = None
 
 
-def derive_dr_seed(*parts: int | str) -> int:
-    """A stable 63-bit seed from e.g. (campaign seed, trajectory key, state index, repeat).
-
-    blake2b of a type-tagged encoding: independent of Python's hash randomization and platform,
-    and 1 != "1".
-    """
-    h = hashlib.blake2b(digest_size=8, person=b"prism-dr")
-    for p in parts:
-        if isinstance(p, bool) or not isinstance(p, int | str):
-            raise TypeError(f"derive_dr_seed takes ints and strs, got {type(p).__name__}")
-        tag = b"i" if isinstance(p, int) else b"s"
-        data = str(p).encode()
-        h.update(tag + len(data).to_bytes(4, "little") + data)
-    return int.from_bytes(h.digest(), "little") & ((1 << 63) - 1)
-
-
-def trajectory_key(traj: Trajectory) -> str:
-    """A name for a trajectory that is stable across runs: scenario and seed, else a content hash."""
+def trajectory_key(traj: Trajectory) -> TrajectoryKey:
+    """A trajectory's name, stable across runs: its nominal seed, else its content (an upload)."""
     if traj.seed is not None:
-        return f"{traj.scenario}/seed={traj.seed}"
-    digest = hashlib.sha256(np.ascontiguousarray(traj.physics).tobytes()).hexdigest()[:16]
-    return f"{traj.scenario}/sha256={digest}"
+        return TrajectoryKey.sim(traj.seed)
+    return TrajectoryKey.of_upload(traj)
 
 
 def check_inputs(scenario: Scenario, physics: np.ndarray, controller: np.ndarray,
@@ -159,7 +142,7 @@ def trajectory_requests(
             raise InputError(f"state indices must lie in [0, {n}), got {idx.min()}..{idx.max()}")
     if repeats < 1:
         raise InputError(f"repeats must be >= 1, got {repeats}")
-    key = trajectory_key(traj)
+    key = str(trajectory_key(traj))
     phases = traj.phase_labels
     rows, refs, draws = [], [], []
     for i in idx.tolist():

@@ -24,8 +24,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignStore, LabelKey
+from prism_core.campaign.keys import LabelKey
+from prism_core.campaign.store import CampaignStore
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.experiments.evidence import Scored, scored
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.reliability import (
@@ -190,14 +192,14 @@ class RiskPair:
     campaign: int
     iteration: int
     test: Scored
-    test_lengths: dict[str, int]
+    test_lengths: dict[TrajectoryKey, int]
     prism: Scored
     prism_keys: list[LabelKey]
-    prism_lengths: dict[str, int]
+    prism_lengths: dict[TrajectoryKey, int]
     prism_kind: list[str]  # "coarse" | "fine" per PRISM label
 
 
-def _stored_trajectory(store: CampaignStore, key: str) -> Trajectory:
+def _stored_trajectory(store: CampaignStore, key: TrajectoryKey) -> Trajectory:
     traj = store.get_trajectory(key)
     assert traj is not None, key  # labels are stored only for trajectories stored before them
     return traj
@@ -205,9 +207,9 @@ def _stored_trajectory(store: CampaignStore, key: str) -> Trajectory:
 
 def pair_labels(
     planner: Any, store: CampaignStore, monitor: Any, k_next: int
-) -> tuple[Scored, list[LabelKey], dict[str, int], list[str]]:
+) -> tuple[Scored, list[LabelKey], dict[TrajectoryKey, int], list[str]]:
     """PRISM's labels of iteration k_next (drawn with monitor k_next - 1's proposal), scored by it."""
-    chosen, _ = planner.refinement(store, k_next)
+    chosen = planner.refinement(store, k_next).requests
     labels = store.get_labels(chosen)
     keys = [r for r in chosen if not planner.excluded(labels[r])]
     s = scored(planner, store, monitor, keys)
@@ -245,7 +247,7 @@ def risk_section(pairs: Sequence[RiskPair], alpha: float, seed: int = 0) -> dict
                 {
                     "campaign": p.campaign,
                     "monitor_iteration": p.iteration,
-                    "trajectory": key.trajectory,
+                    "trajectory": str(key.trajectory),
                     "state_index": key.state_index,
                     "dr_seed": key.dr_seed,
                     "kind": kind,

@@ -12,11 +12,15 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig, CampaignPlanner, CampaignStore, LabelKey, MemoryStore
 from prism_core.campaign.baselines import ensure_labels, ensure_trajectories, uniform_requests
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache
+from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor
+from prism_core.campaign.store import CampaignStore, MemoryStore
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.experiments.monitorcache import MonitorCache
 from prism_core.finite import finite_or_none
 from prism_core.learning.metrics import pct
@@ -61,7 +65,7 @@ class Session:
             self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
             self.train = MonitorCache(self.cache_dir / "monitors").train
 
-    def trajectory(self, key: str) -> Trajectory:
+    def trajectory(self, key: TrajectoryKey) -> Trajectory:
         traj = self.store.get_trajectory(key)
         if traj is None:
             self.trajectories([key])
@@ -76,10 +80,10 @@ class Session:
             s.store.trajectories.update(self.store.trajectories)
         return s
 
-    def trajectories(self, keys: Sequence[str]) -> None:
+    def trajectories(self, keys: Sequence[TrajectoryKey]) -> None:
         ensure_trajectories(self.store, self.executor, keys)
 
-    def uniform(self, keys: Sequence[str], stride: int, purpose: str) -> list[LabelKey]:
+    def uniform(self, keys: Sequence[TrajectoryKey], stride: int, purpose: str) -> list[LabelKey]:
         self.trajectories(keys)
         sel = uniform_requests(self.planner, self.store, keys, stride)
         ensure_labels(self.store, self.executor, sel, purpose)
@@ -88,7 +92,7 @@ class Session:
     def test_requests(self) -> list[LabelKey]:
         return self.uniform(self.config.roles().test, self.config.test_stride, "test set")
 
-    def mean_length(self, keys: Sequence[str]) -> float:
+    def mean_length(self, keys: Sequence[TrajectoryKey]) -> float:
         self.trajectories(keys)
         return float(np.mean([len(self.trajectory(k)) for k in keys]))
 
@@ -96,6 +100,17 @@ class Session:
 def scaled_stride(paper_stride: int, mean_states: float) -> int:
     """A paper stride (on ~7500-state trajectories) mapped to trajectories of ``mean_states``."""
     return max(1, round(paper_stride * mean_states / PAPER_TRAJECTORY_STATES))
+
+
+def _keys_as_text(obj: Any) -> Any:
+    """``obj`` with every TrajectoryKey, values and dict keys alike, as its text (JSON's names)."""
+    if isinstance(obj, TrajectoryKey):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {_keys_as_text(k): _keys_as_text(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_keys_as_text(v) for v in obj]
+    return obj
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -117,7 +132,7 @@ def write_report(
     prov = provenance(get_scenario(scenario_name) if scenario_name else None)
     data["provenance"] = prov  # the caller's dict too: what it returns says the same
     paths = [out / f"{name}.json", out / f"{name}.md"]
-    paths[0].write_text(json.dumps(finite_or_none(data), indent=2, sort_keys=True) + "\n")
+    paths[0].write_text(json.dumps(finite_or_none(_keys_as_text(data)), indent=2, sort_keys=True) + "\n")
     body = markdown.rstrip("\n") + f"\n\n{summary_line(prov)}\n"
     for fname, fig in figures.items():
         p = out / f"{fname}.png"

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.learning.stats import N_BOOT, Interval, cluster_counts, percentile, weighted_auroc
 
 METRICS = ("safe_acc", "unsafe_acc", "false_safe_rate", "auroc")
@@ -43,7 +44,7 @@ class Scored:
     alpha: float
     index: np.ndarray | None = None  # each state's index in its trajectory (risk weights need it)
 
-    def codes(self, keys: Sequence[str]) -> np.ndarray:
+    def codes(self, keys: Sequence[TrajectoryKey]) -> np.ndarray:
         pos = {k: i for i, k in enumerate(keys)}
         return np.array([pos[t] for t in self.traj], dtype=np.int64)
 
@@ -90,7 +91,9 @@ def metric_under(s: Scored, codes: np.ndarray, weights: np.ndarray, metric: str)
 class Resampler:
     """Joint bootstrap draws of campaigns and of the shared set's trajectories, fixed per seed."""
 
-    def __init__(self, n_campaigns: int, traj_keys: Sequence[str], n_boot: int = N_BOOT, seed: int = 0):
+    def __init__(
+        self, n_campaigns: int, traj_keys: Sequence[TrajectoryKey], n_boot: int = N_BOOT, seed: int = 0
+    ):
         rng = np.random.default_rng(seed)
         self.keys = list(traj_keys)
         self.campaigns = cluster_counts(n_campaigns, n_boot, rng)  # (B, R)
@@ -118,7 +121,11 @@ def campaign_mean(values: np.ndarray, reps: np.ndarray, draws: np.ndarray) -> In
 
 
 def summarize(
-    rows_by_campaign: Sequence[Sequence[Evaluated]], test_keys: Sequence[str], *, n_boot: int, seed: int
+    rows_by_campaign: Sequence[Sequence[Evaluated]],
+    test_keys: Sequence[TrajectoryKey],
+    *,
+    n_boot: int,
+    seed: int,
 ) -> list[dict[str, Any]]:
     """Per position (iteration or baseline): mean, sd and 95 % interval of each test metric."""
     n_camp = len(rows_by_campaign)
@@ -173,8 +180,8 @@ class CampaignMonitors:
 
 def headline(
     campaigns: Sequence[CampaignMonitors],
-    val_keys: Sequence[str],
-    test_keys: Sequence[str],
+    val_keys: Sequence[TrajectoryKey],
+    test_keys: Sequence[TrajectoryKey],
     *,
     n_boot: int = N_BOOT,
     seed: int = 0,
@@ -234,7 +241,7 @@ def headline(
 
 
 def paired_final(
-    campaigns: Sequence[CampaignMonitors], test_keys: Sequence[str], *, n_boot: int, seed: int
+    campaigns: Sequence[CampaignMonitors], test_keys: Sequence[TrajectoryKey], *, n_boot: int, seed: int
 ) -> dict[str, Any]:
     """PRISM's final iteration minus the matched-volume baseline, paired on the same test states."""
     rt = Resampler(len(campaigns), test_keys, n_boot, seed)

@@ -25,15 +25,17 @@ times over.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from prism_core.errors import InputError
 from prism_core.intervals import wilson
 from prism_core.learning.stats import N_BOOT, Interval, clustered_proportion, clustered_ratio
+
+K = TypeVar("K", bound=Hashable)  # a trajectory's key, whatever its type
 
 
 def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndarray:
@@ -56,7 +58,7 @@ def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndar
 
 
 def design_weights(
-    trajectories: Sequence[str], indices: Sequence[int], n_states: dict[str, int]
+    trajectories: Sequence[K], indices: Sequence[int], n_states: Mapping[K, int]
 ) -> tuple[np.ndarray, np.ndarray]:
     """(importance weight p_nom / q, proposal density q) of every label.
 
