@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from prism_core.deploy.features_graph import check_features_onnx, export_features_onnx
 from prism_core.errors import InputError
 from prism_core.learning.losses import bce, class_weights, smoothed_targets
 from prism_core.learning.metrics import evaluate
@@ -79,9 +80,9 @@ def test_onnx_export_matches_torch_with_dynamic_batch(tmp_path):
     import onnxruntime as ort
 
     mon = _train(members=2, n=400)
-    path = mon.export_onnx(tmp_path / "m.onnx")
+    path = export_features_onnx(mon, tmp_path / "m.onnx")
     x, _ = _data(37, 4)
-    assert mon.check_onnx(path, x) <= 1e-5
+    assert check_features_onnx(mon, path, x) <= 1e-5
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     for n in (1, 5):
         out = sess.run(None, {"features": x[:n].astype(np.float32)})[0]

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from prism_core.deploy.features_graph import check_features_onnx, export_features_onnx
 from prism_core.errors import InputError
 from prism_core.learning.monitor import Monitor, MonitorConfig, train_monitor
 from prism_core.learning.reliability import CalibrationMap
@@ -65,8 +66,8 @@ def test_the_map_travels_with_the_monitor_and_into_onnx(tmp_path, cal):
     assert np.allclose(mon.predict(x), cal.apply(raw))
     again = Monitor.load(mon.save(tmp_path / "m.pt"))
     assert again.calibration == cal and np.array_equal(again.predict(x), mon.predict(x))
-    path = mon.export_onnx(tmp_path / "m.onnx")
-    assert mon.check_onnx(path, x, atol=1e-5) <= 1e-5
+    path = export_features_onnx(mon, tmp_path / "m.onnx")
+    assert check_features_onnx(mon, path, x, atol=1e-5) <= 1e-5
 
 
 def test_a_file_without_a_map_loads_as_identity(tmp_path):
@@ -89,4 +90,5 @@ def test_a_steep_map_scales_the_onnx_tolerance_by_its_slope(tmp_path):
     assert steep.max_slope() == pytest.approx(0.2 / 1.2e-7, rel=1e-3)
     assert TEMPERATURE.max_slope() > 1.0 and CalibrationMap().max_slope() == 1.0
     mon.calibration = steep
-    assert mon.check_onnx(mon.export_onnx(tmp_path / "m.onnx"), x, atol=1e-5) <= 1e-5 * steep.max_slope()
+    path = export_features_onnx(mon, tmp_path / "m.onnx")
+    assert check_features_onnx(mon, path, x, atol=1e-5) <= 1e-5 * steep.max_slope()

@@ -477,8 +477,11 @@ def train_cmd(
             summary["reliability_png"] = str(_write_reliability(reliability, vc, mon.alpha, title))
     mon.save(out_path)
     if onnx is not None:
-        mon.export_onnx(onnx)
-        summary |= {"onnx": str(onnx), "onnx_max_abs_diff": mon.check_onnx(onnx, x[: min(len(x), 4096)])}
+        from prism_core.deploy.features_graph import check_features_onnx, export_features_onnx
+
+        export_features_onnx(mon, onnx)
+        diff = check_features_onnx(mon, onnx, x[: min(len(x), 4096)])
+        summary |= {"onnx": str(onnx), "onnx_max_abs_diff": diff}
     print_json(summary) if as_json else out.print(summary)
 
 

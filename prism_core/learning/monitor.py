@@ -16,14 +16,13 @@ their mean and their spread is the label-free "disagreement" acquisition score o
 
 The saved file (``torch.save`` of plain tensors/str/float only, loadable with weights_only=True)
 holds everything needed to run the monitor: weights, feature names, scenario name and version,
-the standardizer, α and the metrics recorded at training time. ``export_onnx`` writes one graph
-with the standardizer, the nets, the sigmoid and the ensemble mean inside, batch dimension dynamic.
+the standardizer, α and the metrics recorded at training time. Its ONNX graph (standardizer, nets,
+sigmoid, ensemble mean and calibration inside, batch dimension dynamic) is ``deploy/features_graph.py``.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -219,30 +218,6 @@ class Monitor:
 
     # -- ONNX --------------------------------------------------------------------------------
 
-    def export_onnx(self, path: str | Path) -> Path:
-        """One graph: features (N, F) float32 -> V̂ (N, 1) float32, standardizer and sigmoid inside."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        model = _onnx_graph(self)
-        path.write_bytes(model.SerializeToString())
-        return path
-
-    def check_onnx(self, path: str | Path, x: np.ndarray, atol: float = 1e-5) -> float:
-        """Run the ONNX file on x with onnxruntime; raise if it differs from torch by > atol.
-
-        The nets agree to float32 rounding; a steep calibration map magnifies that by its slope,
-        so the tolerance is scaled by the map's steepest slope (1 for identity)."""
-        import onnxruntime as ort
-
-        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-        x = self._check(x)
-        got = sess.run(None, {"features": x.astype(np.float32)})[0][:, 0]
-        diff = float(np.max(np.abs(got - self.predict(x)))) if len(x) else 0.0
-        allowed = atol * max(1.0, self.calibration.max_slope())
-        if diff > allowed:
-            raise InputError(f"ONNX output differs from torch by {diff:.2e} (> {allowed:.1e})")
-        return diff
-
 
 def _split(y: np.ndarray, holdout: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Stratified train / held-out index split (no held-out part when a class is too rare)."""
@@ -381,32 +356,3 @@ def _deterministic_torch() -> None:
     # 2 cores are shared by the labeling workers; one intra-op thread keeps results bit-identical
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
-
-
-def _onnx_graph(mon: Monitor):
-    """The features graph: features (N, F) float32 -> V̂ (N, 1) float32, with the deployable
-    monitor's head (``prism_core.deploy.head``: standardizer, nets, mean, calibration) inside."""
-    from prism_core.deploy.head import monitor_head
-    from prism_core.deploy.ops import GraphBuilder, make_model, tensor
-
-    g = GraphBuilder(np.float64)
-    v = monitor_head(g, mon, g.op("Cast", "features", to=11))  # 11: DOUBLE, as predict computes
-    g.op("Cast", v, to=1, out="v_hat")  # 1: FLOAT
-    prov = mon.provenance
-    meta = {
-        "scenario": mon.scenario,
-        "scenario_version": mon.scenario_version,
-        "alpha": str(mon.alpha),
-        "feature_names": ",".join(mon.feature_names),
-        "calibration": json.dumps(mon.calibration.to_dict()),
-        "prism_version": str(prov.get("prism", "unknown")),
-        "git_commit": str(prov.get("git_commit") or "unknown"),
-        **{f"{lib}_version": str(v) for lib, v in prov.get("libraries", {}).items()},
-    }
-    return make_model(
-        g,
-        "prism_monitor",
-        [tensor("features", 1, ["batch", len(mon.feature_names)])],
-        [tensor("v_hat", 1, ["batch", 1])],
-        meta,
-    )

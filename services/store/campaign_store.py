@@ -150,11 +150,9 @@ class SqlCampaignStore:
         )
 
     def put_monitor(self, iteration: int, monitor: Monitor) -> None:
-        import tempfile
-        from pathlib import Path
+        from prism_core.deploy.features_graph import features_graph  # torch + onnx: not for workers
 
-        with tempfile.TemporaryDirectory() as tmp:
-            onnx = monitor.export_onnx(Path(tmp) / "m.onnx").read_bytes()
+        onnx = features_graph(monitor).SerializeToString()
         row = self._monitor_row(iteration)
         if row is None:
             row = MonitorRow(campaign_id=self.campaign.id, iteration=iteration)
