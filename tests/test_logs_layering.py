@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import ast
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from import_graph import imported_modules
 
 from prism_core.errors import InputError
 from prism_core.robots.g1 import constants as C
@@ -17,24 +17,6 @@ from prism_core.scenarios.g1_warehouse import G1WarehouseScenario
 ROOT = Path(__file__).resolve().parents[1]
 LOGS = ROOT / "prism_core" / "logs"
 FORBIDDEN = "prism_core.scenarios"
-
-
-def imported_modules(source: str, package: str) -> set[str]:
-    """Every module ``source`` (a module of ``package``) imports, anywhere in it: functions and
-    TYPE_CHECKING blocks included, relative imports resolved."""
-    out: set[str] = set()
-    for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Import):
-            out.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
-                module = f"{base}.{node.module}" if node.module else base
-            else:
-                module = node.module or ""
-            out.add(module)
-            out.update(f"{module}.{alias.name}" for alias in node.names)  # `from pkg import submodule`
-    return out
 
 
 def test_every_kind_of_import_is_seen() -> None:
