@@ -14,7 +14,12 @@ from prism_core.cli.nominal_cmd import parse_seeds
 from prism_core.cli.progress import stage_progress
 from prism_core.errors import InputError
 
-if TYPE_CHECKING:  # torch is imported by the commands that train, not by `prism --help`
+if TYPE_CHECKING:  # the campaign layer and torch are imported only by the commands that use them
+    import numpy as np
+
+    from prism_core.campaign.config import CampaignConfig
+    from prism_core.engine.trajectory_key import TrajectoryKey
+    from prism_core.experiments.common import Session
     from prism_core.learning.calibrate_monitor import ValidationCalibration
     from prism_core.learning.monitor import Monitor
     from prism_core.learning.reliability import CalibrationMap
@@ -34,7 +39,7 @@ def _cache(cache: Path | None) -> Path:
     return cache or default_cache_dir()
 
 
-def _config(scenario: str, **kw: Any):
+def _config(scenario: str, **kw: Any) -> CampaignConfig:
     from prism_core.campaign.config import scenario_config
 
     return scenario_config(scenario, **kw)  # an unknown name fails here, listing the known ones
@@ -313,7 +318,7 @@ def alpha_cmd(
 
 def _labeled(
     scenario: str, seeds: str, stride: int, seed: int, cache: Path | None, nthread: int | None, p: Any
-):
+) -> tuple[Session, np.ndarray, np.ndarray, list[TrajectoryKey]]:
     """Features and labels of every stride-th state of the given nominal seeds (cached)."""
     from prism_core.engine.trajectory_key import TrajectoryKey
     from prism_core.experiments.common import Session
@@ -436,7 +441,8 @@ def train_cmd(
 ) -> None:
     """Label nominal seeds uniformly, train a monitor on them and fit its calibration map on
     validation seeds."""
-    from prism_core.learning.monitor import MonitorConfig, train_monitor
+    from prism_core.learning.monitor import train_monitor
+    from prism_core.learning.monitor_config import MonitorConfig
     from prism_core.learning.sampling import class_balanced
 
     if reliability is not None and val_seeds is None:
@@ -477,8 +483,11 @@ def train_cmd(
             summary["reliability_png"] = str(_write_reliability(reliability, vc, mon.alpha, title))
     mon.save(out_path)
     if onnx is not None:
-        mon.export_onnx(onnx)
-        summary |= {"onnx": str(onnx), "onnx_max_abs_diff": mon.check_onnx(onnx, x[: min(len(x), 4096)])}
+        from prism_core.deploy.features_graph import check_features_onnx, export_features_onnx
+
+        export_features_onnx(mon, onnx)
+        diff = check_features_onnx(mon, onnx, x[: min(len(x), 4096)])
+        summary |= {"onnx": str(onnx), "onnx_max_abs_diff": diff}
     print_json(summary) if as_json else out.print(summary)
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import matplotlib
 
@@ -11,10 +11,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
 
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.learning.monitor import Monitor
 
-_PHASE_COLOURS = plt.get_cmap("Pastel1").colors
+
+def _listed_colours(name: str) -> Sequence[Any]:
+    cmap = plt.get_cmap(name)
+    assert isinstance(cmap, ListedColormap)  # the qualitative maps are lists of colours
+    return cast(Sequence[Any], cmap.colors)  # typed as any array-like; these are tuples of RGB tuples
+
+
+_PHASE_COLOURS = _listed_colours("Pastel1")
 
 
 def plane_coordinates(
@@ -31,7 +41,7 @@ def plane_coordinates(
     return features[:, 0], features[:, 1], names[0], names[1]
 
 
-def _test_labels(session: Any, key: str) -> tuple[np.ndarray, np.ndarray]:
+def _test_labels(session: Any, key: TrajectoryKey) -> tuple[np.ndarray, np.ndarray]:
     reqs = [r for r in session.test_requests() if r.trajectory == key]
     labels = session.store.get_labels(reqs)
     idx = np.array([r.state_index for r in reqs], dtype=np.int64)
@@ -39,12 +49,12 @@ def _test_labels(session: Any, key: str) -> tuple[np.ndarray, np.ndarray]:
     return idx, safe
 
 
-def most_unsafe(session: Any, keys: Sequence[str]) -> str:
+def most_unsafe(session: Any, keys: Sequence[TrajectoryKey]) -> TrajectoryKey:
     """The test trajectory with the most unsafe labels (the interesting one to plot)."""
     return max(keys, key=lambda k: (int((~_test_labels(session, k)[1]).sum()), k))
 
 
-def safety_score_figure(session: Any, monitor: Monitor, key: str):
+def safety_score_figure(session: Any, monitor: Monitor, key: TrajectoryKey) -> Figure:
     """V̂ over one full trajectory, phases shaded, true labels of the test states marked."""
     traj = session.trajectory(key)
     feats = session.planner.features(session.store, key)
@@ -82,7 +92,9 @@ def safety_score_figure(session: Any, monitor: Monitor, key: str):
     return fig
 
 
-def spatial_map_figure(session: Any, monitor: Monitor, keys: Sequence[str], bins: int = 40):
+def spatial_map_figure(
+    session: Any, monitor: Monitor, keys: Sequence[TrajectoryKey], bins: int = 40
+) -> Figure:
     """Left: labeled test states at their (x, y), by true label. Right: binned mean V̂, α contour."""
     sc = session.scenario
     phys, feats = [], []

@@ -27,13 +27,15 @@ from __future__ import annotations
 import math
 from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from prism_core.errors import InputError
 from prism_core.intervals import wilson
 from prism_core.learning.stats import N_BOOT, Interval, clustered_proportion, clustered_ratio
+
+K = TypeVar("K", bound=Hashable)  # a trajectory's key, whatever its type
 
 
 def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndarray:
@@ -51,11 +53,12 @@ def voronoi_cells(indices: Sequence[int] | np.ndarray, n_states: int) -> np.ndar
     mid = (uniq[1:] + uniq[:-1]) / 2.0  # boundaries half-way between neighbouring labeled states
     lo = np.r_[-0.5, mid]
     hi = np.r_[mid, n_states - 0.5]
-    return ((hi - lo) / cnt)[inv]
+    lengths: np.ndarray = ((hi - lo) / cnt)[inv]
+    return lengths
 
 
 def design_weights(
-    trajectories: Sequence[Hashable], indices: Sequence[int], n_states: Mapping[Hashable, int]
+    trajectories: Sequence[K], indices: Sequence[int], n_states: Mapping[K, int]
 ) -> tuple[np.ndarray, np.ndarray]:
     """(importance weight p_nom / q, proposal density q) of every label.
 

@@ -197,7 +197,20 @@ def _hold_object(
         )
 
 
-def _set_object(model, data, traj, i, qa, va, eq, pos, quat, lin, ang, active: bool) -> None:
+def _set_object(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    traj: Trajectory,
+    i: int | np.integer[Any],
+    qa: int,
+    va: int,
+    eq: int,
+    pos: np.ndarray,
+    quat: np.ndarray,
+    lin: np.ndarray,
+    ang: np.ndarray,
+    active: bool,
+) -> None:
     mujoco.mj_setState(model, data, traj.physics[i], traj.state_spec)
     data.qpos[qa : qa + 3], data.qpos[qa + 3 : qa + 7] = pos, quat
     data.qvel[va : va + 3], data.qvel[va + 3 : va + 6] = lin, ang

@@ -47,13 +47,12 @@ sensitivity and why a larger balance share was not reached are in docs/labeling.
 from __future__ import annotations
 
 from functools import cached_property
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NoReturn
 
 import mujoco
 
 from prism_core.engine.trajectory import Trajectory
 from prism_core.errors import InputError
-from prism_core.logs.adapters import LogAdapter
 from prism_core.robots.g1 import constants as C
 from prism_core.scenarios.g1_conveyor import G1ConveyorScenario
 from prism_core.scenarios.g1_conveyor.judge import G1Judge
@@ -90,6 +89,7 @@ class G1WarehouseScenario(G1ConveyorScenario):
     def _features(self) -> WarehouseFeatureMap:
         return WarehouseFeatureMap(self.model(), self.state_spec)
 
+    # a day, not the conveyor's SceneParams: this scenario's own nominal() and features() consume it
     def scene(self, seed: int) -> WarehouseDay:  # type: ignore[override]
         """The randomized day of one seed, before any calmer rerun."""
         return sample_day(seed, self._kinematics)
@@ -116,7 +116,7 @@ class G1WarehouseScenario(G1ConveyorScenario):
     def judge(self) -> G1Judge:
         return G1Judge(self.model(), ground=GROUND)
 
-    def log_adapter(self) -> LogAdapter:
+    def log_adapter(self) -> NoReturn:
         """None: the conveyor's adapter (inherited otherwise) knows no spills or tote, so a log
         imported with it would replay on a dry floor."""
         raise InputError(
