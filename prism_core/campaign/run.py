@@ -23,9 +23,9 @@ from prism_core.campaign import (
     NeedLabels,
     NeedTrajectories,
     Train,
-    draw_for,
     sim_key,
 )
+from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.learning.metrics import evaluate
@@ -50,19 +50,15 @@ class LocalExecutor:
         self.nthread = nthread
 
     def nominal(self, seed: int) -> Trajectory:
-        return self.scenario.nominal(seed)
+        [(_, trajectory)] = run_nominals(self.scenario, [seed])
+        return trajectory
 
     def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
-        from prism_core.engine.labeling import StateRef, label_states
-
-        idx = np.array([r.state_index for r in requests], dtype=np.int64)
-        refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
-        return label_states(
+        return label_trigger_states(
             self.scenario,
-            trajectory.physics[idx],
-            trajectory.controller[idx],
-            [draw_for(self.config, r) for r in requests],
-            refs=refs,
+            self.config.dr_ranges(),
+            TriggerStates.of_requests(trajectory, key, requests),
+            [r.dr_seed for r in requests],
             nthread=self.nthread,
         )
 

@@ -17,8 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig, LabelKey, draw_for
+from prism_core.campaign import CampaignConfig, LabelKey
+from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals, warm_up
 from prism_core.engine.labels import Label
+from prism_core.engine.randomization import DRRanges
 from prism_core.engine.trajectory import Trajectory
 
 _SCENARIO: Any = None  # the worker process's scenario, built once by _init
@@ -38,17 +40,16 @@ def _init(scenario_name: str, parent: int) -> None:
     from prism_core.scenarios import get_scenario
 
     _SCENARIO = get_scenario(scenario_name)
-    _SCENARIO.model()  # compile now, not inside the first job
+    warm_up(_SCENARIO)  # now, not inside the first job
 
 
 def _nominal(seed: int) -> Trajectory:
-    return _SCENARIO.nominal(seed)
+    [(_, trajectory)] = run_nominals(_SCENARIO, [seed])
+    return trajectory
 
 
-def _label(physics: np.ndarray, controller: np.ndarray, draws: list[Any], refs: list[Any]) -> list[Label]:
-    from prism_core.engine.labeling import label_states
-
-    return label_states(_SCENARIO, physics, controller, draws, refs=refs, nthread=1)
+def _label(ranges: DRRanges, states: TriggerStates, dr_seeds: list[int]) -> list[Label]:
+    return label_trigger_states(_SCENARIO, ranges, states, dr_seeds, nthread=1)
 
 
 class ProcessExecutor:
@@ -88,22 +89,13 @@ class ProcessExecutor:
             yield futures[fut], fut.result()
 
     def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
-        from prism_core.engine.labeling import StateRef
-
-        idx = np.array([r.state_index for r in requests], dtype=np.int64)
-        refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
-        draws = [draw_for(self.config, r) for r in requests]
+        states = TriggerStates.of_requests(trajectory, key, requests)
+        seeds = [r.dr_seed for r in requests]
+        ranges = self.config.dr_ranges()
         parts = np.array_split(np.arange(len(requests)), min(self.workers, len(requests)))
-        futures = []
-        for part in parts:
-            fut = self._pool.submit(
-                _label,
-                trajectory.physics[idx[part]],
-                trajectory.controller[idx[part]],
-                [draws[i] for i in part],
-                [refs[i] for i in part],
-            )
-            futures.append(fut)
+        futures = [
+            self._pool.submit(_label, ranges, states.rows(part), [seeds[i] for i in part]) for part in parts
+        ]
         out: list[Label] = []
         for fut in futures:  # in order: labels must line up with the requests
             out.extend(fut.result())

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from redis import Redis
 from sqlalchemy.orm import Session, sessionmaker
 
+from prism_core.campaign.work import warm_up
 from prism_core.scenarios import get_scenario
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
+from services.worker.writer import Commits, InlineCommits
 
 
 @dataclass
@@ -17,6 +19,8 @@ class WorkerContext:
     settings: Settings
     sessions: sessionmaker[Session]
     redis: Redis
+    #: where jobs commit their chunks: inline, or in the background in a running worker
+    commits: Commits = field(default_factory=InlineCommits)
 
 
 _current: WorkerContext | None = None
@@ -30,23 +34,21 @@ def context() -> WorkerContext:
     return _current
 
 
-def configure(settings: Settings) -> WorkerContext:
-    """Point this process's jobs at ``settings`` (the worker entry point and in-process tests)."""
+def configure(settings: Settings, commits: Commits | None = None) -> WorkerContext:
+    """Point this process's jobs at ``settings`` (the worker entry point and in-process tests);
+    ``commits`` defaults to inline: ``run_chunk`` returns with its chunk committed."""
     global _current
     _current = WorkerContext(
         settings=settings,
         sessions=session_factory(make_engine(settings.db_url)),
         redis=Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=10),
+        commits=commits or InlineCommits(),
     )
     return _current
 
 
 def preload(names: list[str]) -> list[str]:
-    """Import MuJoCo and build each scenario's model now, so no job pays for it."""
-    import prism_core.engine.labeling  # noqa: F401  (mujoco, the rollout engine)
-
-    loaded = []
+    """Warm each scenario up now (MuJoCo imported, model compiled), so no job pays for it."""
     for name in names:
-        get_scenario(name).model()
-        loaded.append(name)
-    return loaded
+        warm_up(get_scenario(name))
+    return list(names)

@@ -6,13 +6,15 @@ import os
 import socket
 import time
 import traceback
-from datetime import UTC
+from collections.abc import Callable
+from contextlib import ExitStack
+from datetime import UTC, datetime
 from typing import Any
 
 from sqlalchemy import select
 
-from prism_core.engine.labeling import StateRef, label_states
-from prism_core.engine.randomization import DRDraw, DRRanges
+from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
+from prism_core.engine.labeling import StateRef
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
@@ -32,15 +34,56 @@ from services.store.models import (
     utcnow,
 )
 from services.store.repo import add_trajectory, insert_labels, mark_chunk
-from services.worker.context import context
+from services.worker.context import WorkerContext, context
 from services.worker.lease import lease
 
 MAX_SLOTS = 256
 
+Write = Callable[[], int]  # a chunk's one transaction: its results stored, the chunk finished
+
 
 def run_chunk(chunk_id: int) -> dict[str, Any]:
-    """Label (or simulate) one chunk; safe to run any number of times for the same id."""
+    """Label (or simulate) one chunk; safe to run any number of times for the same id.
+
+    The chunk's transaction goes through the context's commits: inline, or (a running worker) in
+    the background while the next chunk labels; its lease is held until that transaction ends.
+    """
     ctx = context()
+    claimed = _claim(ctx, chunk_id)
+    if isinstance(claimed, dict):
+        return claimed
+    chunk, campaign = claimed
+    t0 = time.perf_counter()
+    held = ExitStack()
+    held.enter_context(lease(ctx.redis, chunk_id, ctx.settings.lease_ttl))
+    try:
+        compute = _label if chunk.kind is ChunkKind.LABEL else _nominal
+        write = compute(chunk, campaign)
+    except BaseException as exc:
+        held.close()
+        if not isinstance(exc, Exception):  # interrupted (SIGINT, exit): nothing to record
+            raise
+        return _put_back(ctx, chunk_id, exc)
+    kind = str(chunk.kind)
+
+    def commit() -> dict[str, Any]:
+        try:
+            with held:
+                added = write()
+                worker_metrics().chunk.labels(kind).observe(time.perf_counter() - t0)
+        except Exception as exc:
+            return _put_back(ctx, chunk_id, exc)
+        return {"chunk": chunk_id, "added": added}
+
+    try:
+        return ctx.commits.submit(commit) or {"chunk": chunk_id, "committing": True}
+    except BaseException:  # interrupted while waiting for the previous commit: let the lease go
+        held.close()
+        raise
+
+
+def _claim(ctx: WorkerContext, chunk_id: int) -> tuple[ChunkRow, CampaignRow] | dict[str, Any]:
+    """Move the chunk to 'started' (one more attempt), or say why it is not this job's to run."""
     with ctx.sessions() as session, session.begin():
         # locked: the status we move from is the one the counters move from (see store.counters)
         chunk = lock_chunk(session, chunk_id)
@@ -56,33 +99,21 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
         chunk.attempts += 1
         chunk.started_at = utcnow()
         chunk.worker = f"{socket.gethostname()}:{os.getpid()}"
-    t0 = time.perf_counter()
-    try:
-        with lease(ctx.redis, chunk_id, ctx.settings.lease_ttl):
-            run = _label if chunk.kind is ChunkKind.LABEL else _nominal
-            added = run(chunk, campaign)
-            worker_metrics().chunk.labels(str(chunk.kind)).observe(time.perf_counter() - t0)
-    except PrismError as exc:
-        # the data itself is bad: retrying cannot help, so fail the chunk for good
+    return chunk, campaign
+
+
+def _put_back(ctx: WorkerContext, chunk_id: int, exc: Exception) -> dict[str, Any]:
+    """After a failed job: bad data fails the chunk for good (retrying cannot help); any other
+    error puts it back to queued and is raised (RQ's Retry re-runs it, or the reconciler re-queues
+    it once retries are spent or the job is gone)."""
+    if isinstance(exc, PrismError):
         with ctx.sessions() as session, session.begin():
             mark_chunk(session, chunk_id, ChunkStatus.FAILED, error=str(exc))
         return {"chunk": chunk_id, "failed": str(exc)}
-    except Exception:
-        with ctx.sessions() as session, session.begin():
-            # back to queued: RQ's Retry re-runs it, or the reconciler re-queues once retries are spent
-            mark_chunk(session, chunk_id, ChunkStatus.QUEUED, error=traceback.format_exc())
-        raise
-    return {"chunk": chunk_id, "added": added}
-
-
-_RANGES: dict[int, DRRanges] = {}
-
-
-def _dr_ranges(campaign_id: int, config: dict[str, Any]) -> DRRanges:
-    # a campaign's config never changes, so validate it once per worker process
-    if campaign_id not in _RANGES:
-        _RANGES[campaign_id] = load_config(config).dr_ranges()
-    return _RANGES[campaign_id]
+    with ctx.sessions() as session, session.begin():
+        error = "".join(traceback.format_exception(exc))
+        mark_chunk(session, chunk_id, ChunkStatus.QUEUED, error=error)
+    raise exc
 
 
 def _scenario_name(session: Any, campaign: CampaignRow) -> str:
@@ -91,73 +122,95 @@ def _scenario_name(session: Any, campaign: CampaignRow) -> str:
     return sc.name
 
 
-def _label(chunk: ChunkRow, campaign: CampaignRow) -> int:
+def _label(chunk: ChunkRow, campaign: CampaignRow) -> Write:
     ctx = context()
     pairs = [(int(s), int(d)) for s, d in chunk.items]
     with ctx.sessions() as session:
         scenario = get_scenario(_scenario_name(session, campaign))
-        ids = sorted({s for s, _ in pairs})
-        # plain columns in one query: building ORM objects for 512 states cost more than the query
-        states = {
-            row.id: row
-            for row in session.execute(
-                select(
-                    TriggerStateRow.id,
-                    TrajectoryRow.key,
-                    TriggerStateRow.state_index,
-                    TriggerStateRow.phase,
-                    TriggerStateRow.physics,
-                    TriggerStateRow.controller,
-                )
-                .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
-                .where(TriggerStateRow.id.in_(ids))
-            ).all()
-        }
-    missing = [s for s in ids if s not in states]
-    if missing:
-        raise PrismError(f"chunk {chunk.id} names trigger states that do not exist: {missing[:5]}")
-    rows = [states[s] for s, _ in pairs]
-    ranges = _dr_ranges(campaign.id, campaign.config)  # the planner's own ranges: draw_for agrees
-    draws = [DRDraw.draw(ranges, d) for _, d in pairs]
-    labels = label_states(
-        scenario,
+        rows = _trigger_states(session, chunk.id, [s for s, _ in pairs])
+    states = TriggerStates(
         rows_from_bytes([r.physics for r in rows]),
         rows_from_bytes([r.controller for r in rows]).reshape(len(rows), -1),
-        draws,
-        refs=[StateRef(r.key, r.state_index, r.phase) for r in rows],
+        [StateRef(r.key, r.state_index, r.phase) for r in rows],
+    )
+    labels = label_trigger_states(
+        scenario,
+        load_config(campaign.config).dr_ranges(),  # the planner's own ranges: draw_for agrees
+        states,
+        [d for _, d in pairs],
         nthread=1,  # one worker process per core; threads would only contend
         slots=min(len(rows), MAX_SLOTS),  # the whole chunk in flight: the engine batches better
     )
-    # one transaction: the labels and the chunk's 'finished' land together or not at all
-    with ctx.sessions() as session, session.begin():
-        added = insert_labels(
-            session,
-            chunk.campaign_id,
-            chunk.iteration,
-            chunk.id,
-            [(s, lab) for (s, _), lab in zip(pairs, labels, strict=True)],
-        )
-        mark_chunk(session, chunk.id, ChunkStatus.FINISHED)
-    queued = chunk.queued_at
-    if queued is not None and queued.tzinfo is None:  # SQLite gives back naive UTC times
+    chunk_id, campaign_id, iteration, queued = chunk.id, chunk.campaign_id, chunk.iteration, chunk.queued_at
+
+    def write() -> int:
+        # one transaction: the labels and the chunk's 'finished' land together or not at all
+        with ctx.sessions() as session, session.begin():
+            added = insert_labels(
+                session,
+                campaign_id,
+                iteration,
+                chunk_id,
+                [(s, lab) for (s, _), lab in zip(pairs, labels, strict=True)],
+            )
+            mark_chunk(session, chunk_id, ChunkStatus.FINISHED)
+        worker_metrics().labeled(scenario.name, labels, added, _since(queued))
+        return added
+
+    return write
+
+
+def _trigger_states(session: Any, chunk_id: int, state_ids: list[int]) -> list[Any]:
+    """The chunk's trigger states (key, index, phase, rows), one per item, in item order."""
+    ids = sorted(set(state_ids))
+    # plain columns in one query: building ORM objects for 512 states cost more than the query
+    found = {
+        row.id: row
+        for row in session.execute(
+            select(
+                TriggerStateRow.id,
+                TrajectoryRow.key,
+                TriggerStateRow.state_index,
+                TriggerStateRow.phase,
+                TriggerStateRow.physics,
+                TriggerStateRow.controller,
+            )
+            .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
+            .where(TriggerStateRow.id.in_(ids))
+        ).all()
+    }
+    missing = [s for s in ids if s not in found]
+    if missing:
+        raise PrismError(f"chunk {chunk_id} names trigger states that do not exist: {missing[:5]}")
+    return [found[s] for s in state_ids]
+
+
+def _since(queued: datetime | None) -> float | None:
+    """Seconds from a chunk's enqueue to now: its label latency."""
+    if queued is None:
+        return None
+    if queued.tzinfo is None:  # SQLite gives back naive UTC times
         queued = queued.replace(tzinfo=UTC)
-    latency = (utcnow() - queued).total_seconds() if queued is not None else None
-    worker_metrics().labeled(scenario.name, labels, added, latency)
-    return added
+    return (utcnow() - queued).total_seconds()
 
 
-def _nominal(chunk: ChunkRow, campaign: CampaignRow) -> int:
+def _nominal(chunk: ChunkRow, campaign: CampaignRow) -> Write:
     ctx = context()
     with ctx.sessions() as session:
         scenario = get_scenario(_scenario_name(session, campaign))
-    trajs = [(int(seed), scenario.nominal(int(seed))) for seed in chunk.items]
-    with ctx.sessions() as session, session.begin():
-        lock_chunk(session, chunk.id)  # chunk row before counter row, as in every writer
-        added = 0
-        for seed, traj in trajs:
-            _, created = add_trajectory(
-                session, traj, key=sim_row_key(campaign.id, seed), campaign_id=campaign.id
-            )
-            added += int(created)
-        mark_chunk(session, chunk.id, ChunkStatus.FINISHED)
-    return added
+    trajs = run_nominals(scenario, chunk.items)
+    chunk_id, campaign_id = chunk.id, campaign.id
+
+    def write() -> int:
+        with ctx.sessions() as session, session.begin():
+            lock_chunk(session, chunk_id)  # chunk row before counter row, as in every writer
+            added = 0
+            for seed, traj in trajs:
+                _, created = add_trajectory(
+                    session, traj, key=sim_row_key(campaign_id, seed), campaign_id=campaign_id
+                )
+                added += int(created)
+            mark_chunk(session, chunk_id, ChunkStatus.FINISHED)
+        return added
+
+    return write

@@ -33,6 +33,7 @@ from sqlalchemy import text
 from services.queueing import queue, replay_queue
 from services.settings import Settings
 from services.worker.context import WorkerContext, configure, preload
+from services.worker.writer import BackgroundCommits
 
 log = logging.getLogger("prism.worker")
 
@@ -129,8 +130,19 @@ def warm_up(ctx: WorkerContext, scenarios: list[str]) -> None:
 
 
 def run_worker(settings: Settings, *, scenarios: list[str], burst: bool = False) -> None:
-    """Work until asked to stop (or, with ``burst``, until the queue is empty), whatever Redis does."""
-    warm_up(configure(settings), scenarios)
+    """Work until asked to stop (or, with ``burst``, until the queue is empty), whatever Redis does.
+
+    Each chunk's transaction runs in the background while the next chunk labels (see
+    ``services.worker.writer``); the last one has landed when this returns."""
+    commits = BackgroundCommits()
+    try:
+        warm_up(configure(settings, commits), scenarios)
+        _work(settings, scenarios, burst)
+    finally:
+        commits.close()
+
+
+def _work(settings: Settings, scenarios: list[str], burst: bool) -> None:
     own_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     while True:
         redis = worker_redis(settings.redis_url)
