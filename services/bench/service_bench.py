@@ -43,8 +43,9 @@ from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
 from services.store.db import make_engine, session_factory
 from services.store.migrate import upgrade
-from services.store.models import CampaignRow, CampaignStatus, ChunkKind
-from services.store.repo import new_chunks, scenario_id
+from services.store.models import CampaignRow, CampaignStatus
+from services.store.repo import scenario_id
+from services.trainer.driver import queue_label_chunks
 from services.trainer.reconciler import reconcile
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -327,9 +328,7 @@ def _campaign(
         for key, traj in trajs.items():
             store.put_trajectory(key, traj)
             keys += [LabelKey(key, i, dr_seed_for(cfg.seed, key, i, 0)) for i in range(0, len(traj), stride)]
-        ids = store.state_ids(keys)
-        items = [[ids[(k.trajectory, k.state_index)], k.dr_seed] for k in keys]
-        new_chunks(session, camp.id, 0, ChunkKind.LABEL, items, settings.chunk_size)
+        queue_label_chunks(store, 0, keys, settings.chunk_size)  # as the trainer queues them
         return camp.id, keys
 
 

@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from prism_core.campaign import CampaignPlanner, Done, NeedLabels, NeedTrajectories, Train
+from prism_core.campaign import CampaignPlanner, Done, LabelKey, NeedLabels, NeedTrajectories, Train
 from prism_core.campaign.run import execute_train
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
@@ -107,12 +107,8 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
         return f"nominal x{len(action.seeds)}"
     if isinstance(action, NeedLabels):
         _open_iteration(session, campaign.id, campaign.current_iteration)
-        ids = store.state_ids(action.requests)
-        items = [[ids[(r.trajectory, r.state_index)], r.dr_seed] for r in action.requests]
-        new_chunks(
-            session, campaign.id, campaign.current_iteration, ChunkKind.LABEL, items, settings.chunk_size
-        )
-        return f"label x{len(items)} ({action.purpose})"
+        n = queue_label_chunks(store, campaign.current_iteration, action.requests, settings.chunk_size)
+        return f"label x{n} ({action.purpose})"
     if isinstance(action, Train):
         _open_iteration(session, campaign.id, action.iteration)
         execute_train(planner, store, action)
@@ -121,6 +117,17 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
     assert isinstance(action, Done)
     campaign.status = CampaignStatus.DONE
     return "done"
+
+
+def queue_label_chunks(
+    store: SqlCampaignStore, iteration: int, requests: Sequence[LabelKey], size: int
+) -> int:
+    """Queue label requests as chunks of ``size`` [trigger state id, DR seed] items, in request
+    order (what a worker's job reads back); returns how many items."""
+    ids = store.state_ids(requests)
+    items = [[ids[(r.trajectory, r.state_index)], r.dr_seed] for r in requests]
+    new_chunks(store.session, store.campaign.id, iteration, ChunkKind.LABEL, items, size)
+    return len(items)
 
 
 def _trained(session: Session, campaign_id: int) -> int:

@@ -17,6 +17,7 @@ from prism_core.campaign.work import TriggerStates, label_trigger_states, run_no
 from prism_core.engine.labeling import StateRef
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
+from prism_core.scenarios.base import Scenario
 from services.campaign_config import load_config
 from services.metrics.worker import worker_metrics
 from services.store.blobs import rows_from_bytes
@@ -52,13 +53,13 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
     claimed = _claim(ctx, chunk_id)
     if isinstance(claimed, dict):
         return claimed
-    chunk, campaign = claimed
+    chunk, campaign, scenario_name = claimed
     t0 = time.perf_counter()
     held = ExitStack()
     held.enter_context(lease(ctx.redis, chunk_id, ctx.settings.lease_ttl))
     try:
         compute = _label if chunk.kind is ChunkKind.LABEL else _nominal
-        write = compute(chunk, campaign)
+        write = compute(chunk, campaign, get_scenario(scenario_name))
     except BaseException as exc:
         held.close()
         if not isinstance(exc, Exception):  # interrupted (SIGINT, exit): nothing to record
@@ -82,8 +83,9 @@ def run_chunk(chunk_id: int) -> dict[str, Any]:
         raise
 
 
-def _claim(ctx: WorkerContext, chunk_id: int) -> tuple[ChunkRow, CampaignRow] | dict[str, Any]:
-    """Move the chunk to 'started' (one more attempt), or say why it is not this job's to run."""
+def _claim(ctx: WorkerContext, chunk_id: int) -> tuple[ChunkRow, CampaignRow, str] | dict[str, Any]:
+    """Move the chunk to 'started' (one more attempt), or say why it is not this job's to run;
+    with the chunk, its campaign and the name of the campaign's scenario."""
     with ctx.sessions() as session, session.begin():
         # locked: the status we move from is the one the counters move from (see store.counters)
         chunk = lock_chunk(session, chunk_id)
@@ -99,7 +101,9 @@ def _claim(ctx: WorkerContext, chunk_id: int) -> tuple[ChunkRow, CampaignRow] | 
         chunk.attempts += 1
         chunk.started_at = utcnow()
         chunk.worker = f"{socket.gethostname()}:{os.getpid()}"
-    return chunk, campaign
+        scenario = session.get(ScenarioRow, campaign.scenario_id)
+        assert scenario is not None  # a foreign key
+    return chunk, campaign, scenario.name
 
 
 def _put_back(ctx: WorkerContext, chunk_id: int, exc: Exception) -> dict[str, Any]:
@@ -116,17 +120,10 @@ def _put_back(ctx: WorkerContext, chunk_id: int, exc: Exception) -> dict[str, An
     raise exc
 
 
-def _scenario_name(session: Any, campaign: CampaignRow) -> str:
-    sc = session.get(ScenarioRow, campaign.scenario_id)
-    assert sc is not None
-    return sc.name
-
-
-def _label(chunk: ChunkRow, campaign: CampaignRow) -> Write:
+def _label(chunk: ChunkRow, campaign: CampaignRow, scenario: Scenario) -> Write:
     ctx = context()
     pairs = [(int(s), int(d)) for s, d in chunk.items]
     with ctx.sessions() as session:
-        scenario = get_scenario(_scenario_name(session, campaign))
         rows = _trigger_states(session, chunk.id, [s for s, _ in pairs])
     states = TriggerStates(
         rows_from_bytes([r.physics for r in rows]),
@@ -194,10 +191,8 @@ def _since(queued: datetime | None) -> float | None:
     return (utcnow() - queued).total_seconds()
 
 
-def _nominal(chunk: ChunkRow, campaign: CampaignRow) -> Write:
+def _nominal(chunk: ChunkRow, campaign: CampaignRow, scenario: Scenario) -> Write:
     ctx = context()
-    with ctx.sessions() as session:
-        scenario = get_scenario(_scenario_name(session, campaign))
     trajs = run_nominals(scenario, chunk.items)
     chunk_id, campaign_id = chunk.id, campaign.id
 

@@ -33,7 +33,7 @@ from sqlalchemy import text
 from services.queueing import queue, replay_queue
 from services.settings import Settings
 from services.worker.context import WorkerContext, configure, preload
-from services.worker.writer import BackgroundCommits
+from services.worker.writer import BackgroundCommits, InlineCommits
 
 log = logging.getLogger("prism.worker")
 
@@ -135,10 +135,12 @@ def run_worker(settings: Settings, *, scenarios: list[str], burst: bool = False)
     Each chunk's transaction runs in the background while the next chunk labels (see
     ``services.worker.writer``); the last one has landed when this returns."""
     commits = BackgroundCommits()
+    ctx = configure(settings, commits)
     try:
-        warm_up(configure(settings, commits), scenarios)
+        warm_up(ctx, scenarios)
         _work(settings, scenarios, burst)
     finally:
+        ctx.commits = InlineCommits()  # jobs run in this process later (tests) commit inline
         commits.close()
 
 
