@@ -11,7 +11,8 @@ from contextlib import ExitStack
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import any_, bindparam, select
+from sqlalchemy.dialects import postgresql
 
 from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
 from prism_core.engine.labeling import StateRef
@@ -173,13 +174,21 @@ def _trigger_states(session: Any, chunk_id: int, state_ids: list[int]) -> list[A
                 TriggerStateRow.controller,
             )
             .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
-            .where(TriggerStateRow.id.in_(ids))
+            .where(_one_of(session, TriggerStateRow.id, ids))
         ).all()
     }
     missing = [s for s in ids if s not in found]
     if missing:
         raise PrismError(f"chunk {chunk_id} names trigger states that do not exist: {missing[:5]}")
     return [found[s] for s in state_ids]
+
+
+def _one_of(session: Any, column: Any, ids: list[int]) -> Any:
+    """``column IN ids``; on PostgreSQL as ``= ANY(one array)``: an IN of 512 bound parameters cost
+    the worker more CPU to render and send than the query took to answer."""
+    if session.get_bind().dialect.name == "postgresql":
+        return column == any_(bindparam("ids", ids, type_=postgresql.ARRAY(column.type)))
+    return column.in_(ids)
 
 
 def _since(queued: datetime | None) -> float | None:
