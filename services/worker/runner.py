@@ -3,8 +3,9 @@
 Non-forking on purpose (rq's SimpleWorker): the scenario models, MuJoCo and the database pool are
 built once and reused by every job, and no fork happens under MuJoCo's or the lease's threads.
 Job timeouts still hold (SimpleWorker enforces them with SIGALRM in the main thread); a worker
-that dies outright (SIGKILL, segfault) loses only its current chunk, which the reconciler
-re-queues when the chunk's lease expires.
+that dies outright (SIGKILL, segfault) loses only its current chunk and the one whose commit was
+still running in the background (both hold their leases until committed), which the reconciler
+re-queues when their leases expire.
 
 Redis may restart or be away for any length of time: each command reconnects for a few seconds
 (redis-py's Retry), and when an outage outlasts that and rq's work loop gives up, the process
