@@ -33,8 +33,9 @@ from rq import Worker
 from rq.worker import WorkerStatus
 
 from prism_core.campaign import LabelKey, dr_seed_for, draw_for, sim_key
+from prism_core.campaign.work import TriggerStates, label_trigger_states, warm_up
 from prism_core.engine.labeling import label_states
-from prism_core.engine.randomization import DRDraw
+from prism_core.engine.randomization import DRRanges
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import build_config
@@ -246,17 +247,14 @@ def run(
 
 
 def _warm_up(sc, trajs) -> None:
-    """A few untimed rollouts in this process: the workers pay their one-time costs before the
-    clock starts too (``prism worker --scenario``)."""
+    """The workers' warm-up in this process, and a few untimed rollouts: the workers pay their
+    one-time costs before the clock starts too (``prism worker --scenario``)."""
+    warm_up(sc)
     traj = next(iter(trajs.values()))
-    rows = slice(0, min(4, len(traj)))
-    label_states(
-        sc,
-        traj.physics[rows],
-        traj.controller[rows],
-        [DRDraw(seed=i) for i in range(len(traj.physics[rows]))],
-        nthread=1,
-    )
+    key = next(iter(trajs))
+    requests = [LabelKey(key, i, i) for i in range(min(4, len(traj)))]
+    states = TriggerStates.of_requests(traj, key, requests)
+    label_trigger_states(sc, DRRanges(), states, [r.dr_seed for r in requests], nthread=1)
 
 
 def _embedded(sessions, sc, cid: int, trajs, keys: list[LabelKey], n: int) -> float:
