@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from functools import cache
 from pathlib import Path
 
 from pydantic import Field, ValidationError, field_validator
@@ -21,6 +20,10 @@ class Settings(BaseSettings):
     data_dir: Path = Field(default=Path("prism-data"), description="local state: SQLite file, generated key")
     database_url: str = Field(default="", description="SQLAlchemy URL; empty = SQLite file in data_dir")
     redis_url: str = "redis://127.0.0.1:6379/0"
+    redis_connect_timeout: float = Field(default=3.0, gt=0, description="seconds to connect to Redis")
+    redis_socket_timeout: float = Field(
+        default=10.0, gt=0, description="seconds one Redis command may wait for its answer"
+    )
     queue_name: str = "prism"
     api_keys: str = Field(
         default="", description="comma-separated key:scope[+scope] list, e.g. k1:read,k2:write"
@@ -48,7 +51,9 @@ class Settings(BaseSettings):
     max_campaign_labels: int = Field(
         default=2_000_000, gt=0, description="the most labels one campaign may request (checked at creation)"
     )
-    page_limit_max: int = 1000
+    page_limit_max: int = Field(
+        default=1000, gt=0, description="the largest `limit` of a list page (a larger one is a 422 naming it)"
+    )
     scenarios: str = Field(
         default="",
         description="comma-separated scenarios this process serves; empty = every available scenario",
@@ -117,7 +122,3 @@ def load_settings() -> Settings:
         where = f"PRISM_{str(err['loc'][0]).upper()}" if err["loc"] else "a PRISM_ variable"
         raise InputError(f"{where}: {err['msg'].removeprefix('Value error, ')}") from None
 
-
-@cache
-def get_settings() -> Settings:
-    return Settings()

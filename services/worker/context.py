@@ -9,6 +9,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from prism_core.campaign.work import warm_up
 from prism_core.scenarios import get_scenario
+from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.db import make_engine, session_factory
 from services.worker.writer import Commits, InlineCommits
@@ -41,7 +42,7 @@ def configure(settings: Settings, commits: Commits | None = None) -> WorkerConte
     _current = WorkerContext(
         settings=settings,
         sessions=session_factory(make_engine(settings.db_url)),
-        redis=Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=10),
+        redis=redis_client(settings),
         commits=commits or InlineCommits(),
     )
     return _current
