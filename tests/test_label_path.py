@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig, LabelKey, draw_for
+from prism_core.campaign.config import CampaignConfig, draw_for
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.run import LocalExecutor
 from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
 from prism_core.engine.labeling import StateRef, label_states
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.scenarios import get_scenario
 
 
@@ -34,7 +36,8 @@ def test_every_executor_path_gives_the_engines_labels_on_the_planners_draws():
     cfg = CampaignConfig(scenario="block_brake", dr={"friction": (0.5, 1.5)})
     [(seed, traj)] = run_nominals(sc, [3])
     assert seed == 3 and np.array_equal(traj.physics, sc.nominal(3).physics)
-    requests = [LabelKey("sim-3", i, 100 + i) for i in range(0, len(traj), max(1, len(traj) // 9))]
+    key = TrajectoryKey.sim(3)
+    requests = [LabelKey(key, i, 100 + i) for i in range(0, len(traj), max(1, len(traj) // 9))]
     idx = [r.state_index for r in requests]
     expected = label_states(
         sc,
@@ -44,10 +47,10 @@ def test_every_executor_path_gives_the_engines_labels_on_the_planners_draws():
         refs=[StateRef("sim-3", i, traj.phase_names[int(traj.phase[i])]) for i in idx],
         nthread=1,
     )
-    assert _fields(LocalExecutor(sc, cfg, nthread=1).label(traj, "sim-3", requests)) == _fields(expected)
+    assert _fields(LocalExecutor(sc, cfg, nthread=1).label(traj, key, requests)) == _fields(expected)
 
     # as the process pool fans a chunk out: row subsets, each labeled on its own, joined in order
-    states = TriggerStates.of_requests(traj, "sim-3", requests)
+    states = TriggerStates.of_requests(traj, key, requests)
     seeds = [r.dr_seed for r in requests]
     parts = np.array_split(np.arange(len(requests)), 2)
     joined = [

@@ -17,10 +17,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from prism_core.campaign import LabelKey
+from prism_core.campaign.keys import LabelKey
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 
 if TYPE_CHECKING:
     from prism_core.engine.labeling import StateRef
@@ -39,12 +40,14 @@ class TriggerStates:
         return len(self.refs)
 
     @classmethod
-    def of_requests(cls, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> TriggerStates:
+    def of_requests(
+        cls, trajectory: Trajectory, key: TrajectoryKey | str, requests: Sequence[LabelKey]
+    ) -> TriggerStates:
         """The requested states of ``trajectory`` (stored under ``key``), in request order."""
         from prism_core.engine.labeling import StateRef
 
         idx = np.array([r.state_index for r in requests], dtype=np.int64)
-        refs = [StateRef(key, int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
+        refs = [StateRef(str(key), int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
         return cls(trajectory.physics[idx], trajectory.controller[idx], refs)
 
     def rows(self, rows: np.ndarray) -> TriggerStates:

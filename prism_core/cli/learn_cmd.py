@@ -35,7 +35,7 @@ def _cache(cache: Path | None) -> Path:
 
 
 def _config(scenario: str, **kw: Any):
-    from prism_core.campaign import scenario_config
+    from prism_core.campaign.config import scenario_config
 
     return scenario_config(scenario, **kw)  # an unknown name fails here, listing the known ones
 
@@ -315,14 +315,14 @@ def _labeled(
     scenario: str, seeds: str, stride: int, seed: int, cache: Path | None, nthread: int | None, p: Any
 ):
     """Features and labels of every stride-th state of the given nominal seeds (cached)."""
-    from prism_core.campaign import sim_key
+    from prism_core.engine.trajectory_key import TrajectoryKey
     from prism_core.experiments.common import Session
 
     if stride < 1:
         raise InputError(f"--stride must be >= 1, got {stride}")
     cfg = _config(scenario, seed=seed)
     sess = Session(cfg, _cache(cache), nthread, p)
-    keys = [sim_key(s) for s in parse_seeds(seeds)]
+    keys = [TrajectoryKey.sim(s) for s in parse_seeds(seeds)]
     sel = sess.uniform(keys, stride, "labels")
     x, y = sess.planner.xy(sess.store, sel)
     return sess, x, y, [k.trajectory for k in sel]
@@ -477,8 +477,11 @@ def train_cmd(
             summary["reliability_png"] = str(_write_reliability(reliability, vc, mon.alpha, title))
     mon.save(out_path)
     if onnx is not None:
-        mon.export_onnx(onnx)
-        summary |= {"onnx": str(onnx), "onnx_max_abs_diff": mon.check_onnx(onnx, x[: min(len(x), 4096)])}
+        from prism_core.deploy.features_graph import check_features_onnx, export_features_onnx
+
+        export_features_onnx(mon, onnx)
+        diff = check_features_onnx(mon, onnx, x[: min(len(x), 4096)])
+        summary |= {"onnx": str(onnx), "onnx_max_abs_diff": diff}
     print_json(summary) if as_json else out.print(summary)
 
 

@@ -17,11 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from prism_core.campaign import CampaignConfig, LabelKey
+from prism_core.campaign.config import CampaignConfig
+from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals, warm_up
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRRanges
 from prism_core.engine.trajectory import Trajectory
+from prism_core.engine.trajectory_key import TrajectoryKey
 
 _SCENARIO: Any = None  # the worker process's scenario, built once by _init
 
@@ -88,7 +90,7 @@ class ProcessExecutor:
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
 
-    def label(self, trajectory: Trajectory, key: str, requests: Sequence[LabelKey]) -> list[Label]:
+    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
         states = TriggerStates.of_requests(trajectory, key, requests)
         seeds = [r.dr_seed for r in requests]
         ranges = self.config.dr_ranges()

@@ -14,15 +14,16 @@ from typing import Any
 from sqlalchemy import any_, bindparam, select
 from sqlalchemy.dialects import postgresql
 
+from prism_core.campaign.keys import from_row_key, row_key
 from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
 from prism_core.engine.labeling import StateRef
+from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from prism_core.scenarios.base import Scenario
 from services.campaign_config import load_config
 from services.metrics.worker import worker_metrics
 from services.store.blobs import rows_from_bytes
-from services.store.campaign_store import sim_row_key
 from services.store.counters import chunk_moved, lock_chunk
 from services.store.models import (
     CampaignRow,
@@ -129,7 +130,8 @@ def _label(chunk: ChunkRow, campaign: CampaignRow, scenario: Scenario) -> Write:
     states = TriggerStates(
         rows_from_bytes([r.physics for r in rows]),
         rows_from_bytes([r.controller for r in rows]).reshape(len(rows), -1),
-        [StateRef(r.key, r.state_index, r.phase) for r in rows],
+        # labels name the campaign's key (sim-<seed> / up:<sha40>), as the embedded runner's do
+        [StateRef(str(from_row_key(campaign.id, r.key)), r.state_index, r.phase) for r in rows],
     )
     labels = label_trigger_states(
         scenario,
@@ -211,7 +213,7 @@ def _nominal(chunk: ChunkRow, campaign: CampaignRow, scenario: Scenario) -> Writ
             added = 0
             for seed, traj in trajs:
                 _, created = add_trajectory(
-                    session, traj, key=sim_row_key(campaign_id, seed), campaign_id=campaign_id
+                    session, traj, key=row_key(campaign_id, TrajectoryKey.sim(seed)), campaign_id=campaign_id
                 )
                 added += int(created)
             mark_chunk(session, chunk_id, ChunkStatus.FINISHED)
