@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from prism_core.experiments.common import Session, markdown_table, write_report
 from prism_core.learning.metrics import evaluate, pct
 from prism_core.learning.reliability import choose_map, reliability_bins
 from prism_core.learning.stats import Interval, bootstrap_statistic, cluster_codes
+
+if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn
+    from matplotlib.figure import Figure
 
 #: recipe name -> overrides of the campaign's monitor settings (MonitorConfig fields)
 RECIPES: dict[str, dict[str, Any]] = {
@@ -51,7 +54,9 @@ def _delta_cell(d: Interval | None) -> str:
     return "—" if d is None else f"{d.estimate:+.3f} [{d.lo:+.3f}, {d.hi:+.3f}]"
 
 
-def _reliability_figure(curves: dict[str, tuple[np.ndarray, np.ndarray]], y: np.ndarray, title: str):
+def _reliability_figure(
+    curves: dict[str, tuple[np.ndarray, np.ndarray]], y: np.ndarray, title: str
+) -> Figure:
     """Observed safe frequency against mean V̂ on the test set, one line per recipe: raw (left)
     and after its validation-fitted map (right)."""
     import matplotlib

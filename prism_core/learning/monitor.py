@@ -58,7 +58,8 @@ class Standardizer:
         return cls(mean=mean, scale=np.where(std > 1e-8, std, 1.0))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return (x - self.mean) / self.scale
+        standardized: np.ndarray = (x - self.mean) / self.scale
+        return standardized
 
 
 def _mlp(n_in: int, hidden: tuple[int, ...]) -> nn.Sequential:
@@ -117,7 +118,8 @@ class Monitor:
 
     def predict_raw(self, x: np.ndarray) -> np.ndarray:
         """The ensemble's mean output before the calibration map."""
-        return self.member_scores(x).mean(axis=0)
+        mean: np.ndarray = self.member_scores(x).mean(axis=0)
+        return mean
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """V̂(x) ∈ [0, 1] for N feature rows (calibrated when a map has been fitted)."""
@@ -125,7 +127,8 @@ class Monitor:
 
     def disagreement(self, x: np.ndarray) -> np.ndarray:
         """Std of the members' V̂ (0 for a single net)."""
-        return self.member_scores(x).std(axis=0)
+        spread: np.ndarray = self.member_scores(x).std(axis=0)
+        return spread
 
     def decide(self, x: np.ndarray, alpha: float | None = None) -> np.ndarray:
         """True where the state is judged stoppable (V̂ ≥ α)."""

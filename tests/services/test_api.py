@@ -106,6 +106,7 @@ def test_page_limit_is_the_setting(db_url, redis_url, tmp_path):
         assert len(limits) == 3 and all(lim["maximum"] == 7 for lim in limits)
 
 
+@pytest.mark.slow  # a whole campaign, in process
 def test_campaign_runs_to_done_and_exposes_labels_monitor_and_score(client, settings):
     up = client.post("/v1/trajectories", headers=auth(), json=_upload_body(7)).json()
     r = client.post(
