@@ -18,7 +18,6 @@ from svc_helpers import truncate as _truncate
 
 from services.store.migrate import upgrade
 from services.worker import context as worker_context
-from services.worker import jobs
 
 PG_HOST = os.environ.get("PRISM_TEST_PG_HOST", "127.0.0.1")
 REDIS_PORT = int(os.environ.get("PRISM_TEST_REDIS_PORT", "6379"))
@@ -27,17 +26,13 @@ CLAIM_KEY = "prism:test:claim"
 
 @pytest.fixture(autouse=True)
 def _reset_service_state() -> Iterator[None]:
-    """Per-process caches that would outlive a test's database or environment.
-
-    ``jobs._RANGES`` is keyed by campaign id, and ``TRUNCATE ... RESTART IDENTITY`` hands the same
-    ids to the next test's campaigns; the worker context a test configures points at that test's
-    database (restored, not cleared: a module-scoped fixture may have configured it for every test
-    of its module)."""
-    jobs._RANGES.clear()
+    """Per-process state that would outlive a test's database or environment: the worker context
+    a test configures points at that test's database (restored, not cleared: a module-scoped
+    fixture may have configured it for every test of its module). The jobs keep no cache keyed by
+    row ids (``TRUNCATE ... RESTART IDENTITY`` hands the same ids to the next test's campaigns)."""
     current = worker_context._current
     yield
     worker_context._current = current
-    jobs._RANGES.clear()
 
 
 def _admin() -> psycopg.Connection:
