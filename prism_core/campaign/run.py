@@ -14,11 +14,12 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
-from prism_core.campaign.config import CampaignConfig, draw_for
+from prism_core.campaign.config import CampaignConfig
 from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.results import IterationResult
 from prism_core.campaign.store import CampaignStore
+from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.engine.trajectory_key import TrajectoryKey
@@ -48,20 +49,15 @@ class LocalExecutor:
         self.nthread = nthread
 
     def nominal(self, seed: int) -> Trajectory:
-        traj: Trajectory = self.scenario.nominal(seed)
-        return traj
+        [(_, trajectory)] = run_nominals(self.scenario, [seed])
+        return trajectory
 
     def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
-        from prism_core.engine.labeling import StateRef, label_states
-
-        idx = np.array([r.state_index for r in requests], dtype=np.int64)
-        refs = [StateRef(str(key), int(i), trajectory.phase_names[int(trajectory.phase[i])]) for i in idx]
-        return label_states(
+        return label_trigger_states(
             self.scenario,
-            trajectory.physics[idx],
-            trajectory.controller[idx],
-            [draw_for(self.config, r) for r in requests],
-            refs=refs,
+            self.config.dr_ranges(),
+            TriggerStates.of_requests(trajectory, key, requests),
+            [r.dr_seed for r in requests],
             nthread=self.nthread,
         )
 

@@ -28,8 +28,9 @@ from rq import Worker
 
 from prism_core.campaign.config import draw_for
 from prism_core.campaign.keys import LabelKey, dr_seed_for
+from prism_core.campaign.work import TriggerStates, label_trigger_states, warm_up
 from prism_core.engine.labeling import label_states
-from prism_core.engine.randomization import DRDraw
+from prism_core.engine.randomization import DRRanges
 from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
@@ -40,10 +41,10 @@ from services.redis_client import redis_client
 from services.settings import Settings
 from services.store.campaign_store import SqlCampaignStore
 from services.store.campaigns import create_campaign, get_campaign
-from services.store.chunks import last_finished_at, new_chunks
+from services.store.chunks import last_finished_at
 from services.store.db import make_engine, session_factory
 from services.store.migrate import upgrade
-from services.store.models import ChunkKind
+from services.trainer.driver import queue_label_chunks
 from services.trainer.reconciler import reconcile
 
 KEY = "bench-" + uuid.uuid4().hex[:12]
@@ -194,17 +195,14 @@ def run(
 
 
 def _warm_up(sc, trajs) -> None:
-    """A few untimed rollouts in this process: the workers pay their one-time costs before the
-    clock starts too (``prism worker --scenario``)."""
+    """The workers' warm-up in this process, and a few untimed rollouts: the workers pay their
+    one-time costs before the clock starts too (``prism worker --scenario``)."""
+    warm_up(sc)
     traj = next(iter(trajs.values()))
-    rows = slice(0, min(4, len(traj)))
-    label_states(
-        sc,
-        traj.physics[rows],
-        traj.controller[rows],
-        [DRDraw(seed=i) for i in range(len(traj.physics[rows]))],
-        nthread=1,
-    )
+    key = next(iter(trajs))
+    requests = [LabelKey(key, i, i) for i in range(min(4, len(traj)))]
+    states = TriggerStates.of_requests(traj, key, requests)
+    label_trigger_states(sc, DRRanges(), states, [r.dr_seed for r in requests], nthread=1)
 
 
 def _embedded(sessions, sc, cid: int, trajs, keys: list[LabelKey], n: int) -> float:
@@ -267,9 +265,7 @@ def _campaign(
         for key, traj in trajs.items():
             store.put_trajectory(key, traj)
             keys += [LabelKey(key, i, dr_seed_for(cfg.seed, key, i, 0)) for i in range(0, len(traj), stride)]
-        ids = store.state_ids(keys)
-        items = [[ids[(k.trajectory, k.state_index)], k.dr_seed] for k in keys]
-        new_chunks(session, camp.id, 0, ChunkKind.LABEL, items, settings.chunk_size)
+        queue_label_chunks(store, 0, keys, settings.chunk_size)  # as the trainer queues them
         return camp.id, keys
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from sqlalchemy import Row, func, select
+from sqlalchemy import Row, any_, bindparam, func, select
+from sqlalchemy.dialects import postgresql
 from sqlalchemy.orm import Session
 
 from prism_core.engine.trajectory import Trajectory
@@ -115,6 +116,14 @@ def state_rows(session: Session, state_ids: Sequence[int]) -> dict[int, Row[Any]
             TriggerStateRow.controller,
         )
         .join(TrajectoryRow, TrajectoryRow.id == TriggerStateRow.trajectory_id)
-        .where(TriggerStateRow.id.in_(state_ids))
+        .where(_one_of(session, TriggerStateRow.id, list(state_ids)))
     ).all()
     return {row.id: row for row in rows}
+
+
+def _one_of(session: Session, column: Any, ids: list[int]) -> Any:
+    """``column IN ids``; on PostgreSQL as ``= ANY(one array)``: an IN of 512 bound parameters cost
+    the worker more CPU to render and send than the query took to answer."""
+    if session.get_bind().dialect.name == "postgresql":
+        return column == any_(bindparam("ids", ids, type_=postgresql.ARRAY(column.type)))
+    return column.in_(ids)

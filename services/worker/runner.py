@@ -3,8 +3,9 @@
 Non-forking on purpose (rq's SimpleWorker): the scenario models, MuJoCo and the database pool are
 built once and reused by every job, and no fork happens under MuJoCo's or the lease's threads.
 Job timeouts still hold (SimpleWorker enforces them with SIGALRM in the main thread); a worker
-that dies outright (SIGKILL, segfault) loses only its current chunk, which the reconciler
-re-queues when the chunk's lease expires.
+that dies outright (SIGKILL, segfault) loses only its current chunk and the one whose commit was
+still running in the background (both hold their leases until committed), which the reconciler
+re-queues when their leases expire.
 
 Redis may restart or be away for any length of time: each command reconnects for a few seconds
 (redis-py's Retry), and when an outage outlasts that and rq's work loop gives up, the process
@@ -34,6 +35,7 @@ from services.queueing import queue, replay_queue
 from services.redis_client import redis_client
 from services.settings import Settings
 from services.worker.context import WorkerContext, configure, preload
+from services.worker.writer import BackgroundCommits, InlineCommits
 
 log = logging.getLogger("prism.worker")
 
@@ -130,8 +132,21 @@ def warm_up(ctx: WorkerContext, scenarios: list[str]) -> None:
 
 
 def run_worker(settings: Settings, *, scenarios: list[str], burst: bool = False) -> None:
-    """Work until asked to stop (or, with ``burst``, until the queue is empty), whatever Redis does."""
-    warm_up(configure(settings), scenarios)
+    """Work until asked to stop (or, with ``burst``, until the queue is empty), whatever Redis does.
+
+    Each chunk's transaction runs in the background while the next chunk labels (see
+    ``services.worker.writer``); the last one has landed when this returns."""
+    commits = BackgroundCommits()
+    ctx = configure(settings, commits)
+    try:
+        warm_up(ctx, scenarios)
+        _work(settings, scenarios, burst)
+    finally:
+        ctx.commits = InlineCommits()  # jobs run in this process later (tests) commit inline
+        commits.close()
+
+
+def _work(settings: Settings, scenarios: list[str], burst: bool) -> None:
     own_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     while True:
         redis = worker_redis(settings)
