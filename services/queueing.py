@@ -6,6 +6,7 @@ import uuid
 
 from redis import Redis
 from rq import Queue, Retry
+from rq.exceptions import NoSuchJobError
 from rq.job import Job, JobStatus
 
 from services.settings import Settings
@@ -55,8 +56,21 @@ def live_jobs(redis: Redis, job_ids: list[str]) -> dict[str, Job]:
     """The jobs among ``job_ids`` that RQ still holds as queued / running / waiting to retry."""
     if not job_ids:
         return {}
-    jobs = Job.fetch_many(job_ids, connection=redis)
+    try:
+        jobs = Job.fetch_many(job_ids, connection=redis)
+    except NoSuchJobError:
+        # one hash Redis half-lost: after a restart a worker still running the job writes its
+        # heartbeat into a fresh hash that holds nothing else. Such a job is no live job (its chunk
+        # is re-queued), and the others must still be read, so fetch them one by one.
+        jobs = [_job_or_none(redis, job_id) for job_id in job_ids]
     return {j.id: j for j in jobs if j is not None and j.get_status(refresh=False) in LIVE}
+
+
+def _job_or_none(redis: Redis, job_id: str) -> Job | None:
+    try:
+        return Job.fetch(job_id, connection=redis)
+    except NoSuchJobError:  # absent, or a hash without the job's fields
+        return None
 
 
 def lease_key(chunk_id: int) -> str:
