@@ -80,3 +80,13 @@ def pg_empty(pg_url: str) -> str:
     """The session's PostgreSQL database, emptied for this test."""
     _truncate(pg_url)
     return pg_url
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def empty_url(request: pytest.FixtureRequest, tmp_path) -> Iterator[str]:
+    """A database with no schema at all, on each backend: where a migration test starts."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'm.db'}"
+        return
+    with temporary_postgres(f"postgresql://{PG_HOST}/test", "prism_m_") as url:
+        yield url

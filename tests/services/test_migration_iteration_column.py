@@ -7,7 +7,6 @@ import pytest
 from alembic import command
 from sqlalchemy import inspect, text
 from sqlalchemy.exc import IntegrityError
-from test_migration_log_imports import empty_url  # noqa: F401  (the fixture: an empty database per backend)
 
 from services.store.db import make_engine
 from services.store.migrate import alembic_config, upgrade
@@ -21,7 +20,7 @@ def _columns_and_uniques(engine) -> tuple[set[str], list[list[str]]]:
     return cols, [u["column_names"] for u in insp.get_unique_constraints("iterations")]
 
 
-def test_iterations_k_becomes_iteration_and_back(empty_url):  # noqa: F811
+def test_iterations_k_becomes_iteration_and_back(empty_url):
     upgrade(empty_url, "0005")
     engine = make_engine(empty_url)
     with engine.begin() as c:

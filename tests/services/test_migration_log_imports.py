@@ -4,9 +4,7 @@ part) and back, on SQLite and PostgreSQL."""
 from __future__ import annotations
 
 import hashlib
-import uuid
 
-import psycopg
 import pytest
 from alembic import command
 from sqlalchemy import text
@@ -16,21 +14,6 @@ from services.store.migrate import alembic_config, upgrade
 
 pytestmark = pytest.mark.services
 DATA = b"\x89MCAP0\r\n" + bytes(range(256)) * 40
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def empty_url(request, tmp_path):
-    if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path / 'm.db'}"
-        return
-    name = f"prism_m_{uuid.uuid4().hex[:12]}"
-    with psycopg.connect(host="127.0.0.1", dbname="test", autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    try:
-        yield f"postgresql+psycopg://127.0.0.1/{name}"
-    finally:
-        with psycopg.connect(host="127.0.0.1", dbname="test", autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def test_uploads_of_0002_are_carried_over_and_back(empty_url):

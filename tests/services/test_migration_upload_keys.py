@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import uuid
 
-import psycopg
 import pytest
 from alembic import command
 from sqlalchemy import text
@@ -26,21 +24,6 @@ LOG_KEY = "log:" + hashlib.sha256(
 DIRECT_KEY = "up:" + "ab" * 20
 CONFIG = {"scenario": "block_brake", "n0": 1, "n_i": 1, "iterations": 0, "n_val": 1, "n_test": 0,
           "uploaded": ["7", "8"]}  # fmt: skip
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def empty_url(request, tmp_path):
-    if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path / 'm.db'}"
-        return
-    name = f"prism_m_{uuid.uuid4().hex[:12]}"
-    with psycopg.connect(host="127.0.0.1", dbname="test", autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    try:
-        yield f"postgresql+psycopg://127.0.0.1/{name}"
-    finally:
-        with psycopg.connect(host="127.0.0.1", dbname="test", autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def _state(engine) -> tuple[dict[int, str], dict]:
