@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from redis.exceptions import RedisError
-from sqlalchemy import text
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.orm import Session
 
 from prism_core.errors import PrismError
 from services.redis_client import redis_client
 from services.settings import Settings
-from services.store.db import make_engine
+from services.store.db import make_engine, ping
 
 
 class ServiceUnreachable(PrismError):
@@ -30,8 +30,8 @@ def check_redis(settings: Settings) -> None:
 def check_database(settings: Settings) -> None:
     engine = make_engine(settings.db_url)
     try:
-        with engine.connect() as conn:
-            conn.execute(text("SELECT 1"))
+        with Session(engine) as session:
+            ping(session)
     except SQLAlchemyError as exc:
         shown = make_url(settings.db_url).render_as_string(hide_password=True)
         reason = str(getattr(exc, "orig", exc)).strip().splitlines()[0]

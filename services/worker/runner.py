@@ -29,11 +29,11 @@ from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import RedisError
 from redis.retry import Retry
 from rq import SimpleWorker
-from sqlalchemy import text
 
 from services.queueing import queue, replay_queue
 from services.redis_client import redis_client
 from services.settings import Settings
+from services.store.db import ping
 from services.worker.context import WorkerContext, configure, preload
 from services.worker.writer import BackgroundCommits, InlineCommits
 
@@ -128,7 +128,7 @@ def warm_up(ctx: WorkerContext, scenarios: list[str]) -> None:
 
     preload(scenarios)
     with ctx.sessions() as session:
-        session.execute(text("SELECT 1"))
+        ping(session)
 
 
 def run_worker(settings: Settings, *, scenarios: list[str], burst: bool = False) -> None:
