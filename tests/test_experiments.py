@@ -242,3 +242,57 @@ def test_cli_refine_rejects_a_bad_number_of_campaigns(tmp_path):
         ],
     )
     assert res.exit_code == 2 and "--campaign-seeds" in res.output
+
+
+@pytest.mark.slow  # every step of the one command on block_brake at a toy size: ~40 s
+def test_regenerate_writes_the_docs_results_layout_and_times_each_step(tmp_path):
+    from prism_core.experiments.regenerate import regenerate
+
+    out = tmp_path / "results"
+    rec = regenerate(
+        out,
+        cache_dir=out / ".cache",
+        scenarios=["block_brake"],
+        campaign_seeds=2,
+        iterations=1,
+        compare_campaigns=1,
+        n_train=4,
+        overrides=SMALL,
+    )
+    # the folders docs/results/ holds; Table V has no stand-in logs for block_brake, so no real step
+    assert [(s["step"], s["out"]) for s in rec["steps"]] == [
+        ("refine", "block_brake_campaigns"),
+        ("dr", "block_brake_ablations"),
+        ("stride", "block_brake_ablations"),
+        ("alpha", "block_brake_ablations"),
+        ("overconfidence", "block_brake_overconfidence"),
+    ]
+    for f in (
+        "block_brake_campaigns/refine.json",
+        "block_brake_ablations/dr.md",
+        "block_brake_ablations/stride.json",
+        "block_brake_ablations/alpha_sweep.png",
+        "block_brake_overconfidence/overconfidence.json",
+        "block_brake_overconfidence/seed1/overconfidence.json",
+    ):
+        assert (out / f).is_file(), f
+    camp = json.loads((out / "block_brake_campaigns/refine.json").read_text())
+    assert len(camp["campaigns"]) == 2 and camp["config"]["n_val"] == SMALL["n_val"]
+    # the second overconfidence seed is its own campaign seed, so its nets differ from the first's
+    s0 = json.loads((out / "block_brake_overconfidence/overconfidence.json").read_text())
+    s1 = json.loads((out / "block_brake_overconfidence/seed1/overconfidence.json").read_text())
+    assert s0 != s1
+    saved = json.loads((out / "regenerate.json").read_text())
+    assert saved["wall_seconds"] >= sum(s["wall_seconds"] for s in saved["steps"]) - 1.0
+    assert saved["provenance"]["libraries"]["mujoco"]
+    md = (out / "regenerate.md").read_text()
+    assert "Finished" in md and "| block_brake | overconfidence | `block_brake_overconfidence/` |" in md
+
+
+def test_regenerate_cli_rejects_unknown_steps_and_a_used_fresh_cache(tmp_path):
+    res = runner.invoke(app, ["experiment", "regenerate", "--out", str(tmp_path), "--steps", "refine,tables"])
+    assert res.exit_code != 0 and "'tables'" in res.output and "overconfidence" in res.output
+    (tmp_path / ".cache").mkdir()
+    res = runner.invoke(app, ["experiment", "regenerate", "--out", str(tmp_path), "--fresh-cache"])
+    assert res.exit_code != 0 and "exists" in res.output
+    assert not (tmp_path / "regenerate.json").exists()  # nothing ran

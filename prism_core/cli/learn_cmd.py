@@ -127,7 +127,9 @@ def refine_cmd(
 def regenerate_cmd(
     out_dir: Path = OUT,
     scenarios: str = typer.Option("g1_conveyor,g1_warehouse", "--scenarios", help="Comma list of scenarios."),
-    steps: str = typer.Option("refine,dr,stride,alpha,real", "--steps", help="Comma list of experiments."),
+    steps: str = typer.Option(
+        "refine,dr,stride,alpha,overconfidence,real", "--steps", help="Comma list of experiments."
+    ),
     campaign_seeds: int = typer.Option(5, "--campaign-seeds", help="Independent campaigns of Table I."),
     iterations: int | None = typer.Option(
         None, "--iterations", help="Refinement iterations (default: scenario's)."
@@ -142,7 +144,7 @@ def regenerate_cmd(
     nthread: int | None = NTHREAD,
 ) -> None:
     """Regenerate docs/results/ for both G1 scenarios (Tables I-V, figures, calibration), timing each step."""
-    from prism_core.experiments.regenerate import regenerate
+    from prism_core.experiments.regenerate import STEPS, regenerate
     from prism_core.experiments.streams import MAX_CAMPAIGNS
     from prism_core.scenarios import get_scenario
 
@@ -150,9 +152,9 @@ def regenerate_cmd(
     for n in names:
         get_scenario(n)  # an unknown name fails here, listing the known ones
     todo = [s.strip() for s in steps.split(",") if s.strip()]
-    bad = [s for s in todo if s not in ("refine", "dr", "stride", "alpha", "real")]
+    bad = [s for s in todo if s not in STEPS]
     if bad:
-        raise InputError(f"--steps takes refine, dr, stride, alpha, real; got {bad[0]!r}")
+        raise InputError(f"--steps takes {', '.join(STEPS)}; got {bad[0]!r}")
     if not 1 <= campaign_seeds <= MAX_CAMPAIGNS:
         raise InputError(f"--campaign-seeds must be between 1 and {MAX_CAMPAIGNS}, got {campaign_seeds}")
     where = out_dir / ".cache" if fresh_cache else _cache(cache)

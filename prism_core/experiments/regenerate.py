@@ -1,28 +1,49 @@
 """One command for docs/results/: every table and figure of both G1 scenarios, with versions.
 
 For each scenario: Table I over repeated campaigns with the acquisition comparison, calibration
-and the risk at the button (``refine``), Tables II-IV (``dr``, ``stride``, ``alpha``); for
-g1_conveyor also Table V at the paper's K = 11 (``real``). Each step's wall time is recorded in
-``regenerate.json`` next to the provenance (prism version, git commit, library versions), so the
-folder states what produced it and how long it took on this machine. With ``fresh_cache`` the
-label cache starts empty (a folder under ``out``), as a from-scratch regeneration must.
+and the risk at the button (``refine`` → ``<scenario>_campaigns/``), Tables II-IV (``dr``,
+``stride``, ``alpha`` → ``<scenario>_ablations/``), the monitor recipes against overconfidence at
+two seeds (``overconfidence`` → ``<scenario>_overconfidence/`` and its ``seed1/``); for
+g1_conveyor also Table V at the paper's K = 11 (``real`` → ``g1_conveyor_real/``). These are the
+folders docs/results/ holds, so ``--out docs/results`` rewrites them in place. Each step's wall
+time goes into ``regenerate.json`` and ``regenerate.md`` next to the provenance (prism version, git
+commit, library versions), so the folder states what produced it and how long it took on this
+machine. With ``fresh_cache`` the label cache starts empty (a folder under ``out``), as a
+from-scratch regeneration must.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from prism_core.campaign.config import scenario_config
-from prism_core.provenance import provenance
+from prism_core.provenance import provenance, summary_line
 
 SCENARIOS = ("g1_conveyor", "g1_warehouse")
+STEPS = ("refine", "dr", "stride", "alpha", "overconfidence", "real")
 #: Table V at the paper's size
 REAL_ITERATIONS = 11
-N_TRAIN = {"g1_conveyor": 12, "g1_warehouse": 12}
+#: Table V's stand-in robot logs replay the conveyor task; no other scenario has them
+REAL_SCENARIOS = ("g1_conveyor",)
+#: training trajectories of the one-monitor experiments (Tables II-IV, overconfidence)
+N_TRAIN = 12
+#: the overconfidence recipes are compared at these campaign seeds (the first one at the top level)
+OVERCONFIDENCE_SEEDS = (0, 1)
+
+
+def step_folder(scenario: str, step: str) -> str:
+    """Where a step's report lives under ``out`` (the layout of docs/results/)."""
+    if step == "refine":
+        return f"{scenario}_campaigns"
+    if step in ("dr", "stride", "alpha"):
+        return f"{scenario}_ablations"
+    if step in ("overconfidence", "real"):
+        return f"{scenario}_{step}"
+    raise ValueError(f"unknown step {step!r}; steps: {', '.join(STEPS)}")
 
 
 def regenerate(
@@ -33,25 +54,47 @@ def regenerate(
     campaign_seeds: int = 5,
     iterations: int | None = None,
     compare_campaigns: int = 2,
-    steps: Sequence[str] = ("refine", "dr", "stride", "alpha", "real"),
+    steps: Sequence[str] = STEPS,
+    n_train: int = N_TRAIN,
+    overrides: Mapping[str, Any] | None = None,
     nthread: int | None = None,
     progress: Any = None,
 ) -> dict[str, Any]:
+    """Run ``steps`` for every scenario in turn; ``overrides`` (config fields) shrink it for tests."""
     from prism_core.experiments.ablations import alpha, dr, stride
+    from prism_core.experiments.overconfidence import overconfidence
     from prism_core.experiments.real import real
     from prism_core.experiments.refine import refine
 
+    for step in steps:
+        step_folder("", step)  # an unknown step fails before any work
     out = Path(out)
-    record: dict[str, Any] = {"steps": [], "provenance": provenance(), "cache": str(cache_dir)}
+    extra = dict(overrides or {})
+    record: dict[str, Any] = {
+        "command": {
+            "scenarios": list(scenarios),
+            "steps": list(steps),
+            "campaign_seeds": campaign_seeds,
+            "iterations": iterations,
+            "compare_campaigns": compare_campaigns,
+            "n_train": n_train,
+            "overrides": extra,
+        },
+        "steps": [],
+        "provenance": provenance(),
+        "cache": str(cache_dir),
+    }
     started = time.monotonic()
     for sc in scenarios:
-        cfg = scenario_config(sc, iterations=iterations)
+        base = scenario_config(sc, **extra)
         for step in steps:
+            if step == "real" and sc not in REAL_SCENARIOS:
+                continue
             t0 = time.monotonic()
-            where = out / f"{sc}_{step}"
+            where = out / step_folder(sc, step)
             if step == "refine":
                 refine(
-                    cfg,
+                    scenario_config(sc, **(extra | {"iterations": iterations})),
                     where,
                     cache_dir=cache_dir,
                     acquisitions=("loss", "margin", "ensemble"),
@@ -62,31 +105,29 @@ def regenerate(
                 )
             elif step in ("dr", "stride", "alpha"):
                 fn = {"dr": dr, "stride": stride, "alpha": alpha}[step]
-                fn(
-                    scenario_config(sc),
-                    where,
-                    cache_dir=cache_dir,
-                    n_train=N_TRAIN[sc],
-                    nthread=nthread,
-                    progress=progress,
-                )
-            elif step == "real":
-                if sc != "g1_conveyor":
-                    continue  # Table V's stand-in robot logs are the conveyor task's
+                fn(base, where, cache_dir=cache_dir, n_train=n_train, nthread=nthread, progress=progress)
+            elif step == "overconfidence":
+                for i, seed in enumerate(OVERCONFIDENCE_SEEDS):
+                    overconfidence(
+                        scenario_config(sc, **(extra | {"seed": seed})),
+                        where if i == 0 else where / f"seed{seed}",
+                        cache_dir=cache_dir,
+                        n_train=n_train,
+                        nthread=nthread,
+                    )
+            else:  # real
                 real(
-                    scenario_config(sc, iterations=REAL_ITERATIONS),
+                    scenario_config(sc, **(extra | {"iterations": REAL_ITERATIONS})),
                     where,
                     cache_dir=cache_dir,
                     nthread=nthread,
                     progress=progress,
                 )
-            else:
-                raise ValueError(f"unknown step {step!r}")
             record["steps"].append(
                 {
                     "scenario": sc,
                     "step": step,
-                    "out": str(where),
+                    "out": str(where.relative_to(out)),
                     "wall_seconds": round(time.monotonic() - t0, 1),
                 }
             )
@@ -100,3 +141,32 @@ def _write(out: Path, record: dict[str, Any], started: float) -> None:
     out.mkdir(parents=True, exist_ok=True)
     record["wall_seconds_so_far"] = round(time.monotonic() - started, 1)
     (out / "regenerate.json").write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
+    (out / "regenerate.md").write_text(summary_markdown(record))
+
+
+def summary_markdown(record: Mapping[str, Any]) -> str:
+    """The run's steps, their wall times and the versions, as a table people read first."""
+    cmd = record["command"]
+    done = "wall_seconds" in record
+    total = record["wall_seconds"] if done else record["wall_seconds_so_far"]
+    lines = [
+        "# How docs/results/ was produced",
+        "",
+        f"`prism experiment regenerate` over {', '.join(cmd['scenarios'])}: {cmd['campaign_seeds']} "
+        f"campaign(s) in Table I, iterations {cmd['iterations'] or 'of each scenario'}, "
+        f"{cmd['compare_campaigns']} of them also with margin and ensemble acquisition, "
+        f"{cmd['n_train']} training trajectories in the one-monitor experiments"
+        + (f", config overrides {cmd['overrides']}" if cmd["overrides"] else "")
+        + f". Label cache: `{Path(record['cache']).name}`.",
+        "",
+        f"**{'Finished' if done else 'Cut short'}: {total / 60:.1f} min wall in all.**",
+        "",
+        "| scenario | step | folder | wall (min) |",
+        "|---|---|---|---|",
+    ]
+    lines += [
+        f"| {s['scenario']} | {s['step']} | `{s['out']}/` | {s['wall_seconds'] / 60:.1f} |"
+        for s in record["steps"]
+    ]
+    lines += ["", summary_line(record["provenance"]), ""]
+    return "\n".join(lines)

@@ -70,7 +70,10 @@ class G1ConveyorScenario(Scenario):
         "window": 10,
         "delta": 0.2,
         "beta": 0.4,
-        "n_val": 3,
+        # six validation trajectories, not three: with three (~150 unsafe labels) the headline's
+        # "first iteration that reaches the baseline on validation" was too noisy to call
+        # (docs/results, K = 4 campaigns), and the conformal quantile rests on them too
+        "n_val": 6,
         "n_test": 6,
         "val_stride": 8,
         "test_stride": 8,
