@@ -296,3 +296,38 @@ def test_regenerate_cli_rejects_unknown_steps_and_a_used_fresh_cache(tmp_path):
     res = runner.invoke(app, ["experiment", "regenerate", "--out", str(tmp_path), "--fresh-cache"])
     assert res.exit_code != 0 and "exists" in res.output
     assert not (tmp_path / "regenerate.json").exists()  # nothing ran
+
+
+def test_refine_set_overrides_any_campaign_setting_and_names_a_bad_one(tmp_path):
+    from prism_core.cli.learn_cmd import parse_settings
+
+    assert parse_settings(["beta=0.6", "monitor.label_smoothing=0.05", "acquisition=margin"]) == {
+        "beta": 0.6,
+        "monitor": {"label_smoothing": 0.05},
+        "acquisition": "margin",
+    }
+    base = ["experiment", "refine", "--scenario", "block_brake", "--out", str(tmp_path / "r")]
+    res = runner.invoke(app, [*base, "--set", "nosuch_field=1"])
+    assert res.exit_code == 2 and "nosuch_field" in res.output
+    res = runner.invoke(app, [*base, "--set", "beta"])
+    assert res.exit_code == 2 and "FIELD=VALUE" in res.output
+    res = runner.invoke(app, [*base, "--set", "beta=1.5"])  # out of range: pydantic's bound, named
+    assert res.exit_code == 2 and "beta" in res.output
+    assert not (tmp_path / "r").exists()  # nothing ran
+
+
+@pytest.mark.slow  # one small campaign: ~10 s
+def test_refine_set_reaches_the_campaign(tmp_path):
+    out = tmp_path / "r"
+    res = runner.invoke(
+        app,
+        [
+            "experiment", "refine", "--scenario", "block_brake", "--iterations", "1", "--n-test", "6",
+            "--set", "n_val=2", "--set", "beta=0.7", "--set", "monitor.label_smoothing=0.05",
+            "--out", str(out), "--cache", str(tmp_path / "cache"), "--json",
+        ],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    cfg = json.loads((out / "refine.json").read_text())["config"]
+    assert cfg["beta"] == 0.7 and cfg["n_val"] == 2 and cfg["monitor"]["label_smoothing"] == 0.05
+    assert cfg["delta"] == scenario_config("block_brake").delta  # the rest stays the scenario's

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,6 +46,26 @@ def _config(scenario: str, **kw: Any) -> CampaignConfig:
     return scenario_config(scenario, **kw)  # an unknown name fails here, listing the known ones
 
 
+def parse_settings(items: list[str]) -> dict[str, Any]:
+    """``--set FIELD=VALUE`` items as campaign overrides; VALUE is read as JSON where it parses
+    (numbers, true/false, lists), else as a string; ``monitor.FIELD`` nests."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, eq, text = item.partition("=")
+        if not eq or not name.strip() or not text.strip():
+            raise InputError(f"--set takes FIELD=VALUE, got {item!r}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        *parents, leaf = name.strip().split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out
+
+
 def _show(md_path: Path) -> None:
     sys.stdout.write(md_path.read_text())  # plain: rich would re-wrap the table rows
 
@@ -81,6 +102,12 @@ def refine_cmd(
         None, "--compare-campaigns", help="How many of the campaigns also run --compare (default all)."
     ),
     test_stride: int | None = typer.Option(None, "--test-stride", help="Label every n-th test state."),
+    settings: list[str] = typer.Option(
+        [],
+        "--set",
+        help="Any campaign setting, FIELD=VALUE (repeatable; monitor.FIELD for the monitor's): "
+        "delta, beta, window, coarse_stride, fine_stride, monitor.label_smoothing, ...",
+    ),
     seed: int = SEED,
     cache: Path | None = CACHE,
     nthread: int | None = NTHREAD,
@@ -88,6 +115,7 @@ def refine_cmd(
 ) -> None:
     """Table I over repeated campaigns: PRISM vs uniform at matched volume and exposure, the
     pre-registered headline, the calibrated V̂ and the risk at the button."""
+    from prism_core.campaign.config import merge_settings
     from prism_core.experiments.refine import refine
     from prism_core.experiments.streams import MAX_CAMPAIGNS
 
@@ -100,7 +128,11 @@ def refine_cmd(
     if compare_campaigns is not None and not 0 <= compare_campaigns <= campaign_seeds:
         raise InputError(f"--compare-campaigns must be between 0 and --campaign-seeds ({campaign_seeds})")
     cfg = _config(
-        scenario, iterations=iterations, n0=n0, n_i=n_i, n_test=n_test, test_stride=test_stride, seed=seed
+        scenario,
+        **merge_settings(
+            parse_settings(settings),
+            dict(iterations=iterations, n0=n0, n_i=n_i, n_test=n_test, test_stride=test_stride, seed=seed),
+        ),
     )
     with stage_progress() as p:
         data = refine(
