@@ -13,7 +13,7 @@ import hashlib
 import os
 import urllib.error
 import urllib.request
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -163,9 +163,25 @@ class AssetSet:
     title: str
     #: the verified directory; raises AssetError saying what is missing and how to fix it
     locate: Callable[[], Path]
+    #: fills the download cache from the pinned upstream (``on_file`` as in ``fetch``), or None
+    download: Callable[[Callable[[AssetFile, str], None] | None], Path] | None = None
 
 
-G1_ASSETS = AssetSet("the Unitree G1 assets", g1_asset_dir)
+G1_ASSETS = AssetSet("the Unitree G1 assets", g1_asset_dir, lambda on_file: fetch(on_file=on_file))
+
+
+def ensure_assets(needs: Iterable[AssetSet], on_file: Callable[[AssetFile, str], None] | None = None) -> None:
+    """Locate every set, downloading into the cache on first use; with PRISM_ASSETS set nothing is
+    downloaded (a mirror is the operator's to fill), so a broken mirror stays a clear error."""
+    for need in needs:
+        try:
+            need.locate()
+        except AssetError:
+            if need.download is None or mirror_root() is not None:
+                raise
+            need.download(on_file)
+            _verified.cache_clear()
+            need.locate()
 
 
 @cache

@@ -102,10 +102,7 @@ def test_fetch_reuses_good_cached_files(mirror_copy, tmp_path, monkeypatch):
 def test_fetch_into_fills_a_directory_that_then_serves_as_the_mirror(mirror_copy, tmp_path, monkeypatch):
     # what the compose `assets` init service does with its empty volume; PRISM_ASSETS (set by
     # mirror_copy) is ignored. The "upstream" is a local tree served over file:// URLs.
-    upstream = tmp_path / "upstream"
-    for f in assets.G1_FILES:
-        (upstream / f.upstream_path).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(mirror_copy / f.path, upstream / f.upstream_path)
+    upstream = _upstream_of(mirror_copy, tmp_path)
     monkeypatch.setattr(assets, "RAW_URL", upstream.as_uri() + "/{path}")
     into = tmp_path / "volume"
     res = CliRunner().invoke(app, ["assets", "fetch", "--into", str(into)])
@@ -130,3 +127,54 @@ def test_cli_verify_and_path(mirror_copy):
     res = runner.invoke(app, ["assets", "verify"])
     assert res.exit_code == 2
     assert "checksum mismatch assets/pelvis.STL" in res.output.replace("\n", "")
+
+
+def _upstream_of(mirror: Path, tmp_path: Path) -> Path:
+    upstream = tmp_path / "upstream"
+    for f in assets.G1_FILES:
+        (upstream / f.upstream_path).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(mirror / f.path, upstream / f.upstream_path)
+    return upstream
+
+
+def test_first_use_downloads_into_the_cache_and_then_locates(mirror_copy, tmp_path, monkeypatch):
+    # a user's fresh machine: no PRISM_ASSETS, an empty cache; the "upstream" is a file:// tree
+    upstream = _upstream_of(mirror_copy, tmp_path)
+    monkeypatch.delenv(assets.ENV_MIRROR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.setattr(assets, "RAW_URL", upstream.as_uri() + "/{path}")
+    assets._verified.cache_clear()
+    with pytest.raises(AssetError):
+        assets.g1_asset_dir()  # nothing there yet
+    seen: list[str] = []
+    assets.ensure_assets([assets.G1_ASSETS], on_file=lambda f, s: seen.append(s))
+    assert seen == ["downloaded"] * len(assets.G1_FILES)
+    assert assets.g1_asset_dir() == (assets.cache_root() / assets.G1_DIRNAME).resolve()
+    # the second use finds them and downloads nothing, upstream gone
+    shutil.rmtree(upstream)
+    seen.clear()
+    assets.ensure_assets([assets.G1_ASSETS], on_file=lambda f, s: seen.append(s))
+    assert seen == []
+
+
+def test_first_use_never_downloads_over_a_mirror(tmp_path, monkeypatch):
+    monkeypatch.setenv(assets.ENV_MIRROR, str(tmp_path))  # a mirror without unitree_g1/
+    monkeypatch.setattr(assets, "RAW_URL", "https://127.0.0.1:9/{repo}/{commit}/{path}")
+    assets._verified.cache_clear()
+    with pytest.raises(AssetError, match="PRISM_ASSETS"):
+        assets.ensure_assets([assets.G1_ASSETS])
+    assert not any(tmp_path.iterdir())
+
+
+def test_demo_offline_without_assets_is_one_clear_line(tmp_path, monkeypatch):
+    from services.cli import app as prism_app
+
+    monkeypatch.delenv(assets.ENV_MIRROR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.setattr(assets, "RAW_URL", "https://127.0.0.1:9/{repo}/{commit}/{path}")
+    assets._verified.cache_clear()
+    res = CliRunner().invoke(prism_app, ["demo", "--out", str(tmp_path / "report"), "--iterations", "0"])
+    assert res.exit_code == 2, res.output
+    assert "cannot download" in res.output and "PRISM_ASSETS" in res.output
+    assert "Traceback" not in res.output
+    assert not (tmp_path / "report" / "prism.db").exists()  # no campaign started

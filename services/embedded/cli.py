@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -118,11 +119,19 @@ def demo_cmd(
     """The main job: a reduced Table I (PRISM vs uniform) on g1_conveyor or --scenario, report in --out."""
     import time
 
+    from prism_core.assets import G1_FILES, ensure_assets
+    from prism_core.scenarios import get_scenario
     from services.embedded.demo import demo_config, run_demo
 
     started = time.monotonic()
     cfg = demo_config(scenario, iterations=iterations)
     with stage_progress() as progress:
+        # first use: download the pinned files here, once, before worker processes look for them
+        files = itertools.count(1)
+        ensure_assets(
+            get_scenario(cfg.scenario).required_assets(),
+            on_file=lambda f, status: progress("assets: first-use download", next(files), len(G1_FILES)),
+        )
         data = run_demo(
             out_dir, config=cfg, campaign_seeds=campaign_seeds, workers=workers, progress=progress
         )
