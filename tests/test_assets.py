@@ -166,14 +166,32 @@ def test_first_use_never_downloads_over_a_mirror(tmp_path, monkeypatch):
     assert not any(tmp_path.iterdir())
 
 
-def test_demo_offline_without_assets_is_one_clear_line(tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["demo", "--out", "{tmp}/report", "--iterations", "0"],
+        [
+            "campaign",
+            "run",
+            "--scenario",
+            "g1_conveyor",
+            "--db",
+            "{tmp}/report/prism.db",
+            "--iterations",
+            "0",
+        ],
+    ],
+    ids=["demo", "campaign-run"],
+)
+def test_offline_without_assets_is_one_clear_line_before_any_worker(command, tmp_path, monkeypatch):
     from services.cli import app as prism_app
 
     monkeypatch.delenv(assets.ENV_MIRROR, raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.setattr(assets, "RAW_URL", "https://127.0.0.1:9/{repo}/{commit}/{path}")
     assets._verified.cache_clear()
-    res = CliRunner().invoke(prism_app, ["demo", "--out", str(tmp_path / "report"), "--iterations", "0"])
+    (tmp_path / "report").mkdir()
+    res = CliRunner().invoke(prism_app, [a.replace("{tmp}", str(tmp_path)) for a in command])
     assert res.exit_code == 2, res.output
     assert "cannot download" in res.output and "PRISM_ASSETS" in res.output
     assert "Traceback" not in res.output

@@ -11,6 +11,7 @@ import typer
 from prism_core.cli import app, examples, friendly_errors, out, print_json
 from prism_core.cli.progress import stage_progress
 from prism_core.errors import InputError
+from prism_core.progress import Progress
 
 campaign_app = typer.Typer(
     help="Embedded PRISM campaigns: SQLite + local worker processes.", no_args_is_help=True
@@ -32,6 +33,19 @@ def _load_config(scenario: str, config_file: Path | None, overrides: dict[str, i
         extra.pop("scenario", None)
     # an unknown scenario fails in scenario_config, listing the known ones
     return scenario_config(scenario, **merge_settings(extra, overrides))
+
+
+def _assets_first(scenario: str, progress: Progress) -> None:
+    """The scenario's pinned files, downloaded here on first use: once, in this process, before
+    the local worker processes look for them (each would otherwise fail in its initializer)."""
+    from prism_core.assets import G1_FILES, ensure_assets
+    from prism_core.scenarios import get_scenario
+
+    files = itertools.count(1)
+    ensure_assets(
+        get_scenario(scenario).required_assets(),
+        on_file=lambda f, status: progress("assets: first-use download", next(files), len(G1_FILES)),
+    )
 
 
 @campaign_app.command(
@@ -64,6 +78,7 @@ def run_cmd(
 
     cfg = _load_config(scenario, config_file, {"iterations": iterations, "n0": n0, "n_i": n_i, "seed": seed})
     with stage_progress() as progress:
+        _assets_first(cfg.scenario, progress)
         run = run_campaign(cfg, db, name=name, workers=workers, progress=progress)
     rows = run.done.rows
     if as_json:
@@ -119,19 +134,12 @@ def demo_cmd(
     """The main job: a reduced Table I (PRISM vs uniform) on g1_conveyor or --scenario, report in --out."""
     import time
 
-    from prism_core.assets import G1_FILES, ensure_assets
-    from prism_core.scenarios import get_scenario
     from services.embedded.demo import demo_config, run_demo
 
     started = time.monotonic()
     cfg = demo_config(scenario, iterations=iterations)
     with stage_progress() as progress:
-        # first use: download the pinned files here, once, before worker processes look for them
-        files = itertools.count(1)
-        ensure_assets(
-            get_scenario(cfg.scenario).required_assets(),
-            on_file=lambda f, status: progress("assets: first-use download", next(files), len(G1_FILES)),
-        )
+        _assets_first(cfg.scenario, progress)
         data = run_demo(
             out_dir, config=cfg, campaign_seeds=campaign_seeds, workers=workers, progress=progress
         )
