@@ -57,6 +57,7 @@ class Case:
     data: bytes
     expect: str | None = None  # None: accepted; else a part of the rejection message
     note: str | None = None  # accepted with a note containing this
+    exact: bool = False  # read at RATE, the joint is ``_x(i)`` at every message i: no message lost
 
 
 def _stamp(t: int) -> dict[str, Any]:
@@ -192,6 +193,57 @@ def _positions_only() -> bytes:
         msg = {**_joint_state(t, i), "velocity": [], "effort": []}
         r.write("/joint_states", S.ROS_JOINT_STATE, S.ROS_MSGDEFS[S.ROS_JOINT_STATE], t, msg)
     return r.done()
+
+
+# what another robot's driver package declares: the same fields, velocity listed before position
+JOINT_STATE_VELOCITY_FIRST = S.ROS_MSGDEFS[S.ROS_JOINT_STATE].replace(
+    "float64[] position\nfloat64[] velocity\n", "float64[] velocity\nfloat64[] position\n"
+)
+
+
+def _redeclared_mid_file() -> bytes:
+    """A recorder that re-registers its schema and channel half way (a reconnect, a new writer
+    session): /joint_states under a second channel id, the messages split between the two."""
+    r = _Ros(chunk_size=4096)
+    for i, t in enumerate(_times()):
+        if i == N // 2:
+            r.channels.clear()
+            r.schemas.clear()
+        r.write("/joint_states", S.ROS_JOINT_STATE, S.ROS_MSGDEFS[S.ROS_JOINT_STATE], t, _joint_state(t, i))
+    return r.done()
+
+
+def _two_publishers_interleaved() -> bytes:
+    """Two channels on /joint_states written side by side (one per publisher QoS profile), every
+    other message on each: one stream, in file order."""
+    r = _Ros()
+    sid = r._schema(S.ROS_JOINT_STATE, S.ROS_MSGDEFS[S.ROS_JOINT_STATE])
+    encode = r.schemas[S.ROS_JOINT_STATE][1]
+    cids = [r.w.register_channel("/joint_states", "cdr", sid, {"qos": q}) for q in ("reliable", "best_effort")]
+    for i, t in enumerate(_times()):
+        r.w.add_message(cids[i % 2], log_time=t, publish_time=t, data=encode(_joint_state(t, i)))
+    return r.done()
+
+
+def _velocity_listed_first() -> bytes:
+    r = _Ros()
+    for i, t in enumerate(_times()):
+        r.write("/joint_states", S.ROS_JOINT_STATE, JOINT_STATE_VELOCITY_FIRST, t, _joint_state(t, i))
+    return r.done()
+
+
+def _joint_states_declared_with(definition: bytes) -> bytes:
+    """Standard JointState messages under a schema record holding ``definition``."""
+    buf = io.BytesIO()
+    w = Writer(buf)
+    w.start(profile="ros2", library="a broken recorder (corpus)")
+    sid = w.register_schema(S.ROS_JOINT_STATE, "ros2msg", definition)
+    cid = w.register_channel("/joint_states", "cdr", sid)
+    encode = serialize_dynamic(S.ROS_JOINT_STATE, S.ROS_MSGDEFS[S.ROS_JOINT_STATE])[S.ROS_JOINT_STATE]
+    for i, t in enumerate(_times()):
+        w.add_message(cid, log_time=t, publish_time=t, data=encode(_joint_state(t, i)))
+    w.finish()
+    return buf.getvalue()
 
 
 def _ros2_writer_default() -> bytes:
@@ -368,6 +420,9 @@ def valid() -> Iterator[Case]:
     yield Case("json without stamps", _json(stamps=False))
     yield Case("json unchunked with other channels", _json(other=True, use_chunking=False))
     yield Case("json cut short by a power loss", _cut_in_data(_json(chunk_size=8192)), note="truncated")
+    yield Case("ros2 /joint_states re-declared mid-file", _redeclared_mid_file(), exact=True)
+    yield Case("ros2 two channels on /joint_states, interleaved", _two_publishers_interleaved(), exact=True)
+    yield Case("ros2 JointState defined velocity before position", _velocity_listed_first(), exact=True)
     yield Case(
         "json, one message sent twice",
         _json_with(lambda i, m: m if i != 40 else {**m, "stamp_ns": m["stamp_ns"] - 10_000_000}),
@@ -412,6 +467,21 @@ def broken() -> Iterator[Case]:
     )
     yield Case("a decompression bomb", _bomb(), "decompresses to more than")
     yield Case("message of an undeclared channel", _undeclared_channel(), "undeclared channel id 7")
+    yield Case(
+        "a JointState schema that is not a message definition",
+        _joint_states_declared_with(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe"),
+        "is not a ROS 2 message definition",
+    )
+    yield Case(
+        "a JointState schema that is text but no message definition",
+        _joint_states_declared_with(b"<html><body>404 Not Found</body></html>\n"),
+        "is not a ROS 2 message definition",
+    )
+    yield Case(
+        "a JointState definition without positions",
+        _joint_states_declared_with(b"std_msgs/Header header\nstring[] name\nfloat64[] effort\n"),
+        "has no field 'position'",
+    )
     yield Case(
         "joint states in protobuf", _json_with(lambda i, m: m, encoding="protobuf"), "no usable channel"
     )
