@@ -219,7 +219,9 @@ def _two_publishers_interleaved() -> bytes:
     r = _Ros()
     sid = r._schema(S.ROS_JOINT_STATE, S.ROS_MSGDEFS[S.ROS_JOINT_STATE])
     encode = r.schemas[S.ROS_JOINT_STATE][1]
-    cids = [r.w.register_channel("/joint_states", "cdr", sid, {"qos": q}) for q in ("reliable", "best_effort")]
+    cids = [
+        r.w.register_channel("/joint_states", "cdr", sid, {"qos": q}) for q in ("reliable", "best_effort")
+    ]
     for i, t in enumerate(_times()):
         r.w.add_message(cids[i % 2], log_time=t, publish_time=t, data=encode(_joint_state(t, i)))
     return r.done()
@@ -479,7 +481,9 @@ def broken() -> Iterator[Case]:
     )
     yield Case(
         "a JointState definition without positions",
-        _joint_states_declared_with(b"std_msgs/Header header\nstring[] name\nfloat64[] effort\n"),
+        _joint_states_declared_with(
+            S.ROS_MSGDEFS[S.ROS_JOINT_STATE].replace("float64[] position\n", "").encode()
+        ),
         "has no field 'position'",
     )
     yield Case(

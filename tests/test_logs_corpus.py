@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from logs_corpus import N, RATE, Case, _x, broken, valid
+from logs_corpus import RATE, Case, N, _x, broken, valid
 from typer.testing import CliRunner
 
 from prism_core.cli import app
@@ -34,7 +34,9 @@ def test_every_message_is_read_where_its_definition_puts_it(name: str) -> None:
     log = read_mcap(VALID[name].data, joint_names=["x"], rate_hz=RATE)
     assert log.summary is not None and log.summary.samples == N, log.summary
     np.testing.assert_allclose(log.states.joint_pos[:, 0], [_x(i) for i in range(N)], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(log.states.joint_vel[:, 0], [_velocity(i) for i in range(N)], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        log.states.joint_vel[:, 0], [_velocity(i) for i in range(N)], rtol=0, atol=1e-12
+    )
     assert not any("ignored" in n for n in log.summary.notes), log.summary.notes
 
 

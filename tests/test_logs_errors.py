@@ -208,7 +208,7 @@ def test_unparseable_ros_schema() -> None:
     cid = w.register_channel("/joint_states", "cdr", sid)
     w.add_message(cid, log_time=1, publish_time=1, data=b"\x00\x01\x00\x00")
     w.finish()
-    assert "ROS 2 schema 'sensor_msgs/msg/JointState' cannot be parsed" in reject(buf.getvalue())
+    assert "schema 'sensor_msgs/msg/JointState' is not a ROS 2 message definition" in reject(buf.getvalue())
 
 
 @pytest.mark.parametrize("compression", [CompressionType.NONE, CompressionType.LZ4])

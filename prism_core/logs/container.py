@@ -70,11 +70,16 @@ class RawChannel:
 
 @dataclass
 class MessageRefs:
-    """Messages of one channel in one buffer, in file order: payload i is buf[starts[i]:ends[i]]."""
+    """Messages of one channel in one buffer, in file order: payload i is buf[starts[i]:ends[i]]
+    (offsets into one buffer follow the file's order, also across channels).
+
+    ``index``: each message's place in its stream (the messages of every channel of its topic, in
+    file order), set by the sink before decoding; the index messages are named by in errors."""
 
     starts: list[int] = field(default_factory=list)
     ends: list[int] = field(default_factory=list)
     log_times: list[int] = field(default_factory=list)
+    index: list[int] = field(default_factory=list)
 
 
 class Sink(Protocol):
@@ -82,8 +87,9 @@ class Sink(Protocol):
         """Called once per channel when it is declared: should its messages be handed over?"""
         ...
 
-    def take(self, channel: RawChannel, buf: bytes, refs: MessageRefs) -> None:
-        """Messages of a wanted channel, one call per chunk (or batch of unchunked messages)."""
+    def take(self, buf: bytes, batches: list[tuple[RawChannel, MessageRefs]]) -> None:
+        """The messages of the wanted channels in one buffer (a chunk, or a batch of unchunked
+        messages), every channel's at once: channels of one topic are one stream, in file order."""
         ...
 
 
@@ -362,8 +368,7 @@ class _Scanner:
             r.ends.append(off)
             r.log_times.append(log_time)
         self.pending, self.pending_bytes = [], 0
-        for cid, r in refs.items():
-            self.sink.take(self.wanted[cid], buf, r)
+        self.sink.take(buf, [(self.wanted[cid], r) for cid, r in refs.items()])
 
     def _chunk(self, chunk: Chunk) -> None:
         buf = self._inflate(chunk)
@@ -459,10 +464,13 @@ class _Scanner:
     def _hand_over(self, buf: bytes, found: dict[int, MessageRefs], counts: dict[int, int]) -> None:
         for cid, k in counts.items():
             self.channels[cid].messages += k
+        batches = []
         for cid, refs in found.items():
             ch = self.wanted[cid]
             ch.messages += len(refs.starts)
-            self.sink.take(ch, buf, refs)
+            batches.append((ch, refs))
+        if batches:
+            self.sink.take(buf, batches)
 
     # ------------------------------------------------------------------ a cut file
 

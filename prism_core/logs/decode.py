@@ -1,10 +1,13 @@
 """Turns the messages of raw MCAP channels into typed streams (joint states, odometry, phases).
 
 Decoders (``joints``, ``odometry``) take one chunk's messages at a time (``sink.StreamSink``), so a
-log is never held as messages, only as the arrays decoded from them. ROS 2 messages of one
-publisher share a byte layout: a batch of them is read with numpy (``cdr_fast.Layout``) once the
-first message decoded alike by the generic ``mcap_ros2`` decoder; any other message is decoded on
-its own. This module holds what they share: the stream types, value checks, the base decoder.
+log is never held as messages, only as the arrays decoded from them. A ROS 2 channel's own
+message definition decides how its bytes are read (``msgdef``): the fast readers (``cdr_fast``)
+only for a definition proven to be the standard one, the generic ``mcap_ros2`` decoder built from
+the file's definition otherwise. Messages of one publisher share a byte layout: a batch of them is
+read with numpy (``cdr_fast.Layout``) once the first message decoded alike by the generic decoder;
+any other message is decoded on its own. This module holds what they share: the stream types,
+value checks, the base decoder.
 
 Every message is checked: a field of the wrong type, a length mismatch, a NaN or an infinity
 become a LogFormatError naming the topic, the message index (in file order) and the field.
@@ -14,6 +17,8 @@ MCAP log time, in file order: choosing one clock and ordering by it is the reade
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -28,6 +33,7 @@ from prism_core.logs.errors import LogFormatError
 from prism_core.logs.grid import Grid
 from prism_core.logs.json_template import Template, template_of
 from prism_core.logs.model import ChannelInfo
+from prism_core.logs.msgdef import check_definition
 
 KINDS = ("joints", "odom", "phase")
 _JSON_KIND = {S.JOINT_STATE: "joints", S.ODOMETRY: "odom", S.PHASE: "phase"}
@@ -244,11 +250,15 @@ class ChannelDecoder(ABC):
     def __init__(self, ch: RawChannel, encoding: str, grid: Grid | None = None) -> None:
         self.ch = ch
         self.encoding = encoding
-        self.count = 0
+        self.count = 0  # messages of this channel so far
         self.grid = grid
         self.template: Template | None = None
         self.skipped = Columns()  # times of messages matched by the template but not read
         self._generic_dec: Callable[[bytes], Any] | None = None
+        # the file's own definition decides the layout: the fast readers only for the standard one
+        self.standard_layout = encoding != "ros2" or (
+            ch.schema is not None and check_definition(ch.topic, ch.schema_name, ch.schema.data)
+        )
 
     def _generic(self, data: bytes) -> Any:
         if self._generic_dec is None:
@@ -267,6 +277,7 @@ class ChannelDecoder(ABC):
             ) from None
 
     def take(self, buf: bytes, refs: MessageRefs) -> None:
+        """One batch of the channel's messages; ``refs.index`` names them (see ``MessageRefs``)."""
         self._take(buf, refs)
         self.count += len(refs.starts)
 
@@ -309,9 +320,10 @@ class ChannelDecoder(ABC):
             need |= self.grid.needed(np.asarray(stamps, dtype=np.int64))
         return need
 
-    def _skip(self, ks: list[int], stamps: list[int | None], refs: MessageRefs, base: int) -> None:
+    def _skip(self, ks: list[int], stamps: list[int | None], refs: MessageRefs) -> None:
         if ks:
-            self.skipped.add(**timing_cols(stamps, [refs.log_times[k] for k in ks], [base + k for k in ks]))
+            idx = refs.index
+            self.skipped.add(**timing_cols(stamps, [refs.log_times[k] for k in ks], [idx[k] for k in ks]))
 
 
 def _json_decode(data: bytes) -> Any:
@@ -325,7 +337,8 @@ def _ros_decoder(ch: RawChannel) -> Callable[[bytes], Any]:
     from mcap_ros2.decoder import DecoderFactory
 
     try:
-        dec = DecoderFactory().decoder_for("cdr", ch.schema)
+        with contextlib.redirect_stderr(io.StringIO()):  # its msgdef parser prints what it raises
+            dec = DecoderFactory().decoder_for("cdr", ch.schema)
     except Exception as exc:  # the msgdef parser on an arbitrary schema text
         raise LogFormatError(
             f"channel {ch.topic}: ROS 2 schema '{ch.schema_name}' cannot be parsed: "

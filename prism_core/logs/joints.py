@@ -58,26 +58,28 @@ class JointDecoder(ChannelDecoder):
         self._layout_names: Names = ()
         self._layout_tried = False
         self._ref_names: list[str] | None = None
-        self._fast = cdr_fast.FAST.get(ch.schema_name) if encoding == "ros2" else None
+        # only where the channel's definition is proven to be the standard one (``msgdef``)
+        self._fast = (
+            cdr_fast.FAST.get(ch.schema_name) if encoding == "ros2" and self.standard_layout else None
+        )
 
     # ------------------------------------------------------------------ a batch
 
     def _take(self, buf: bytes, refs: MessageRefs) -> None:
-        base = self.count
         if self.encoding == "ros2":
-            self._checked(buf, refs, base, self._bulk(buf, refs, base))
+            self._checked(buf, refs, self._bulk(buf, refs))
         elif self.lazy:
-            self._lazy(buf, refs, base)
+            self._lazy(buf, refs)
         else:
-            first = self._checked(buf, refs, base, self._common(buf, refs, base, range(len(refs.starts))))
-            if base == 0 and 0 in first and first[0][2]:
+            first = self._checked(buf, refs, self._common(buf, refs, range(len(refs.starts))))
+            if self.count == 0 and 0 in first and first[0][2]:
                 self._learn(buf, refs, first[0][1])  # the first message has velocities: a template
 
-    def _lazy(self, buf: bytes, refs: MessageRefs, base: int) -> None:
+    def _lazy(self, buf: bytes, refs: MessageRefs) -> None:
         assert self._ref_names is not None
         ref = tuple(self._ref_names)
         matched, stamps, rest = self._match(buf, refs)
-        other = self._checked(buf, refs, base, rest)
+        other = self._checked(buf, refs, rest)
         # the grid's decision is per stream: the template's group, matched or not
         mine = sorted(matched + [k for k in rest if other[k][0] == ref])
         stamp_of = dict(zip(matched, stamps, strict=True)) | {k: other[k][1] for k in rest}
@@ -85,10 +87,10 @@ class JointDecoder(ChannelDecoder):
         is_matched = set(matched)
         read = [k for k, n in zip(mine, need, strict=True) if n and k in is_matched]
         skip = [k for k, n in zip(mine, need, strict=True) if not n and k in is_matched]
-        self._checked(buf, refs, base, self._common(buf, refs, base, read))
-        self._skip_group(ref, skip, [stamp_of[k] for k in skip], refs, base)
+        self._checked(buf, refs, self._common(buf, refs, read))
+        self._skip_group(ref, skip, [stamp_of[k] for k in skip], refs)
 
-    def _common(self, buf: bytes, refs: MessageRefs, base: int, todo: range | list[int]) -> list[int]:
+    def _common(self, buf: bytes, refs: MessageRefs, todo: range | list[int]) -> list[int]:
         """JSON messages with the channel's usual names and well-typed fields, without a call per
         field; returns the indexes of the others, which the checked path decodes and reports."""
         ref = self._ref_names
@@ -98,7 +100,7 @@ class JointDecoder(ChannelDecoder):
         r = _Rows()
         rest: list[int] = []
         loads, number = json.loads, NUMBER
-        starts, ends = refs.starts, refs.ends
+        starts, ends, idx = refs.starts, refs.ends, refs.index
         for k in todo:
             try:
                 m = loads(buf[starts[k] : ends[k]])
@@ -121,7 +123,7 @@ class JointDecoder(ChannelDecoder):
             ):
                 r.stamp.append(stamp)
                 r.log_time.append(refs.log_times[k])
-                r.index.append(base + k)
+                r.index.append(idx[k])
                 r.pos.append(pos)
                 r.vel.append(vel or None)
             else:
@@ -131,24 +133,24 @@ class JointDecoder(ChannelDecoder):
         return rest
 
     def _checked(
-        self, buf: bytes, refs: MessageRefs, base: int, todo: list[int]
+        self, buf: bytes, refs: MessageRefs, todo: list[int]
     ) -> dict[int, tuple[Names, int | None, bool]]:
         """Each message on its own, every field checked; (names, stamp, has velocities) by index."""
         rows: dict[Names, _Rows] = {}
         out: dict[int, tuple[Names, int | None, bool]] = {}
-        fast = self._fast
+        fast, idx = self._fast, refs.index
         for k in todo:
             data = buf[refs.starts[k] : refs.ends[k]]
             msg = fast(data) if fast is not None else None
             if msg is None:
-                msg = self._decode(data, base + k)
-            names, stamp, pos, vel = self._fields(msg, base + k)
+                msg = self._decode(data, idx[k])
+            names, stamp, pos, vel = self._fields(msg, idx[k])
             r = rows.get(names)
             if r is None:
                 r = rows[names] = _Rows()
             r.stamp.append(stamp)
             r.log_time.append(refs.log_times[k])
-            r.index.append(base + k)
+            r.index.append(idx[k])
             r.pos.append(pos)
             r.vel.append(vel)
             out[k] = (names, stamp, vel is not None)
@@ -200,12 +202,10 @@ class JointDecoder(ChannelDecoder):
         need every message: the reader reads the file again, in full."""
         return self.skipped_names in self.no_velocity and bool(self.skipped.parts)
 
-    def _skip_group(
-        self, names: Names, ks: list[int], stamps: list[int | None], refs: MessageRefs, base: int
-    ) -> None:
+    def _skip_group(self, names: Names, ks: list[int], stamps: list[int | None], refs: MessageRefs) -> None:
         if ks:
             self.skipped_names = names  # one group per channel is read lazily: the template's or layout's
-            self._skip(ks, stamps, refs, base)
+            self._skip(ks, stamps, refs)
 
     def _group(self, names: Names) -> Columns:
         g = self.groups.get(names)
@@ -222,9 +222,11 @@ class JointDecoder(ChannelDecoder):
 
     # ------------------------------------------------------------------ ROS 2: a layout at once
 
-    def _bulk(self, buf: bytes, refs: MessageRefs, base: int) -> list[int]:
+    def _bulk(self, buf: bytes, refs: MessageRefs) -> list[int]:
         """Reads the messages of the channel's layout with numpy; returns the indexes left over."""
         starts, ends = refs.starts, refs.ends
+        if self._fast is None:  # not the standard definition: no layout of it is known
+            return list(range(len(starts)))
         if not self._layout_tried:
             self._layout_tried = True
             self._layout = self._trusted_layout(buf[starts[0] : ends[0]])
@@ -241,7 +243,7 @@ class JointDecoder(ChannelDecoder):
             names = self._layout_names
             stamps = cdr_fast.stamps(buf, at)
             log_times = [refs.log_times[k] for k in ok]
-            cols = timing_cols(stamps, log_times, [base + k for k in ok])
+            cols = timing_cols(stamps, log_times, [refs.index[k] for k in ok])
             pos = cdr_fast.values(buf, at, lay.floats["position"])
             check_finite(pos, self.ch.topic, "position", list(names), cols["index"])
             if lay.floats["velocity"][1]:
@@ -250,7 +252,7 @@ class JointDecoder(ChannelDecoder):
                 if self.grid is not None:  # every value was checked; keep those the grid reads
                     keep = self._needed(stamps, log_times)
                     skip = [ok[i] for i in np.flatnonzero(~keep)]
-                    self._skip_group(names, skip, stamps[~keep].tolist(), refs, base)
+                    self._skip_group(names, skip, stamps[~keep].tolist(), refs)
                     pos, vel = pos[keep], vel[keep]
                     cols = {k: v[keep] for k, v in cols.items()}
             else:

@@ -44,31 +44,33 @@ class OdomDecoder(ChannelDecoder):
         self.frame_id = self.child = ""
         self._layout: cdr_fast.Layout | None = None
         self._layout_tried = False
-        self._fast = cdr_fast.FAST.get(ch.schema_name) if encoding == "ros2" else None
+        # only where the channel's definition is proven to be the standard one (``msgdef``)
+        self._fast = (
+            cdr_fast.FAST.get(ch.schema_name) if encoding == "ros2" and self.standard_layout else None
+        )
 
     def _take(self, buf: bytes, refs: MessageRefs) -> None:
-        base = self.count
         n = len(refs.starts)
         if self.encoding == "ros2":
-            self._checked(buf, refs, base, self._bulk(buf, refs, base))
+            self._checked(buf, refs, self._bulk(buf, refs))
         elif self.lazy:
             matched, stamps, rest = self._match(buf, refs)
-            other = self._checked(buf, refs, base, rest)
+            other = self._checked(buf, refs, rest)
             stamp_of = dict(zip(matched, stamps, strict=True)) | other
             need = self._needed([stamp_of[k] for k in range(n)], refs.log_times)
             is_matched = set(matched)
             read = [k for k in range(n) if need[k] and k in is_matched]
             skip = [k for k in range(n) if not need[k] and k in is_matched]
-            self._checked(buf, refs, base, self._common(buf, refs, base, read))
-            self._skip(skip, [stamp_of[k] for k in skip], refs, base)
-        elif base == 0:  # the first message alone on the checked path: frame ids, the template
-            first = self._checked(buf, refs, base, [0])
-            self._checked(buf, refs, base, self._common(buf, refs, base, range(1, n)))
+            self._checked(buf, refs, self._common(buf, refs, read))
+            self._skip(skip, [stamp_of[k] for k in skip], refs)
+        elif self.count == 0:  # the first message alone on the checked path: frame ids, the template
+            first = self._checked(buf, refs, [0])
+            self._checked(buf, refs, self._common(buf, refs, range(1, n)))
             self._learn(buf, refs, first[0])
         else:
-            self._checked(buf, refs, base, self._common(buf, refs, base, range(n)))
+            self._checked(buf, refs, self._common(buf, refs, range(n)))
 
-    def _common(self, buf: bytes, refs: MessageRefs, base: int, todo: range | list[int]) -> list[int]:
+    def _common(self, buf: bytes, refs: MessageRefs, todo: range | list[int]) -> list[int]:
         """Well-typed JSON odometry without a call per field; the indexes of the others."""
         loads, number = json.loads, NUMBER
         got: list[list[Any]] = []
@@ -98,12 +100,12 @@ class OdomDecoder(ChannelDecoder):
             else:
                 rest.append(k)
         if ok:
-            vals = floats(got, 13, lambda i: f"{self.ch.topic}: message {base + ok[i]}")
-            cols = timing_cols(stamps, [refs.log_times[k] for k in ok], [base + k for k in ok])
+            vals = floats(got, 13, lambda i: f"{self.ch.topic}: message {refs.index[ok[i]]}")
+            cols = timing_cols(stamps, [refs.log_times[k] for k in ok], [refs.index[k] for k in ok])
             self._add(vals, np.asarray(world, dtype=bool), cols)
         return rest
 
-    def _checked(self, buf: bytes, refs: MessageRefs, base: int, todo: list[int]) -> dict[int, int | None]:
+    def _checked(self, buf: bytes, refs: MessageRefs, todo: list[int]) -> dict[int, int | None]:
         """Each message on its own, every field checked; the stamp by index."""
         if not todo:
             return {}
@@ -112,17 +114,17 @@ class OdomDecoder(ChannelDecoder):
         stamps: list[int | None] = []
         fast = self._fast
         for row, k in enumerate(todo):
-            i = base + k
+            i = refs.index[k]
             data = buf[refs.starts[k] : refs.ends[k]]
             msg = fast(data) if fast is not None else None
             if msg is None:
                 msg = self._decode(data, i)
             stamp, vals[row], world[row], fid, cid = self._fields(msg, i)
             stamps.append(stamp)
-            if i == 0:
+            if self.count == 0 and k == 0:  # the channel's first message
                 self.frame_id, self.child = fid, cid
         self._add(
-            vals, world, timing_cols(stamps, [refs.log_times[k] for k in todo], [base + k for k in todo])
+            vals, world, timing_cols(stamps, [refs.log_times[k] for k in todo], [refs.index[k] for k in todo])
         )
         return dict(zip(todo, stamps, strict=True))
 
@@ -177,8 +179,10 @@ class OdomDecoder(ChannelDecoder):
             cols = {k: v[keep] for k, v in cols.items()}
         self.cols.add(pos=pos, quat=quat, lin=lin, ang=ang, **cols)
 
-    def _bulk(self, buf: bytes, refs: MessageRefs, base: int) -> list[int]:
+    def _bulk(self, buf: bytes, refs: MessageRefs) -> list[int]:
         starts, ends = refs.starts, refs.ends
+        if self._fast is None:  # not the standard definition: no layout of it is known
+            return list(range(len(starts)))
         if not self._layout_tried:
             self._layout_tried = True
             self._layout = self._trusted_layout(buf[starts[0] : ends[0]])
@@ -196,12 +200,12 @@ class OdomDecoder(ChannelDecoder):
             vals = np.concatenate([pose[:, 0:3], pose[:, [6, 3, 4, 5]], twist], axis=1)  # w x y z
             stamps = cdr_fast.stamps(buf, at)
             log_times = [refs.log_times[k] for k in ok]
-            cols = timing_cols(stamps, log_times, [base + k for k in ok])
+            cols = timing_cols(stamps, log_times, [refs.index[k] for k in ok])
             keep = self._needed(stamps, log_times) if self.grid is not None else None
             self._add(vals, np.zeros(len(ok), dtype=bool), cols, keep)
             if keep is not None:
                 skip = [ok[i] for i in np.flatnonzero(~keep)]
-                self._skip(skip, stamps[~keep].tolist(), refs, base)
+                self._skip(skip, stamps[~keep].tolist(), refs)
         return rest
 
     def _trusted_layout(self, data: bytes) -> cdr_fast.Layout | None:
@@ -251,10 +255,9 @@ class PhaseDecoder(ChannelDecoder):
         self.names: list[str] = []
 
     def _take(self, buf: bytes, refs: MessageRefs) -> None:
-        base = self.count
         stamps: list[int | None] = []
         for k, (s, e) in enumerate(zip(refs.starts, refs.ends, strict=True)):
-            i = base + k
+            i = refs.index[k]
             m = self._decode(buf[s:e], i)
             name = m.get("phase") if self.encoding == "json" else field_of(m, "data")
             if not isinstance(name, str) or not name:
@@ -262,7 +265,7 @@ class PhaseDecoder(ChannelDecoder):
             self.names.append(name)
             where = f"{self.ch.topic}: message {i}"
             stamps.append(json_stamp(m.get("stamp_ns"), where) if self.encoding == "json" else None)
-        self.cols.add(**timing_cols(stamps, refs.log_times, list(range(base, base + len(refs.starts)))))
+        self.cols.add(**timing_cols(stamps, refs.log_times, refs.index))
 
     def result(self) -> PhaseStream:
         return PhaseStream(self.ch.topic, self.cols.timing(), self.names)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from logs_corpus import N, Case, _x, broken, valid
+from logs_corpus import Case, N, _x, broken, valid
 from sqlalchemy import select
 from svc_helpers import auth, make_settings
 from upload_checks import check_log_invariant, counts
@@ -56,7 +56,9 @@ def test_valid_recordings_are_accepted(client, db_url, name):
         stored = _stored_trajectory(db_url)
         assert log["samples"] == len(ref.states) == len(stored) == N // 2  # 100 Hz read at 50 Hz
         np.testing.assert_allclose(stored.physics[:, 1], ref.states.joint_pos[:, 0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(stored.physics[:, 1], [_x(2 * k) for k in range(N // 2)], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            stored.physics[:, 1], [_x(2 * k) for k in range(N // 2)], rtol=0, atol=1e-12
+        )
 
 
 def _stored_trajectory(db_url: str):
