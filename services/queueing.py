@@ -1,13 +1,17 @@
-"""Putting chunks on the RQ queue: one place decides job id, timeout and retry policy."""
+"""Putting chunks on the RQ queue: one place decides job id, timeout and retry policy; and what
+RQ's view of a job means for the work it carries (live, or handed out and dropped)."""
 
 from __future__ import annotations
 
 import uuid
+from collections.abc import Iterable
+from datetime import UTC, datetime, timedelta
 
 from redis import Redis
 from rq import Queue, Retry
 from rq.exceptions import NoSuchJobError
 from rq.job import Job, JobStatus
+from rq.utils import utcformat
 
 from services.settings import Settings
 
@@ -75,3 +79,77 @@ def _job_or_none(redis: Redis, job_id: str) -> Job | None:
 
 def lease_key(chunk_id: int) -> str:
     return f"prism:lease:chunk:{chunk_id}"
+
+
+#: how long a sighting of a handed-out job is remembered: far longer than any grace period
+_HANDED_TTL_S = 24 * 3600
+
+
+def handed_key(job_id: str) -> str:
+    return f"prism:handed:{job_id}"
+
+
+def stranded(
+    redis: Redis, jobs: Iterable[Job], queues: Iterable[Queue], grace: timedelta, now: datetime
+) -> set[str]:
+    """The ids of ``jobs`` a worker took off the queue and never started, for longer than ``grace``.
+
+    RQ hands a job out by popping its id from the queue list (BLPOP; BLMOVE into an intermediate
+    list for a worker of one queue); the job's status stays ``queued`` until the worker, a moment
+    later, marks it started (``prepare_job_execution``). A worker that dies in between leaves a
+    job that looks queued for ever and is in no queue and no registry RQ cleans. Such a job is
+    seen here as queued but absent from its queue list; it is stranded once that has lasted
+    ``grace`` (a live worker starts it within milliseconds). The first sighting is kept in Redis
+    (``handed_key``, tagged with the job's enqueue time: RQ re-queues a retried job under the same
+    id), so a race with a worker that starts it the next moment is never taken for a death, and
+    the clock survives a restart of whoever looks.
+    """
+    waiting = [j for j in jobs if j.get_status(refresh=False) == JobStatus.QUEUED]
+    if not waiting:
+        return set()
+    with redis.pipeline(transaction=False) as pipe:
+        for q in queues:  # one read of each list, however many jobs are looked at
+            pipe.lrange(q.key, 0, -1)
+        listed = pipe.execute()
+    in_queue = {_text(x) for ids in listed for x in ids}
+    handed = [j for j in waiting if j.id not in in_queue]
+    if not handed:
+        return set()
+    seen = redis.mget([handed_key(j.id) for j in handed])
+    out: set[str] = set()
+    with redis.pipeline(transaction=False) as pipe:
+        for job, raw in zip(handed, seen, strict=True):
+            tag = utcformat(job.enqueued_at) if job.enqueued_at is not None else "-"
+            first = _sighting(raw, tag)
+            if first is None:  # the first time this enqueue of it is seen handed out
+                pipe.set(handed_key(job.id), f"{tag} {now.timestamp()}", ex=_HANDED_TTL_S)
+            elif now - first > grace:
+                out.add(job.id)
+        pipe.execute()
+    return out
+
+
+def _text(x: bytes | str) -> str:
+    return x.decode() if isinstance(x, bytes) else x
+
+
+def _sighting(raw: bytes | str | None, tag: str) -> datetime | None:
+    if raw is None:
+        return None
+    seen_tag, _, ts = _text(raw).partition(" ")
+    if seen_tag != tag:
+        return None  # an earlier enqueue of the same id: this one is seen for the first time
+    try:
+        return datetime.fromtimestamp(float(ts), tz=UTC)
+    except ValueError:
+        return None
+
+
+def drop_stranded(redis: Redis, job: Job) -> None:
+    """Delete a stranded job once its work is queued again under a new id: RQ would otherwise
+    keep its hash for ever, or (after ``prepare_execution``) fail or retry it from its started
+    registry a job timeout later, running the work a second time."""
+    with redis.pipeline() as pipe:
+        job.delete(pipeline=pipe, remove_from_queue=True)
+        pipe.delete(handed_key(job.id))
+        pipe.execute()

@@ -3,6 +3,10 @@
 SQL is the truth; Redis only carries work. A chunk is re-queued when
 - it is 'queued' but RQ has no live job for it (never enqueued, Redis flushed or restarted,
   or RQ gave up after its retries), or
+- it is 'queued' and its job was handed to a worker that never started it (the worker died
+  between RQ's dequeue and the job's start: the job looks queued but is in no queue;
+  ``queueing.stranded``) for longer than the lease, or RQ says started but no worker took the
+  lease, or
 - it is 'started' but its worker's lease expired (worker SIGKILLed or crashed), or it has run
   past the job timeout.
 Each re-queue is a conditional UPDATE (so a worker finishing at the same moment wins), then an
@@ -21,7 +25,7 @@ from redis import Redis
 from rq.job import JobStatus
 from sqlalchemy.orm import Session, sessionmaker
 
-from services.queueing import enqueue_chunk, lease_key, live_jobs, queue
+from services.queueing import drop_stranded, enqueue_chunk, lease_key, live_jobs, queue, stranded
 from services.settings import Settings
 from services.store.chunks import mark_chunk, requeue_chunk, unfinished_chunks
 from services.store.models import ChunkStatus, utcnow
@@ -60,10 +64,13 @@ def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings)
             pipe.exists(lease_key(c.id))
         leased = [bool(x) for x in pipe.execute()]
     q = queue(redis, settings)
+    waiting = [live[c.rq_job_id] for c in chunks if c.status is ChunkStatus.QUEUED and c.rq_job_id in live]
+    dropped = stranded(redis, waiting, [q], grace, now)
     for c, has_lease in zip(chunks, leased, strict=True):
         if c.status is ChunkStatus.QUEUED:
             job = live.get(c.rq_job_id or "")
-            if job is not None and not _taken_and_dropped(job, has_lease, now, grace):
+            alive = job is not None and job.id not in dropped
+            if alive and not _taken_and_dropped(job, has_lease, now, grace):
                 continue
             lost = c.rq_job_id is not None
         else:
@@ -91,7 +98,14 @@ def reconcile(sessions: sessionmaker[Session], redis: Redis, settings: Settings)
         if not claimed:  # a worker moved it meanwhile; look again next pass
             continue
         enqueue_chunk(q, c.id, settings, job_id=job_id)
-        if lost:
+        if c.rq_job_id in dropped:
+            drop_stranded(redis, live[c.rq_job_id])
+            stats.requeued_lost += 1
+            log.warning(
+                "chunk %d: its job %s was handed to a worker that never started it; re-queued as %s",
+                c.id, c.rq_job_id, job_id,
+            )
+        elif lost:
             stats.requeued_lost += 1
             log.warning("chunk %d lost (was %s); re-queued as %s", c.id, c.status, job_id)
         else:
