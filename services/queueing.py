@@ -32,10 +32,17 @@ def replay_queue(redis: Redis, settings: Settings) -> Queue:
     return Queue(f"{settings.queue_name}-replay", connection=redis)
 
 
-def enqueue_replay(q: Queue, replay_id: int, settings: Settings) -> str:
+def replay_job_id(label_id: int) -> str:
+    """A fresh job id for a (re-)render of a label's replay: its row records it before it is
+    enqueued (``services.replay_recovery`` looks the job up by it)."""
+    return f"replay-label-{label_id}-{uuid.uuid4().hex[:8]}"
+
+
+def enqueue_replay(q: Queue, replay_id: int, settings: Settings, job_id: str | None = None) -> str:
     job = q.enqueue_call(
         REPLAY_FUNC, args=(replay_id,), timeout=settings.job_timeout, result_ttl=600, failure_ttl=3600,
-        job_id=f"replay-{replay_id}-{uuid.uuid4().hex[:8]}", description=f"prism replay {replay_id}",
+        job_id=job_id or f"replay-{replay_id}-{uuid.uuid4().hex[:8]}",
+        description=f"prism replay {replay_id}",
     )
     return job.id
 
@@ -79,6 +86,11 @@ def _job_or_none(redis: Redis, job_id: str) -> Job | None:
 
 def lease_key(chunk_id: int) -> str:
     return f"prism:lease:chunk:{chunk_id}"
+
+
+def replay_lease_key(replay_id: int) -> str:
+    """Held by the worker rendering the replay: its liveness, as a chunk's lease is its worker's."""
+    return f"prism:lease:replay:{replay_id}"
 
 
 #: how long a sighting of a handed-out job is remembered: far longer than any grace period

@@ -16,8 +16,11 @@ def replay_of(session: Session, label_id: int) -> ReplayRow | None:
     return session.scalar(select(ReplayRow).where(ReplayRow.label_id == label_id))
 
 
-def request_replay(session: Session, campaign_id: int, label_id: int) -> tuple[ReplayRow, bool]:
-    """The label's replay row, created as ``queued`` if new; returns (row, created).
+def request_replay(
+    session: Session, campaign_id: int, label_id: int, job_id: str | None = None
+) -> tuple[ReplayRow, bool]:
+    """The label's replay row, created as ``queued`` if new (to be rendered by job ``job_id``,
+    recorded in its meta); returns (row, created).
 
     Concurrent first requests share one row (INSERT … ON CONFLICT DO NOTHING on the unique
     label_id), so a label is rendered once however many viewers click at the same time.
@@ -27,8 +30,8 @@ def request_replay(session: Session, campaign_id: int, label_id: int) -> tuple[R
         return found, False
     now = utcnow()
     stmt = dialect_insert(session, ReplayRow.__table__).values(
-        label_id=label_id, campaign_id=campaign_id, status=ReplayStatus.QUEUED.value, meta={},
-        attempts=0, created_at=now, updated_at=now,
+        label_id=label_id, campaign_id=campaign_id, status=ReplayStatus.QUEUED.value,
+        meta={"job": job_id} if job_id else {}, attempts=0, created_at=now, updated_at=now,
     )
     res = session.execute(stmt.on_conflict_do_nothing(index_elements=["label_id"]))
     row = replay_of(session, label_id)
@@ -44,9 +47,24 @@ def stale(row: ReplayRow, after_s: float) -> bool:
     return utcnow() - as_aware(row.updated_at) > timedelta(seconds=after_s)
 
 
-def touch(session: Session, replay_id: int) -> None:
-    session.execute(update(ReplayRow).where(ReplayRow.id == replay_id)
-                    .values(status=ReplayStatus.QUEUED.value, updated_at=utcnow()))
+def requeue(
+    session: Session, replay_id: int, status: str, updated_at: datetime, job_id: str, *, fresh: bool = False
+) -> bool:
+    """Queue the replay again under ``job_id`` if it is still as it was read (``status``, not
+    touched since ``updated_at``): a conditional UPDATE, so of concurrent viewers one re-queues
+    it, and a worker that moved it meanwhile wins. ``fresh``: the automatic retries start over
+    (a viewer asked again after being told to). Returns whether this call re-queued it."""
+    values: dict[str, Any] = {
+        "status": ReplayStatus.QUEUED.value, "meta": {"job": job_id}, "error": None, "updated_at": utcnow(),
+    }
+    if fresh:
+        values["attempts"] = 0
+    res = session.execute(
+        update(ReplayRow)
+        .where(ReplayRow.id == replay_id, ReplayRow.status == status, ReplayRow.updated_at == updated_at)
+        .values(**values)
+    )
+    return bool(getattr(res, "rowcount", 0))
 
 
 def claim(session: Session, replay_id: int) -> ReplayRow | None:
@@ -67,8 +85,17 @@ def finish(session: Session, replay_id: int, video: bytes, content_type: str, me
 
 
 def fail(session: Session, replay_id: int, error: str) -> None:
+    """For good: the label does not reproduce, or its input is bad (``error`` is shown to viewers)."""
     session.execute(update(ReplayRow).where(ReplayRow.id == replay_id).values(
-        status=ReplayStatus.FAILED.value, error=error[:4000], updated_at=utcnow()))
+        status=ReplayStatus.FAILED.value, error=error[:4000], meta={}, updated_at=utcnow()))
+
+
+def fail_for_now(session: Session, replay_id: int, reason: str) -> None:
+    """A transient fault (disk full, database or queue away, the worker's memory): rendered again
+    by a later request (``services.replay_recovery``); ``reason`` is shown to viewers, so it
+    names no internals."""
+    session.execute(update(ReplayRow).where(ReplayRow.id == replay_id).values(
+        status=ReplayStatus.FAILED.value, error=reason[:4000], meta={"transient": True}, updated_at=utcnow()))
 
 
 def as_aware(ts: datetime) -> datetime:

@@ -18,7 +18,13 @@ from services.queueing import lease_key
 
 @contextmanager
 def lease(redis: Redis, chunk_id: int, ttl: float) -> Iterator[None]:
-    key = lease_key(chunk_id)
+    with held(redis, lease_key(chunk_id), ttl):
+        yield
+
+
+@contextmanager
+def held(redis: Redis, key: str, ttl: float) -> Iterator[None]:
+    """``key`` set while the block runs, refreshed every ``ttl / 3`` s; deleted at its end."""
     stop = threading.Event()
     ms = max(int(ttl * 1000), 1000)
 
@@ -30,7 +36,7 @@ def lease(redis: Redis, chunk_id: int, ttl: float) -> Iterator[None]:
             if stop.wait(ttl / 3):
                 return
 
-    thread = threading.Thread(target=beat, name=f"lease-{chunk_id}", daemon=True)
+    thread = threading.Thread(target=beat, name=f"lease-{key}", daemon=True)
     thread.start()
     try:
         yield

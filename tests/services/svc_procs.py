@@ -32,3 +32,41 @@ def service_env(db_url: str, redis_url: str, data_dir: Path, **extra: str) -> di
     )
     env.update(extra)
     return env
+
+
+class FaultyWorker:
+    """`prism worker` with a fault at a chosen moment (tests/services/faulty_worker.py), as a
+    child process with its output in a log file."""
+
+    def __init__(self, env: dict[str, str], log: Path, *args: str, **faults: str) -> None:
+        import subprocess
+        import sys
+
+        self.log = log
+        self._fh = log.open("ab")
+        self.popen = subprocess.Popen(
+            [sys.executable, str(ROOT / "tests" / "services" / "faulty_worker.py"), *args],
+            env={**env, **faults},
+            cwd=ROOT,
+            stdout=self._fh,
+            stderr=subprocess.STDOUT,
+        )
+
+    def handed(self) -> str | None:
+        """What it stopped at (``HANDED <id>``), once it has; it must not have died otherwise."""
+        for line in self.log.read_text(errors="replace").splitlines():
+            if line.startswith("HANDED "):
+                return line.split()[1]
+        assert self.popen.poll() is None, self.log.read_text(errors="replace")[-3000:]
+        return None
+
+    def wait(self, timeout: float = 300) -> int:
+        code = self.popen.wait(timeout=timeout)
+        self._fh.close()
+        return code
+
+    def kill(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.kill()
+        self.popen.wait()
+        self._fh.close()

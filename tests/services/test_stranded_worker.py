@@ -1,5 +1,5 @@
 """The stranded chunk, reproduced with real processes: a `prism worker` is SIGKILLed at the moment
-RQ has handed it a job and before the job starts (tests/services/stalling_worker.py stops it
+RQ has handed it a job and before the job starts (tests/services/faulty_worker.py stops it
 exactly there, so the kill lands in that window every time). Its job still looks queued and is
 in no queue; on the code before this test, its chunk stayed ``queued`` for good (nothing in RQ or
 the reconciler ever took it up again). Now the trainer's reconciler re-queues it within the lease,
@@ -7,8 +7,6 @@ a second worker labels it, and the campaign completes with every label stored on
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import pytest
@@ -18,7 +16,7 @@ from rq import Queue
 from rq.job import Job, JobStatus
 from sqlalchemy import func, select
 from svc_helpers import SMALL, auth, make_settings
-from svc_procs import ROOT, Proc, service_env, wait_until
+from svc_procs import FaultyWorker, Proc, service_env, wait_until
 
 from services.api.app import create_app
 from services.store.db import make_engine, session_factory
@@ -27,33 +25,6 @@ from services.store.models import CampaignRow, ChunkKind, ChunkRow, ChunkStatus,
 pytestmark = [pytest.mark.services, pytest.mark.slow]  # real processes: ~40 s each
 LEASE_TTL = 2.0
 JOB_TIMEOUT = 60  # what the issue measured with: the chunk stayed queued > 8 minutes
-
-
-class _Stalling:
-    """The stalling worker as a child process, its output in a log file."""
-
-    def __init__(self, env: dict[str, str], moment: str, log) -> None:
-        self.log = log
-        self._fh = log.open("ab")
-        self.popen = subprocess.Popen(
-            [sys.executable, str(ROOT / "tests" / "services" / "stalling_worker.py")],
-            env={**env, "PRISM_TEST_STALL": moment},
-            cwd=ROOT,
-            stdout=self._fh,
-            stderr=subprocess.STDOUT,
-        )
-
-    def handed(self) -> str | None:
-        for line in self.log.read_text(errors="replace").splitlines():
-            if line.startswith("HANDED "):
-                return line.split()[1]
-        assert self.popen.poll() is None, self.log.read_text(errors="replace")[-2000:]
-        return None
-
-    def kill(self) -> None:
-        self.popen.kill()
-        self.popen.wait()
-        self._fh.close()
 
 
 def _chunk_by_job(sessions, job_id: str) -> ChunkRow | None:
@@ -73,7 +44,7 @@ def test_a_worker_killed_between_dequeue_and_start_strands_no_chunk(pg_empty, re
     engine = make_engine(pg_empty)
     sessions = session_factory(engine)
     red = redis_lib.Redis.from_url(redis_url)
-    victim = _Stalling(env, moment, tmp_path / "victim.log")
+    victim = FaultyWorker(env, tmp_path / "victim.log", PRISM_TEST_STALL=moment)
     trainer = Proc(["trainer"], env, tmp_path / "trainer.log")
     rescuer = None
     try:
@@ -115,7 +86,6 @@ def test_a_worker_killed_between_dequeue_and_start_strands_no_chunk(pg_empty, re
         for p in (trainer, rescuer):
             if p is not None:
                 p.stop()
-        if victim.popen.poll() is None:
-            victim.kill()
+        victim.kill()
         red.close()
         engine.dispose()

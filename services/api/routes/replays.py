@@ -2,11 +2,14 @@
 
 The first request queues a render job (202 and the status); once a worker has stored the video,
 the same URL returns it (200, ``video/mp4``). A label whose rollout no longer reproduces (another
-scenario version) answers 409 with the reason.
+scenario version) answers 409 with the reason. A render lost to a fault (a worker killed, Redis
+flushed, a full disk) is queued again by a later request (``services.replay_recovery``); while a
+transient fault persists past the automatic retries the answer is 503 with ``Retry-After``.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Response
@@ -17,10 +20,11 @@ from services.api.errors import NotFound, responses
 from services.api.schemas import ReplayStatusOut
 from services.api.strict_json import StrictJsonRoute
 from services.api.views import require_campaign
-from services.queueing import enqueue_replay, replay_queue
+from services.queueing import drop_stranded, enqueue_replay, replay_job_id, replay_queue
+from services.replay_recovery import Seen, decide
 from services.store.labels import campaign_of_label
-from services.store.models import ReplayStatus
-from services.store.replays import request_replay, stale, touch
+from services.store.models import ReplayStatus, utcnow
+from services.store.replays import request_replay, requeue
 
 router = APIRouter(prefix="/v1/campaigns", tags=["results"], route_class=StrictJsonRoute)
 POLL_AFTER = 2.0  # seconds: a short clip renders in a few seconds to a minute
@@ -35,6 +39,11 @@ POLL_AFTER = 2.0  # seconds: a short clip renders in a few seconds to a minute
         202: {"model": ReplayStatusOut, "description": "queued or rendering: ask again after retry_after"},
         304: {"description": "not modified (If-None-Match)"},
         **responses(404, 409),
+        503: {
+            "model": ReplayStatusOut,
+            "description": "rendering failed for a temporary reason (a full disk?) and is tried again on a "
+            "request after Retry-After seconds",
+        },
     },
 )
 def get_replay(
@@ -49,16 +58,22 @@ def get_replay(
     owner = campaign_of_label(session, label_id)
     if owner != campaign_id:
         raise NotFound(f"campaign {campaign_id} has no label {label_id}")
-    row, created = request_replay(session, campaign_id, label_id)
-    # a job lost with Redis (or with a killed worker) is queued again once it is overdue
-    requeue = created or stale(row, settings.job_timeout + settings.lease_ttl)
-    if requeue and not created:
-        touch(session, row.id)
-    status, rid = row.status, row.id
-    video, content_type, error = row.video, row.content_type, row.error
+    job_id = replay_job_id(label_id)
+    row, created = request_replay(session, campaign_id, label_id, job_id)
+    seen, video, content_type = Seen.of(row), row.video, row.content_type
     session.commit()  # the row exists before its job does: the worker always finds it
-    if requeue:
-        enqueue_replay(replay_queue(redis, settings), rid, settings)
+    rid, status, error = seen.id, seen.status, seen.error
+    if not created:  # Redis is read outside any transaction
+        decision = decide(redis, settings, seen, utcnow())
+        if decision.requeue:
+            job_id = replay_job_id(label_id)
+            created = requeue(session, rid, seen.status, seen.updated_at, job_id, fresh=decision.fresh)
+            session.commit()
+            if decision.dead_job is not None and created:
+                drop_stranded(redis, decision.dead_job)
+            status = ReplayStatus.QUEUED.value  # by this request or the concurrent one that won
+    if created:
+        enqueue_replay(replay_queue(redis, settings), rid, settings, job_id)
         status = ReplayStatus.QUEUED.value
     if status == ReplayStatus.DONE.value and video is not None:
         etag = f'"replay-{rid}"'
@@ -66,6 +81,21 @@ def get_replay(
         if if_none_match == etag:
             return Response(status_code=304, headers=headers)
         return Response(video, media_type=content_type or "video/mp4", headers=headers)
+    if status == ReplayStatus.FAILED.value and seen.transient:
+        wait = max(math.ceil((seen.retry_at() - utcnow()).total_seconds()), 1)
+        detail = f"rendering the replay failed for a temporary reason ({error}); it is tried again"
+        if seen.gave_up:  # the automatic retries are spent: come back later
+            body = ReplayStatusOut(
+                label_id=label_id,
+                status=status,
+                detail=f"{detail} on a request after {wait} s",
+                retry_after=wait,
+            )
+            return JSONResponse(body.model_dump(), status_code=503, headers={"Retry-After": str(wait)})
+        body = ReplayStatusOut(
+            label_id=label_id, status=ReplayStatus.QUEUED.value, detail=detail, retry_after=wait
+        )
+        return JSONResponse(body.model_dump(), status_code=202, headers={"Retry-After": str(wait)})
     if status == ReplayStatus.FAILED.value:
         body = ReplayStatusOut(label_id=label_id, status=status, detail=f"the replay failed: {error}")
         return JSONResponse(body.model_dump(), status_code=409)
