@@ -147,3 +147,9 @@ def test_only_the_standard_definition_takes_the_fast_readers() -> None:
         check_definition("/j", JS, S.ROS_MSGDEFS[JS].replace("string[] name", "string name").encode())
     with pytest.raises(LogFormatError, match=r"not a ROS 2 message definition \(the schema record is empty"):
         check_definition("/j", JS, b"  \n")
+
+
+def test_a_schema_record_far_larger_than_any_definition_is_refused() -> None:
+    huge = S.ROS_MSGDEFS[JS] + "# " + "x" * (300 * 1024) + "\n"
+    with pytest.raises(LogFormatError, match=r"is not a ROS 2 message definition \(it is \d+ bytes"):
+        check_definition("/j", JS, huge.encode())

@@ -30,6 +30,7 @@ from prism_core.logs.errors import LogFormatError
 Signature = tuple[tuple[str, str], ...]  # (dotted field name, type), in serialization order
 
 _MAX_DEPTH = 16  # nested message types; a definition nesting deeper is taken as broken
+_MAX_TEXT = 256 * 1024  # bytes; JointState's with rosbag2's comments is about 2 kB, Odometry's 8 kB
 _NUMBER = frozenset(
     ("float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64")
 )
@@ -146,7 +147,7 @@ def _standard(schema_name: str) -> Signature:
     return signature(schema_name, S.ROS_MSGDEFS[schema_name])
 
 
-@lru_cache(maxsize=256)
+@lru_cache(maxsize=64)  # at most 64 x _MAX_TEXT bytes held
 def _checked(schema_name: str, data: bytes) -> Signature | str:
     """The signature, or why ``data`` is no definition of ``schema_name`` (cached: a file declares
     the same schema on many channels, and uploads of one robot repeat it)."""
@@ -165,7 +166,10 @@ def _checked(schema_name: str, data: bytes) -> Signature | str:
 def check_definition(topic: str, schema_name: str, data: bytes) -> bool:
     """Whether the channel's definition is the standard one (its messages may be read by the fast
     readers); raises LogFormatError if it is no message definition, or lacks a field PRISM reads."""
-    got = _checked(schema_name, bytes(data))
+    if len(data) > _MAX_TEXT:  # checked before the cache, which keeps what it is given
+        got: Signature | str = f"it is {len(data)} bytes; a definition with its dependencies is a few kB"
+    else:
+        got = _checked(schema_name, bytes(data))
     if isinstance(got, str):
         raise LogFormatError(
             f"channel {topic}: its schema '{schema_name}' is not a ROS 2 message definition ({got[:300]})"
