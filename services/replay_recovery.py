@@ -31,6 +31,7 @@ from services.store.replays import as_aware
 AUTO_RETRIES = 3  # renders in a row after transient faults before a viewer is asked to come back
 FIRST_RETRY_S = 2.0  # the wait after the first transient failure; doubled after each
 COME_BACK_S = 30.0  # the wait after the automatic retries (the Retry-After of the 503)
+_LEGACY_INTERNAL = "internal error ("
 
 
 def retry_delay(attempts: int) -> float:
@@ -57,7 +58,18 @@ class Seen:
 
     @property
     def transient(self) -> bool:
-        return self.status == ReplayStatus.FAILED.value and bool(self.meta.get("transient"))
+        """Failed for now. Workers before this marking recorded every fault that was not the
+        label's as "internal error (<exception>)": such a row is retried too, its text never shown."""
+        if self.status != ReplayStatus.FAILED.value:
+            return False
+        return bool(self.meta.get("transient")) or (self.error or "").startswith(_LEGACY_INTERNAL)
+
+    @property
+    def reason(self) -> str:
+        """What a viewer is told of the failure (a transient one: its kind only)."""
+        if self.transient and not self.meta.get("transient"):
+            return "the worker failed (its log has the details)"
+        return self.error or "unknown"
 
     def retry_at(self) -> datetime:
         """When a transient failure is rendered again (the policy is the API's, not the worker's)."""

@@ -83,3 +83,17 @@ def test_transient_failures_wait_then_retry_and_failures_for_good_never(env):
     for_good = _seen(ReplayStatus.FAILED.value, 10_000, attempts=1)
     assert not decide(r, settings, for_good, now).requeue
     assert not decide(r, settings, _seen(ReplayStatus.DONE.value, 10_000), now).requeue
+
+
+def test_a_worker_failure_recorded_by_an_older_worker_is_retried_and_never_shown(env):
+    settings, r = env
+    legacy = Seen(
+        7,
+        ReplayStatus.FAILED.value,
+        1,
+        utcnow() - timedelta(hours=1),
+        "internal error (OSError: [Errno 32] Broken pipe\n\nFFMPEG COMMAND:\n/usr/bin/ffmpeg -y /tmp/x.mp4)",
+        {},
+    )
+    assert legacy.transient and "ffmpeg" not in legacy.reason.lower() and "/" not in legacy.reason
+    assert decide(r, settings, legacy, utcnow()).requeue  # once space is back, it renders

@@ -62,7 +62,7 @@ def get_replay(
     row, created = request_replay(session, campaign_id, label_id, job_id)
     seen, video, content_type = Seen.of(row), row.video, row.content_type
     session.commit()  # the row exists before its job does: the worker always finds it
-    rid, status, error = seen.id, seen.status, seen.error
+    rid, status, error = seen.id, seen.status, seen.reason
     if not created:  # Redis is read outside any transaction
         decision = decide(redis, settings, seen, utcnow())
         if decision.requeue:
@@ -82,22 +82,25 @@ def get_replay(
             return Response(status_code=304, headers=headers)
         return Response(video, media_type=content_type or "video/mp4", headers=headers)
     if status == ReplayStatus.FAILED.value and seen.transient:
-        wait = max(math.ceil((seen.retry_at() - utcnow()).total_seconds()), 1)
-        detail = f"rendering the replay failed for a temporary reason ({error}); it is tried again"
-        if seen.gave_up:  # the automatic retries are spent: come back later
-            body = ReplayStatusOut(
-                label_id=label_id,
-                status=status,
-                detail=f"{detail} on a request after {wait} s",
-                retry_after=wait,
-            )
-            return JSONResponse(body.model_dump(), status_code=503, headers={"Retry-After": str(wait)})
-        body = ReplayStatusOut(
-            label_id=label_id, status=ReplayStatus.QUEUED.value, detail=detail, retry_after=wait
-        )
-        return JSONResponse(body.model_dump(), status_code=202, headers={"Retry-After": str(wait)})
+        return _failed_for_now(label_id, seen)
     if status == ReplayStatus.FAILED.value:
         body = ReplayStatusOut(label_id=label_id, status=status, detail=f"the replay failed: {error}")
         return JSONResponse(body.model_dump(), status_code=409)
     body = ReplayStatusOut(label_id=label_id, status=status, retry_after=POLL_AFTER)
     return JSONResponse(body.model_dump(), status_code=202, headers={"Retry-After": f"{POLL_AFTER:g}"})
+
+
+def _failed_for_now(label_id: int, seen: Seen) -> JSONResponse:
+    """A render failed for a transient reason: 202 while the automatic retries last (a polling
+    viewer goes on polling), then 503 until the wait is over; its reason names no internals."""
+    wait = max(math.ceil((seen.retry_at() - utcnow()).total_seconds()), 1)
+    detail = f"rendering the replay failed for a temporary reason ({seen.reason}); it is tried again"
+    headers = {"Retry-After": str(wait)}
+    if seen.gave_up:
+        detail = f"{detail} on a request after {wait} s"
+        body = ReplayStatusOut(label_id=label_id, status=seen.status, detail=detail, retry_after=wait)
+        return JSONResponse(body.model_dump(), status_code=503, headers=headers)
+    body = ReplayStatusOut(
+        label_id=label_id, status=ReplayStatus.QUEUED.value, detail=detail, retry_after=wait
+    )
+    return JSONResponse(body.model_dump(), status_code=202, headers=headers)
