@@ -67,9 +67,10 @@ def _no_internals(detail: str) -> None:
 def test_a_replay_failed_on_a_full_disk_is_rendered_once_space_is_back(
     settings, worker_env, tmp_path, monkeypatch
 ):
-    # the API's retry policy, sped up (a worker's exit to the next request takes well under 3 s)
-    monkeypatch.setattr(replay_recovery, "FIRST_RETRY_S", 3.0)
-    monkeypatch.setattr(replay_recovery, "COME_BACK_S", 3.0)
+    # the API's retry policy, sped up (from a worker's last commit to the next request here is far
+    # less than these waits, however loaded the machine)
+    monkeypatch.setattr(replay_recovery, "FIRST_RETRY_S", 8.0)
+    monkeypatch.setattr(replay_recovery, "COME_BACK_S", 8.0)
     monkeypatch.setattr(replay_recovery, "AUTO_RETRIES", 2)
     env, tmp = worker_env
     full = tmp_path / "the-disk-is-full"
