@@ -5,6 +5,7 @@ was accepted on the code before."""
 from __future__ import annotations
 
 import io
+import itertools
 import math
 from typing import Any
 
@@ -16,6 +17,7 @@ from mcap_ros2._dynamic import serialize_dynamic
 
 from prism_core.logs import LogFormatError, read_mcap
 from prism_core.logs import schema as S
+from prism_core.logs.cdr_fast import JOINT_FIELDS
 from prism_core.logs.msgdef import check_definition
 
 JS, ODOM = S.ROS_JOINT_STATE, S.ROS_ODOMETRY
@@ -132,21 +134,46 @@ def test_a_definition_in_another_order_is_read_by_it_even_when_the_first_message
     np.testing.assert_allclose(back.states.joint_vel[1:, 0], -1.0, atol=1e-12)
 
 
-def test_only_the_standard_definition_takes_the_fast_readers() -> None:
+def test_the_fast_readers_take_only_definitions_proven_to_read_alike() -> None:
     commented = (
         "# the state of a set of joints\nstd_msgs/Header header  # stamp\n\nstring[] name\n"
         "float64[] position  # rad\nfloat64[] velocity\nfloat64[] effort\nint32 SOME_CONSTANT=3\n"
         + S.ROS_MSGDEFS[JS].split("\n", 5)[5]
     )
-    assert check_definition("/j", JS, S.ROS_MSGDEFS[JS].encode())
-    assert check_definition("/j", JS, commented.encode())  # comments and constants
-    assert not check_definition("/j", JS, VELOCITY_FIRST.encode())
+    assert check_definition("/j", JS, S.ROS_MSGDEFS[JS].encode()) == JOINT_FIELDS
+    assert check_definition("/j", JS, commented.encode()) == JOINT_FIELDS  # comments and constants
+    # the same fields in another order: read in that order
+    assert check_definition("/j", JS, VELOCITY_FIRST.encode()) == ("name", "velocity", "position", "effort")
     float32 = S.ROS_MSGDEFS[JS].replace("float64[] position", "float32[] position")
-    assert not check_definition("/j", JS, float32.encode())  # read, but by the generic decoder
+    assert check_definition("/j", JS, float32.encode()) is None  # read, but by the generic decoder
+    extra = S.ROS_MSGDEFS[JS].replace("float64[] effort\n", "float64[] effort\nfloat64[] temperature\n")
+    assert check_definition("/j", JS, extra.encode()) is None
+    header_last = (
+        S.ROS_MSGDEFS[JS]
+        .replace("std_msgs/Header header\n", "")
+        .replace("float64[] effort\n", "float64[] effort\nstd_msgs/Header header\n", 1)
+    )
+    assert check_definition("/j", JS, header_last.encode()) is None  # the stamp is not where it reads it
+    assert check_definition("/o", ODOM, S.ROS_MSGDEFS[ODOM].encode()) == ()
     with pytest.raises(LogFormatError, match=r"no field 'name' of a list of strings \(it is string\)"):
         check_definition("/j", JS, S.ROS_MSGDEFS[JS].replace("string[] name", "string name").encode())
     with pytest.raises(LogFormatError, match=r"not a ROS 2 message definition \(the schema record is empty"):
         check_definition("/j", JS, b"  \n")
+
+
+@pytest.mark.parametrize("order", list(itertools.permutations(JOINT_FIELDS)))
+def test_joint_states_defined_in_any_field_order_are_read_exactly(order) -> None:
+    fields = {n: t for t, n in (line.split() for line in S.ROS_MSGDEFS[JS].split("\n", 5)[1:5])}
+    body = "".join(f"{fields[n]} {n}\n" for n in order)
+    definition = "std_msgs/Header header\n" + body + S.ROS_MSGDEFS[JS].split("\n", 5)[5]
+    f = _File()
+    ch = f.channel("/joint_states", JS, definition)
+    for i in range(60):
+        f.add(ch, _t(i), ros_joint_state(_t(i), ["a", "b"], [0.01 * i, -0.02 * i], [1.0, -2.0]))
+    back = read_mcap(f.done(), rate_hz=100.0)
+    np.testing.assert_allclose(back.states.joint_pos[:, 0], 0.01 * np.arange(60), atol=1e-12)
+    np.testing.assert_allclose(back.states.joint_pos[:, 1], -0.02 * np.arange(60), atol=1e-12)
+    np.testing.assert_allclose(back.states.joint_vel, [[1.0, -2.0]] * 60, atol=1e-12)
 
 
 def test_a_schema_record_far_larger_than_any_definition_is_refused() -> None:

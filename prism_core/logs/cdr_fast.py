@@ -109,20 +109,19 @@ def _names(c: _Cursor) -> list[str]:
     return list(names)
 
 
-def joint_state(buf: bytes) -> dict[str, Any] | None:
+#: JointState's fields after its header, in the standard definition's order; a definition may
+#: list them in another (``msgdef.check_definition`` gives it), and the readers below take it
+JOINT_FIELDS = ("name", "position", "velocity", "effort")
+
+
+def joint_state(buf: bytes, order: tuple[str, ...] = JOINT_FIELDS) -> dict[str, Any] | None:
     if len(buf) < 4 or buf[1] != _CDR_LE:
         return None
     c = _Cursor(buf)
     try:
-        header = _header(c)
-        names = _names(c)
-        msg = {
-            "header": header,
-            "name": names,
-            "position": c.f64_seq(),
-            "velocity": c.f64_seq(),
-            "effort": c.f64_seq(),
-        }
+        msg: dict[str, Any] = {"header": _header(c)}
+        for name in order:
+            msg[name] = _names(c) if name == "name" else c.f64_seq()
     except (_Short, UnicodeDecodeError):
         return None
     return msg if c.done() else None
@@ -178,22 +177,24 @@ class Layout:
         return all(buf[start + a : start + b] == ref[a:b] for a, b in self.fixed)
 
 
-def joint_layout(buf: bytes) -> Layout | None:
-    """The layout of this JointState (little-endian CDR), None for anything the batch reader
-    does not handle (the per-message readers then do)."""
+def joint_layout(buf: bytes, order: tuple[str, ...] = JOINT_FIELDS) -> Layout | None:
+    """The layout of this JointState (little-endian CDR, its fields after the header in
+    ``order``), None for anything the batch reader does not handle (the per-message readers
+    then do)."""
     if len(buf) < 4 or buf[1] != _CDR_LE:
         return None
     c = _Cursor(buf)
     fixed = [(0, 2)]  # the encapsulation kind; bytes 4..12 are the stamp
     floats: dict[str, tuple[int, int]] = {}
     segment = 12  # frame id, names, then each array's count and padding: all fixed
+    n = -1
     try:
         _header(c)
-        n = _count_names(c)
-        for name in ("position", "velocity", "effort"):
+        for name in order:
+            if name == "name":
+                n = _count_names(c)
+                continue
             k = c.u32()
-            if k not in (0, n) or (name == "position" and k != n):
-                return None
             if k:
                 c.align(8)
             if k > (len(buf) - c.off) // 8:
@@ -206,6 +207,10 @@ def joint_layout(buf: bytes) -> Layout | None:
         return None
     if not c.done():
         return None
+    if any(k not in (0, n) or (name == "position" and k != n) for name, (_, k) in floats.items()):
+        return None  # an array of another length than the names
+    if order[-1] == "name":  # the names after the last array: fixed bytes too
+        fixed.append((segment, c.off))
     return Layout(len(buf), tuple(fixed), floats, bytes(buf))
 
 

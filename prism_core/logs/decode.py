@@ -255,9 +255,12 @@ class ChannelDecoder(ABC):
         self.template: Template | None = None
         self.skipped = Columns()  # times of messages matched by the template but not read
         self._generic_dec: Callable[[bytes], Any] | None = None
-        # the file's own definition decides the layout: the fast readers only for the standard one
-        self.standard_layout = encoding != "ros2" or (
-            ch.schema is not None and check_definition(ch.topic, ch.schema_name, ch.schema.data)
+        # the file's own definition decides the layout: the fast readers only where it is proven
+        # to read alike (``msgdef``); ``fast_order``: None, or how they read it
+        self.fast_order: tuple[str, ...] | None = (
+            check_definition(ch.topic, ch.schema_name, ch.schema.data)
+            if encoding == "ros2" and ch.schema is not None
+            else None
         )
 
     def _generic(self, data: bytes) -> Any:

@@ -9,6 +9,8 @@ path that decodes a message on its own and names what is wrong with it.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from functools import partial
 from typing import Any, cast
 
 import numpy as np
@@ -58,9 +60,10 @@ class JointDecoder(ChannelDecoder):
         self._layout_names: Names = ()
         self._layout_tried = False
         self._ref_names: list[str] | None = None
-        # only where the channel's definition is proven to be the standard one (``msgdef``)
-        self._fast = (
-            cdr_fast.FAST.get(ch.schema_name) if encoding == "ros2" and self.standard_layout else None
+        # only where the channel's definition is proven to read alike (``msgdef``), in its order
+        order = self.fast_order
+        self._fast: Callable[[bytes], dict[str, Any] | None] | None = (
+            None if order is None else partial(cdr_fast.joint_state, order=order)
         )
 
     # ------------------------------------------------------------------ a batch
@@ -263,8 +266,9 @@ class JointDecoder(ChannelDecoder):
 
     def _trusted_layout(self, data: bytes) -> cdr_fast.Layout | None:
         """The layout of the channel's first message, if the generic decoder reads it alike."""
-        lay = cdr_fast.joint_layout(data)
-        fast = cdr_fast.joint_state(data)
+        assert self.fast_order is not None  # _bulk reads no layout without it
+        lay = cdr_fast.joint_layout(data, self.fast_order)
+        fast = cdr_fast.joint_state(data, self.fast_order)
         if lay is None or fast is None:
             return None
         try:

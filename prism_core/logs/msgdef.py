@@ -6,9 +6,10 @@ driver may declare the fields of ``sensor_msgs/msg/JointState`` in another order
 write something that is no definition at all. So the definition is flattened to its *wire
 signature* (every primitive field in serialization order, with its dotted name and type) and:
 
-- the fast readers (``cdr_fast``), which know the standard layouts only, are used for a channel
-  only if its signature is the standard one (same fields, types and order: proven to read alike,
-  whatever the definition's comments, constants or spelling of type names);
+- the fast readers (``cdr_fast``), which know the standard layouts, are used for a channel only
+  if its signature is the standard one (same fields, types and order: proven to read alike,
+  whatever the definition's comments, constants or spelling of type names), or for a JointState
+  the standard fields in another order after the header (read in that order);
 - any other definition is decoded by the generic decoder built from the file's definition;
 - a schema record that cannot be parsed as a definition, or a definition without the fields PRISM
   reads, is refused (``LogFormatError``) before any message is read.
@@ -25,6 +26,7 @@ from mcap_ros2._dynamic import TimeDefinition, _for_each_msgdef
 from mcap_ros2._vendor.rosidl_adapter.parser import MessageSpecification, Type
 
 from prism_core.logs import schema as S
+from prism_core.logs.cdr_fast import JOINT_FIELDS
 from prism_core.logs.errors import LogFormatError
 
 Signature = tuple[tuple[str, str], ...]  # (dotted field name, type), in serialization order
@@ -163,9 +165,12 @@ def _checked(schema_name: str, data: bytes) -> Signature | str:
         return str(exc)
 
 
-def check_definition(topic: str, schema_name: str, data: bytes) -> bool:
-    """Whether the channel's definition is the standard one (its messages may be read by the fast
-    readers); raises LogFormatError if it is no message definition, or lacks a field PRISM reads."""
+def check_definition(topic: str, schema_name: str, data: bytes) -> tuple[str, ...] | None:
+    """How the fast readers may read the channel's messages, None if they may not: for a
+    definition that is the standard one, ``()``; for a JointState, the order of its fields after
+    the header (``cdr_fast.JOINT_FIELDS`` when standard; another order of those same fields, each
+    of the same type, is read alike: a field's bytes depend only on its type and place). Raises
+    LogFormatError if it is no message definition, or lacks a field PRISM reads."""
     if len(data) > _MAX_TEXT:  # checked before the cache, which keeps what it is given
         got: Signature | str = f"it is {len(data)} bytes; a definition with its dependencies is a few kB"
     else:
@@ -189,4 +194,18 @@ def check_definition(topic: str, schema_name: str, data: bytes) -> bool:
                 f"channel {topic}: in the file's definition of {schema_name}, '{name}' is "
                 f"{fields[name]}, not {what}"
             )
-    return schema_name in S.ROS_MSGDEFS and got == _standard(schema_name)
+    if schema_name not in S.ROS_MSGDEFS:
+        return None
+    standard = _standard(schema_name)
+    if schema_name == S.ROS_JOINT_STATE:
+        return _joint_order(got, standard)
+    return () if got == standard else None
+
+
+def _joint_order(got: Signature, standard: Signature) -> tuple[str, ...] | None:
+    """The fields after the header, if they are the standard ones in some order (the header
+    first: the batch reader takes the stamp from its place)."""
+    head = len(standard) - len(JOINT_FIELDS)
+    if got[:head] != standard[:head] or sorted(got[head:]) != sorted(standard[head:]):
+        return None
+    return tuple(name for name, _ in got[head:])

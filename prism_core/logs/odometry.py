@@ -44,10 +44,8 @@ class OdomDecoder(ChannelDecoder):
         self.frame_id = self.child = ""
         self._layout: cdr_fast.Layout | None = None
         self._layout_tried = False
-        # only where the channel's definition is proven to be the standard one (``msgdef``)
-        self._fast = (
-            cdr_fast.FAST.get(ch.schema_name) if encoding == "ros2" and self.standard_layout else None
-        )
+        # only for the standard definition (``msgdef``): it gives the fast readers' order ``()``
+        self._fast = cdr_fast.odometry if self.fast_order == () else None
 
     def _take(self, buf: bytes, refs: MessageRefs) -> None:
         n = len(refs.starts)
