@@ -4,8 +4,10 @@
 JointState of 29 joints); a 10-minute 500 Hz log would take minutes. These readers know the
 standard layouts of ``sensor_msgs/msg/JointState`` and ``nav_msgs/msg/Odometry`` (little-endian
 CDR, alignment relative to the payload after the 4-byte encapsulation header) and return the
-same structure as the generic decoder, as plain dicts. They return None on anything unexpected,
-and a channel uses them only after they agreed with the generic decoder on sample messages.
+same structure as the generic decoder, as plain dicts. They return None on anything unexpected.
+A channel uses them only if its own message definition is proven to read alike (``msgdef``:
+the standard one, or JointState's fields in another order, which they take), and the batch
+reader only after its first message decoded alike by the generic decoder too.
 """
 
 from __future__ import annotations
