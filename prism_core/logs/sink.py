@@ -63,10 +63,6 @@ class _Topic:
                 at += len(r.starts)
         self.count += n
 
-    @property
-    def channels(self) -> list[RawChannel]:
-        return [d.ch for d in self.decoders]
-
 
 @dataclass
 class StreamSink:
