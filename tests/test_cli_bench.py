@@ -32,3 +32,18 @@ def test_bench_rollouts_table_and_bad_input():
     assert bad.exit_code == 2 and "--groups" in bad.stderr
     unknown = runner.invoke(app, ["bench", "rollouts", "--scenario", "nope"])
     assert unknown.exit_code == 2 and "unknown scenario" in unknown.stderr
+
+
+def test_bench_nominal_reports_controller_against_physics():
+    res = runner.invoke(app, ["bench", "nominal", "--scenario", "block_brake", "--seeds", "0,1", "--json"])
+    assert res.exit_code == 0, res.output
+    r = json.loads(res.stdout)
+    assert r["seeds"] == [0, 1] and r["periods"] > 2
+    us = r["per_period_us"]
+    for key in ("nominal_wall", "nominal_cpu", "physics", "controller_batch1", "controller_batch64_per_row"):
+        assert us[key] >= 0, key
+    assert us["physics"] > 0 and r["controller_over_physics"] == us["controller_batch1"] / us["physics"]
+    table = runner.invoke(app, ["bench", "nominal", "--scenario", "block_brake", "--seeds", "3"])
+    assert table.exit_code == 0 and "controller ÷ physics" in table.stdout
+    bad = runner.invoke(app, ["bench", "nominal", "--scenario", "block_brake", "--seeds", "a,b"])
+    assert bad.exit_code == 2 and "--seeds" in bad.stderr

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 import yaml
+from g1_gravity_numpy import NumpyUpperBodyGravity
 
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.gravity import UpperBodyGravity
@@ -63,23 +64,63 @@ def test_dropping_visual_meshes_keeps_dynamics(g1_assets):
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def _poses(m: mujoco.MjModel, n: int, seed: int) -> np.ndarray:
+    """Fixed random poses: joints spread around the default, base tilted anywhere, arms far out."""
+    rng = np.random.default_rng(seed)
+    qs = np.tile(default_qpos(m), (n, 1))
+    qs[:, 0:3] += rng.normal(0, 1.0, (n, 3))
+    qs[:, robot_qpos_index(m)] += rng.normal(0, 0.6, (n, C.NJ))
+    quat = rng.normal(size=(n, 4))
+    qs[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    return qs
+
+
 def test_gravity_torques_match_mujoco(g1_assets):
     m = build_g1_spec(g1_assets).compile()
     d = mujoco.MjData(m)
-    rng = np.random.default_rng(1)
-    qadr, dadr = robot_qpos_index(m), robot_dof_index(m)
-    qs, ref = [], []
-    for _ in range(4):
-        d.qpos[:] = default_qpos(m)
-        d.qpos[qadr] += rng.normal(0, 0.4, C.NJ)
-        quat = rng.normal(size=4)
-        d.qpos[3:7] = quat / np.linalg.norm(quat)
-        d.qvel[:] = 0
+    dadr = robot_dof_index(m)
+    qs = _poses(m, 4, 1)
+    ref = []
+    for q in qs:
+        d.qpos[:], d.qvel[:] = q, 0
         mujoco.mj_forward(m, d)
-        qs.append(d.qpos.copy())
         ref.append(d.qfrc_bias[dadr].copy())
-    tau = UpperBodyGravity(m).torques(np.array(qs))
+    tau = UpperBodyGravity(m).torques(qs)
     np.testing.assert_allclose(tau[:, 12:], np.array(ref)[:, 12:], atol=1e-9)
+    assert np.all(tau[:, :12] == 0)
+
+
+@pytest.mark.parametrize("scene", ["g1", "g1_conveyor", "g1_warehouse"])
+def test_mj_rne_gravity_matches_the_numpy_kinematics_it_replaced(g1_assets, scene):
+    """The feed-forward through mj_rne equals the numpy FK of scenario versions <= 3 / 1 (the
+    arms' own torque and the waist's arm-pose-dependent part), in the robot's model and the
+    scenes' (whose furniture, object and patches must not enter)."""
+    if scene == "g1":
+        m = build_g1_spec(g1_assets).compile()
+    else:
+        from prism_core.scenarios import get_scenario
+
+        m = get_scenario(scene).model()
+    qs = _poses(m, 16, 2)
+    qs[0] = default_qpos(m)  # at the default pose the waist term vanishes
+    new, old = UpperBodyGravity(m), NumpyUpperBodyGravity(m)
+    ff = new.arm_feedforward(qs)
+    np.testing.assert_allclose(ff, old.arm_feedforward(qs), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(new.torques(qs), old.torques(qs), rtol=0, atol=1e-9)
+    assert np.abs(ff[:, C.ARMS]).max() > 1.0 and np.abs(ff[1:, C.WAIST]).max() > 1.0  # not vacuous
+    np.testing.assert_allclose(ff[0, C.WAIST], 0.0, atol=1e-12)
+    assert np.all(ff[:, C.LEG] == 0)
+    # one row at a time and the whole batch agree bit for bit (a label must not depend on its slot)
+    rows = np.concatenate([new.arm_feedforward(q[None]) for q in qs])
+    np.testing.assert_array_equal(rows, ff)
+
+
+def test_gravity_model_refuses_an_upper_body_it_cannot_copy(g1_assets):
+    spec = build_g1_spec(g1_assets)
+    hand = spec.body("right_wrist_yaw_link").add_body(name="payload", pos=[0.1, 0, 0])
+    hand.add_geom(size=[0.02, 0, 0], mass=0.5)
+    with pytest.raises(ValueError, match="one hinge per body; 'payload'"):
+        UpperBodyGravity(spec.compile())
 
 
 def test_policy_is_batched_and_rowwise_identical(g1_assets):

@@ -76,3 +76,47 @@ def rollouts_cmd(
     for k, v in rows:
         t.add_row(k, v)
     out.print(t)
+
+
+@bench_app.command(
+    "nominal",
+    epilog=examples("prism bench nominal --scenario g1_conveyor --seeds 0,1,2", "prism bench nominal --json"),
+)
+@friendly_errors
+def nominal_cmd(
+    scenario: str = typer.Option("g1_conveyor", "--scenario", help="Scenario to benchmark."),
+    seeds: str = typer.Option("0,1", "--seeds", help="Nominal seeds, comma-separated."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable figures on stdout."),
+) -> None:
+    """Controller CPU time per control period against the physics of that period, on nominal runs."""
+    from prism_core.engine.nominal_bench import BATCH, run_nominal_bench
+    from prism_core.errors import InputError
+
+    try:
+        seed_list = [int(s) for s in seeds.split(",") if s.strip()]
+    except ValueError:
+        raise InputError(f"--seeds must be integers separated by commas, got '{seeds}'") from None
+    sc = get_scenario(scenario)
+    with console.status(f"benchmarking {scenario} nominal runs (seeds {seeds}) ..."):
+        r = run_nominal_bench(sc, seed_list).to_dict()
+    if as_json:
+        print_json(r)
+        return
+    us = r["per_period_us"]
+    t = Table(title=f"prism bench nominal: {r['scenario']} v{r['scenario_version']}, seeds {seeds} "
+                    f"({r['periods']} control periods; CPU µs per period)")
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    rows = [
+        ("nominal run, wall", f"{us['nominal_wall']:,.0f}"),
+        ("nominal run, CPU", f"{us['nominal_cpu']:,.0f}"),
+        ("  physics (its periods replayed with mj_step)", f"{us['physics']:,.0f}"),
+        ("  controller, one row per call (as in a nominal run)", f"{us['controller_batch1']:,.0f}"),
+        ("  rest (script, recording)", f"{us['rest_cpu']:,.0f}"),
+        (f"controller per row, {BATCH} rows per call (as in labeling)",
+         f"{us[f'controller_batch{BATCH}_per_row']:,.0f}"),
+        ("[bold]controller ÷ physics[/]", f"[bold]{r['controller_over_physics']:.2f}[/]"),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    out.print(t)

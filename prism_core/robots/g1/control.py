@@ -13,8 +13,16 @@ import numpy as np
 
 from prism_core.robots.g1 import constants as C
 from prism_core.robots.g1.gravity import UpperBodyGravity
-from prism_core.robots.g1.model import robot_dof_index, robot_qpos_index
-from prism_core.robots.g1.policy import VelocityPolicy, action_to_target, observation
+from prism_core.robots.g1.model import as_slice, robot_dof_index, robot_qpos_index
+from prism_core.robots.g1.policy import VelocityPolicy, projected_gravity
+
+# observation layout (policy.observation): angular velocity, gravity, command, joint pos, joint vel,
+# last action; the arms' columns of joint pos / vel are the policy's "arms at default" (zero)
+_ARMS = as_slice(C.ARMS)
+_JPOS, _JVEL = slice(9, 9 + C.NJ), slice(9 + C.NJ, 9 + 2 * C.NJ)
+_JPOS_ARMS = as_slice(9 + C.ARMS)
+_JVEL_ARMS = as_slice(9 + C.NJ + C.ARMS)
+_LAST = slice(9 + 2 * C.NJ, C.OBS_DIM)
 
 
 class G1Controller:
@@ -24,6 +32,7 @@ class G1Controller:
         self.policy = policy or VelocityPolicy()
         self.qadr = robot_qpos_index(model)
         self.dadr = robot_dof_index(model)
+        self._qcols, self._vcols = as_slice(self.qadr), as_slice(self.dadr)
         self.gravity = UpperBodyGravity(model)
 
     def step(
@@ -38,13 +47,20 @@ class G1Controller:
 
         ``arm_target`` (B, 14) is the scripted pose of both arms (left then right).
         """
-        jpos = qpos[:, self.qadr].copy()
-        jvel = qvel[:, self.dadr].copy()
-        jpos[:, C.ARMS] = C.DEFAULT_POSE[C.ARMS]
-        jvel[:, C.ARMS] = 0.0
-        obs = observation(qpos[:, 3:7], qvel[:, 3:6], command, jpos, jvel, last_action)
+        b = qpos.shape[0]
+        # written straight into the float32 input the policy runs on; each value is rounded
+        # from float64 once, as policy.observation(...).astype(float32) rounds it
+        obs = np.empty((b, C.OBS_DIM), dtype=np.float32)
+        obs[:, 0:3] = qvel[:, 3:6]
+        obs[:, 3:6] = projected_gravity(qpos[:, 3:7])
+        obs[:, 6:9] = command
+        obs[:, _JPOS] = qpos[:, self._qcols] - C.DEFAULT_POSE
+        obs[:, _JVEL] = qvel[:, self._vcols]
+        obs[:, _JPOS_ARMS] = 0.0
+        obs[:, _JVEL_ARMS] = 0.0
+        obs[:, _LAST] = last_action
         action = self.policy(obs)
-        target = action_to_target(action)
-        target[:, C.ARMS] = arm_target
+        target: np.ndarray = C.DEFAULT_POSE + C.ACTION_SCALE * action
+        target[:, _ARMS] = arm_target
         target += self.gravity.arm_feedforward(qpos) / C.KP
         return target, action

@@ -1,10 +1,16 @@
-"""Gravity torques of the G1's upper body, from qpos alone, vectorized over a batch.
+"""Gravity torques of the G1's upper body, from qpos alone, through MuJoCo's own inverse dynamics.
 
 Scripted arms need them twice (asset README): the arm servos are too weak to hold a raised pose,
 so their targets get ``+ g(q)/kp``; and the locomotion policy, which is shown the arms at their
 default pose, gets a feed-forward on the waist targets equal to the arm-pose-dependent part of the
-gravity torque there. The fallback controller sees only (qpos, qvel), so this is a small numpy
-forward kinematics of pelvis → waist → torso → arms instead of per-rollout MjData calls.
+gravity torque there.
+
+The torques are ``mj_rne`` at zero velocity (the bias force is then gravity alone) on a private
+model of the pelvis and everything above it, copied body by body from the caller's model: the
+gravity torque at a joint depends only on the bodies it carries, so the legs, the scene and the
+controller's DR never enter, and the small model keeps the per-row calls at a few microseconds.
+The waist term is the difference of two such calls, the arms as they are and at the default pose:
+only the arm bodies move between them, so the difference is exactly their pose-dependent part.
 """
 
 from __future__ import annotations
@@ -13,183 +19,109 @@ import mujoco
 import numpy as np
 
 from prism_core.robots.g1 import constants as C
+from prism_core.robots.g1.model import as_slice
+
+#: the policy's joints the gravity model carries: waist then both arms (policy slots 12..28)
+UPPER = np.concatenate([C.WAIST, C.ARMS])
 
 
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """(..., 4) w,x,y,z -> (..., 3, 3)."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
+def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
+    """Bodies of ``root``'s subtree, root included, parents first (MuJoCo stores them so)."""
+    out = [root]
+    for b in range(root + 1, model.nbody):
+        if int(model.body_parentid[b]) in out:
+            out.append(b)
+    return out
 
 
-def _cross(a: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """a × g for (..., 3) arrays and a constant vector (np.cross is slow on small arrays)."""
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    return np.stack([ay * g[2] - az * g[1], az * g[0] - ax * g[2], ax * g[1] - ay * g[0]], -1)
+def upper_body_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    """The pelvis (free) and the waist-and-arms subtree of ``model``, with its masses, frames and
+    hinges; no geoms, actuators or contacts. Raises if the subtree is not one hinge per body."""
+    pelvis = model.body("pelvis").id
+    spec = mujoco.MjSpec()
+    spec.option.gravity = model.opt.gravity.copy()
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    made: dict[int, mujoco.MjsBody] = {}
+
+    def add(parent: mujoco.MjsBody, b: int) -> mujoco.MjsBody:
+        body = parent.add_body(name=model.body(b).name, pos=model.body_pos[b], quat=model.body_quat[b])
+        body.explicitinertial = True
+        body.mass = float(model.body_mass[b])
+        body.ipos, body.iquat, body.inertia = model.body_ipos[b], model.body_iquat[b], model.body_inertia[b]
+        return body
+
+    made[pelvis] = add(spec.worldbody, pelvis)
+    made[pelvis].add_freejoint()
+    for b in _subtree(model, model.body("waist_yaw_link").id):
+        body = add(made[int(model.body_parentid[b])], b)
+        made[b] = body
+        if model.body_jntnum[b] != 1 or model.jnt_type[model.body_jntadr[b]] != mujoco.mjtJoint.mjJNT_HINGE:
+            name = model.body(b).name
+            raise ValueError(f"the G1's upper body must have one hinge per body; '{name}' has not")
+        j = int(model.body_jntadr[b])
+        joint = body.add_joint(name=model.joint(j).name, type=mujoco.mjtJoint.mjJNT_HINGE)
+        joint.axis, joint.pos = model.jnt_axis[j], model.jnt_pos[j]
+        joint.ref = float(model.qpos0[model.jnt_qposadr[j]])
+    return spec.compile()
 
 
 class UpperBodyGravity:
     """Joint-space gravity torques (what the servos must add) of the waist and arm joints."""
 
     def __init__(self, model: mujoco.MjModel) -> None:
-        pelvis = model.body("pelvis").id
-        bodies: list[int] = []
-        for b in range(model.nbody):  # bodies are stored parents first
-            if b != pelvis and self._descends(model, b, model.body("waist_yaw_link").id):
-                bodies.append(b)
+        names = [C.JOINT_NAMES[i] for i in UPPER]
+        self.model = upper_body_model(model)
+        self.data = mujoco.MjData(self.model)  # qvel stays zero: mj_rne's bias is gravity only
+        self._qpos = self.data.qpos  # one view, kept: MjData's attribute makes a new one per access
+        root = int(model.jnt_qposadr[model.body_jntadr[model.body("pelvis").id]])
+        # gravity-model qpos column <- caller's qpos column: the free joint's 7, then the hinges
+        self.src = np.r_[root : root + 7, [model.jnt_qposadr[model.joint(n).id] for n in names]]
+        self.dst = np.r_[0:7, [self.model.jnt_qposadr[self.model.joint(n).id] for n in names]]
+        dof = np.array([self.model.jnt_dofadr[self.model.joint(n).id] for n in names])
+        nw = len(C.WAIST)
+        self.waist_dof, self.arm_dof = as_slice(dof[:nw]), as_slice(dof[nw:])
+        self.arm_qadr = as_slice(self.dst[7 + nw :])
+        self.default_arms = C.DEFAULT_POSE[C.ARMS]
+        self.waist, self.arms = as_slice(C.WAIST), as_slice(C.ARMS)
 
-        def depth_of(b: int) -> int:
-            d = 0
-            while int(model.body_parentid[b]) != pelvis:
-                b, d = int(model.body_parentid[b]), d + 1
-            return d
+    def _bias(self, rows: np.ndarray) -> np.ndarray:
+        """(n, nv) gravity torques (the bias force at zero velocity) of each gravity-model qpos row."""
+        m, d, qpos = self.model, self.data, self._qpos
+        kinematics, com_pos, rne = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_rne
+        bias = np.empty((len(rows), m.nv))
+        for row, out in zip(rows, bias, strict=True):
+            qpos[:] = row
+            kinematics(m, d)
+            com_pos(m, d)
+            rne(m, d, 0, out)
+        return bias
 
-        # depth-major order: each depth is a contiguous block (left and right arm side by side)
-        bodies.sort(key=lambda b: (depth_of(b), b))
-        self.bodies = bodies
-        index = {b: i for i, b in enumerate(bodies)}
-        self.parent = np.array([index.get(int(model.body_parentid[b]), -1) for b in bodies])
-        self.pos = model.body_pos[bodies].copy()
-        self.rot = _quat_to_mat(model.body_quat[bodies])
-        self.mass = model.body_mass[bodies].copy()
-        self.ipos = model.body_ipos[bodies].copy()
-        jnt = [int(model.body_jntadr[b]) for b in bodies]
-        if any(model.body_jntnum[b] != 1 for b in bodies) or any(np.any(model.jnt_pos[j] != 0) for j in jnt):
-            raise ValueError("upper-body FK expects one hinge at each body origin")
-        self.axis = model.jnt_axis[jnt].copy()
-        a = self.axis
-        zero = np.zeros(len(bodies))
-        self.k1 = np.stack(
-            [
-                np.stack([zero, -a[:, 2], a[:, 1]], -1),
-                np.stack([a[:, 2], zero, -a[:, 0]], -1),
-                np.stack([-a[:, 1], a[:, 0], zero], -1),
-            ],
-            -2,
-        )
-        self.k2 = self.k1 @ self.k1
-        self.qadr = np.array([model.jnt_qposadr[j] for j in jnt])
-        names = [model.joint(j).name for j in jnt]
-        self.joint_slot = np.array([C.JOINT_NAMES.index(n) for n in names])  # policy index per body
-        # subtree membership: sub[i, k] = body k is in the subtree of body i
-        n = len(bodies)
-        sub = np.eye(n, dtype=bool)
-        for k in range(n - 1, -1, -1):
-            p = self.parent[k]
-            if p >= 0:
-                sub[p] |= sub[k]
-        self.sub = sub.astype(float)
-        arm = np.isin(self.joint_slot, C.ARMS)
-        self.arm_bodies = arm.astype(float)
-        self.gravity = model.opt.gravity.copy()
-        depth = np.zeros(len(bodies), dtype=int)
-        for i, par in enumerate(self.parent):
-            depth[i] = 0 if par < 0 else depth[par] + 1
-        self.levels = []
-        for lv in range(depth.max() + 1):
-            idx = np.flatnonzero(depth == lv)
-            par = self.parent[idx]
-            block = slice(int(idx[0]), int(idx[-1]) + 1)
-            if par[0] < 0:
-                pblock = None
-            elif np.all(par == par[0]):
-                pblock = slice(int(par[0]), int(par[0]) + 1)  # one parent, broadcast
-            else:
-                pblock = slice(int(par[0]), int(par[-1]) + 1)
-                assert np.array_equal(par, np.arange(pblock.start, pblock.stop))
-            self.levels.append((block, pblock))
-        self.axis_ipos = np.stack([self.axis, self.ipos], -1)  # (n, 3, 2): one matmul for both
-        self.torso = bodies.index(model.body("torso_link").id)
-        # arm masses' first moment in the torso frame with the arms at the default pose
-        q = model.qpos0.copy()
-        q[3:7] = (1, 0, 0, 0)
-        q[self.qadr] = C.DEFAULT_POSE[self.joint_slot]
-        _, ps, coms, rs = self._kinematics(q[None])
-        arm_mc = np.einsum("n,nj->j", self.mass * self.arm_bodies, coms[0])
-        self.arm_mass = float((self.mass * self.arm_bodies).sum())
-        self.arm_com_torso = rs[0, self.torso].T @ (arm_mc / self.arm_mass - ps[0, self.torso])
-
-    @staticmethod
-    def _descends(model: mujoco.MjModel, b: int, root: int) -> bool:
-        while b > 0:
-            if b == root:
-                return True
-            b = int(model.body_parentid[b])
-        return False
-
-    def _kinematics(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """World joint axes, joint anchors (= body origins), body COMs (B, n, 3), rotations (B, n, 3, 3)."""
-        bsz = qpos.shape[0]
-        n = len(self.bodies)
-        rs = np.empty((bsz, n, 3, 3))
-        ps = np.empty((bsz, n, 3))
-        q = qpos[:, self.qadr]
-        s, c = np.sin(q)[:, :, None, None], np.cos(q)[:, :, None, None]
-        joint_rot = np.eye(3) + s * self.k1 + (1 - c) * self.k2  # (B, n, 3, 3)
-        # [rotation | offset] of each body relative to its parent, (B, n, 3, 4)
-        local = np.concatenate(
-            [self.rot @ joint_rot, np.broadcast_to(self.pos[:, :, None], (bsz, n, 3, 1))], -1
-        )
-        root_r = _quat_to_mat(qpos[:, 3:7])[:, None]
-        root_p = qpos[:, None, 0:3]
-        for block, pblock in self.levels:  # one depth at a time: both arms in parallel
-            if pblock is None:
-                pr, pp = root_r, root_p
-            else:
-                pr, pp = rs[:, pblock], ps[:, pblock]
-            out = pr @ local[:, block]
-            rs[:, block] = out[..., :3]
-            ps[:, block] = pp + out[..., 3]
-        both = rs @ self.axis_ipos
-        axes = both[..., 0]
-        coms = ps + both[..., 1]
-        return axes, ps, coms, rs
-
-    @staticmethod
-    def _joint_torques(
-        axes: np.ndarray, anchors: np.ndarray, m_sub: np.ndarray, mc_sub: np.ndarray, gravity: np.ndarray
-    ) -> np.ndarray:
-        lever = mc_sub - m_sub[..., None] * anchors
-        torques: np.ndarray = -np.einsum("bij,bij->bi", axes, _cross(lever, gravity))
-        return torques
-
-    def _torques(self, qpos: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        axes, anchors, coms, _ = self._kinematics(qpos)
-        mw = self.mass * weights
-        mc_sub = (self.sub * mw) @ coms
-        return self._joint_torques(axes, anchors, self.sub @ mw, mc_sub, self.gravity)
+    def _rows(self, qpos: np.ndarray, copies: int = 1) -> np.ndarray:
+        """(copies * B, nq) gravity-model rows, the first B from ``qpos``, the others to be filled."""
+        rows = np.zeros((copies * qpos.shape[0], self.model.nq))
+        rows[: qpos.shape[0], self.dst] = qpos[:, self.src]
+        return rows
 
     def torques(self, qpos: np.ndarray) -> np.ndarray:
         """(B, 29) gravity-holding torques; zero on the legs; all upper-body mass counted."""
+        bias = self._bias(self._rows(qpos))
         out = np.zeros((qpos.shape[0], C.NJ))
-        out[:, self.joint_slot] = self._torques(qpos, np.ones(len(self.bodies)))
+        out[:, self.waist] = bias[:, self.waist_dof]
+        out[:, self.arms] = bias[:, self.arm_dof]
         return out
 
     def arm_feedforward(self, qpos: np.ndarray) -> np.ndarray:
-        """(B, 29) torque offsets for the scripted-arm trick, from one FK pass.
+        """(B, 29) torque offsets for the scripted-arm trick.
 
         Arms: the full gravity torque of their own pose. Waist: the torque due to the arm masses in
         the actual arm pose minus that with the arms at the default pose.
         """
-        bsz = qpos.shape[0]
-        axes, anchors, coms, rs = self._kinematics(qpos)
-        mw = self.mass
-        mc = coms * mw[:, None]
-        mc_sub = self.sub @ mc
-        full = self._joint_torques(axes, anchors, self.sub @ mw, mc_sub, self.gravity)
-        waist = np.isin(self.joint_slot, C.WAIST)
-        arm = ~waist
-        arm_mc = self.arm_bodies @ mc  # every arm body is below each waist joint
-        def_mc = self.arm_mass * (anchors[:, self.torso] + rs[:, self.torso] @ self.arm_com_torso)
-        w_axes = axes[:, waist]
-        waist_tau = -np.einsum("bij,bij->bi", w_axes, _cross((arm_mc - def_mc)[:, None], self.gravity))
-        out = np.zeros((bsz, C.NJ))
-        out[:, self.joint_slot[arm]] = full[:, arm]
-        out[:, self.joint_slot[waist]] = waist_tau
+        b = qpos.shape[0]
+        rows = self._rows(qpos, 2)
+        rows[b:] = rows[:b]
+        rows[b:, self.arm_qadr] = self.default_arms
+        bias = self._bias(rows)
+        out = np.zeros((b, C.NJ))
+        out[:, self.arms] = bias[:b, self.arm_dof]
+        out[:, self.waist] = bias[:b, self.waist_dof] - bias[b:, self.waist_dof]
         return out

@@ -102,6 +102,15 @@ def default_qpos(model: mujoco.MjModel, x: float = 0.0, y: float = 0.0, yaw: flo
     return qpos
 
 
+def as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a contiguous ascending run (numpy then makes views, not the
+    copies of fancy indexing: microseconds per use in code that runs every control period)."""
+    index = np.asarray(index)
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 def robot_qpos_index(model: mujoco.MjModel) -> np.ndarray:
     """qpos addresses of the 29 joints, in policy order."""
     return np.array([model.jnt_qposadr[model.joint(n).id] for n in C.JOINT_NAMES])

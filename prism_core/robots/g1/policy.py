@@ -60,13 +60,29 @@ def quat_rotate_inverse(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate world vectors v (B, 3) into the frames of unit quaternions quat (B, 4) (w, x, y, z)."""
     w = quat[:, :1]
     u = quat[:, 1:4]
-    rotated: np.ndarray = (
-        v * (2 * w**2 - 1) - 2 * w * np.cross(u, v) + 2 * u * np.sum(u * v, axis=1, keepdims=True)
-    )
+    along = np.sum(u * v, axis=1, keepdims=True)
+    rotated: np.ndarray = v * (2 * w**2 - 1) - 2 * w * _cross(u, v) + 2 * u * along
     return rotated
 
 
-GRAVITY_W = np.array([0.0, 0.0, -1.0])
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of (B, 3) arrays, as np.cross computes it (np.cross costs ~20 µs on small arrays)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def projected_gravity(quat: np.ndarray) -> np.ndarray:
+    """The world's down (0, 0, -1) in the frames of unit quaternions quat (B, 4): what
+    ``quat_rotate_inverse(quat, down)`` gives, with the zero terms left out (a per-period cost)."""
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+    out = np.empty((quat.shape[0], 3))
+    out[:, 0] = 2 * (w * y - x * z)
+    out[:, 1] = -2 * (w * x + y * z)
+    out[:, 2] = 1 - 2 * (w * w + z * z)
+    return out
 
 
 def observation(
@@ -83,7 +99,7 @@ def observation(
     the pelvis frame.
     """
     b = base_quat.shape[0]
-    grav = quat_rotate_inverse(base_quat, np.broadcast_to(GRAVITY_W, (b, 3)))
+    grav = projected_gravity(base_quat)
     return np.concatenate(
         [
             base_angvel_local,

@@ -49,7 +49,9 @@ class G1ConveyorScenario(Scenario):
     # 2: the nominal Leave walks away from both furniture pieces (labels of version 1 mixed both)
     # 3: nominal_contact (contacts at the trigger), joint limits run on to see whether the robot
     #    falls, severity margins
-    version: ClassVar[str] = "3"
+    # 4: gravity feed-forward through mj_rne (same torques to 1e-13 N·m; the walk is chaotic, so
+    #    trajectories and labels differ beyond 1e-11 from version 3)
+    version: ClassVar[str] = "4"
     phase_names: ClassVar[tuple[str, ...]] = PHASES
     control_decimation: ClassVar[int] = C.DECIMATION
     t_max: ClassVar[float] = 4.0

@@ -164,11 +164,12 @@ class Kinematics:
         self.model = model
         self.data = mujoco.MjData(model)
         self.qadr = robot_qpos_index(model)
+        self.standing = default_qpos(model)  # once: it looks up 29 joints by name
         self._grid: tuple[np.ndarray, np.ndarray] | None = None
 
     def palms(self, arms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         d = self.data
-        d.qpos[:] = default_qpos(self.model)
+        d.qpos[:] = self.standing
         q = C.DEFAULT_POSE.copy()
         q[C.ARMS] = arms
         d.qpos[self.qadr] = q
