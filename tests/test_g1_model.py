@@ -101,7 +101,7 @@ def test_mj_rne_gravity_matches_the_numpy_kinematics_it_replaced(g1_assets, scen
         from prism_core.scenarios import get_scenario
 
         m = get_scenario(scene).model()
-    qs = _poses(m, 16, 2)
+    qs = _poses(m, 40, 2)  # 80 tree rows: blocks of 32, 32 and 16 copies
     qs[0] = default_qpos(m)  # at the default pose the waist term vanishes
     new, old = UpperBodyGravity(m), NumpyUpperBodyGravity(m)
     ff = new.arm_feedforward(qs)
@@ -110,9 +110,12 @@ def test_mj_rne_gravity_matches_the_numpy_kinematics_it_replaced(g1_assets, scen
     assert np.abs(ff[:, C.ARMS]).max() > 1.0 and np.abs(ff[1:, C.WAIST]).max() > 1.0  # not vacuous
     np.testing.assert_allclose(ff[0, C.WAIST], 0.0, atol=1e-12)
     assert np.all(ff[:, C.LEG] == 0)
-    # one row at a time and the whole batch agree bit for bit (a label must not depend on its slot)
+    # one row at a time, the whole batch, and the batch in another order agree bit for bit,
+    # whatever copy of the tree and block a row lands in (a label must not depend on its slot)
     rows = np.concatenate([new.arm_feedforward(q[None]) for q in qs])
     np.testing.assert_array_equal(rows, ff)
+    order = np.random.default_rng(5).permutation(len(qs))[:23]
+    np.testing.assert_array_equal(new.arm_feedforward(qs[order]), ff[order])
 
 
 def test_gravity_model_refuses_an_upper_body_it_cannot_copy(g1_assets):

@@ -4,11 +4,12 @@ engine gives on the planner's own DR draws, however the states are split between
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from prism_core.campaign.config import CampaignConfig, draw_for
 from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.run import LocalExecutor
-from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
+from prism_core.campaign.work import LabelWork, TriggerStates, label_trigger_states, run_nominals
 from prism_core.engine.labeling import StateRef, label_states
 from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.scenarios import get_scenario
@@ -47,7 +48,8 @@ def test_every_executor_path_gives_the_engines_labels_on_the_planners_draws():
         refs=[StateRef("sim-3", i, traj.phase_names[int(traj.phase[i])]) for i in idx],
         nthread=1,
     )
-    assert _fields(LocalExecutor(sc, cfg, nthread=1).label(traj, key, requests)) == _fields(expected)
+    local = LocalExecutor(sc, cfg, nthread=1)
+    assert _fields(local.label(LabelWork.on(traj, key, requests))) == _fields(expected)
 
     # as the process pool fans a chunk out: row subsets, each labeled on its own, joined in order
     states = TriggerStates.of_requests(traj, key, requests)
@@ -61,3 +63,81 @@ def test_every_executor_path_gives_the_engines_labels_on_the_planners_draws():
         )
     ]
     assert _fields(joined) == _fields(expected)
+
+
+def _across(sc, cfg, seeds, stride):
+    """Requests on several trajectories, interleaved as a planner's action lists them."""
+    trajs = {TrajectoryKey.sim(s): sc.nominal(s) for s in seeds}
+    reqs = [
+        LabelKey(key, i, 1000 * key.seed + i)
+        for key, traj in trajs.items()
+        for i in range(0, len(traj), stride)
+    ]
+    return trajs, reqs
+
+
+def test_labels_batched_across_trajectories_are_the_per_trajectory_labels_bit_for_bit():
+    """One engine run over requests of many trajectories (64+ slots, refilled from every
+    trajectory) gives each request the label the old per-trajectory call gave it."""
+    from prism_core.campaign.actions import NeedLabels
+    from prism_core.campaign.run import label_requests
+    from prism_core.campaign.store import MemoryStore
+
+    sc = get_scenario("block_brake")
+    cfg = CampaignConfig(scenario="block_brake", dr={"friction": (0.5, 1.5)})
+    trajs, reqs = _across(sc, cfg, [1, 2, 3, 4], 3)
+    per_trajectory = {}
+    for key, traj in trajs.items():
+        mine = [r for r in reqs if r.trajectory == key]
+        # the old path: one call per trajectory, the engine's own slots for that many states
+        states = TriggerStates.of_requests(traj, key, mine)
+        labels = label_trigger_states(sc, cfg.dr_ranges(), states, [r.dr_seed for r in mine], nthread=1)
+        per_trajectory |= dict(zip(mine, labels, strict=True))
+    assert len(reqs) > 128 and len(trajs) == 4
+
+    merged = LocalExecutor(sc, cfg, nthread=1).label(LabelWork(reqs, trajs))
+    assert [lab.to_dict() for lab in merged] == [per_trajectory[r].to_dict() for r in reqs]
+
+    # drive's path: chunks across trajectories, in a pool of processes, stored as they finish
+    from prism_core.campaign.pool import PoolExecutor
+
+    with PoolExecutor(cfg, workers=2) as pool:
+        for executor in (LocalExecutor(sc, cfg, nthread=1), pool):
+            store = MemoryStore()
+            store.trajectories.update(trajs)
+            label_requests(store, executor, NeedLabels(reqs, "test"), chunk=100)
+            want = {r: lab.to_dict() for r, lab in per_trajectory.items()}
+            assert {r: store.labels[r].to_dict() for r in reqs} == want
+        assert pool.computed_labels == len(reqs)
+
+
+@pytest.mark.g1
+@pytest.mark.slow  # ~100 G1 rollouts, twice
+def test_g1_labels_batched_across_trajectories_are_the_per_trajectory_labels(g1_assets):
+    sc = get_scenario("g1_conveyor")
+    cfg = CampaignConfig(scenario="g1_conveyor")
+    trajs, reqs = _across(sc, cfg, [3, 4], 70)
+    merged = LocalExecutor(sc, cfg, nthread=1).label(LabelWork(reqs, trajs))
+    for key, traj in trajs.items():
+        pos = [i for i, r in enumerate(reqs) if r.trajectory == key]
+        alone = LocalExecutor(sc, cfg, nthread=1).label(LabelWork.on(traj, key, [reqs[i] for i in pos]))
+        assert [lab.to_dict() for lab in alone] == [merged[i].to_dict() for i in pos]
+    assert len({lab.reason for lab in merged}) > 1  # not one outcome everywhere
+
+
+def test_requests_are_cut_into_near_equal_chunks_across_trajectories_in_order():
+    from prism_core.campaign.work import MIN_BATCH, split_requests
+
+    key_a, key_b = TrajectoryKey.sim(1), TrajectoryKey.sim(2)
+    reqs = [LabelKey(key_a, i, i) for i in range(300)] + [LabelKey(key_b, i, i) for i in range(10)]
+    chunks = split_requests(reqs, 256)
+    assert [len(c) for c in chunks] == [155, 155]  # not 256 + a tail of 54
+    assert [r for c in chunks for r in c] == reqs
+    assert {r.trajectory for r in chunks[1]} == {key_a, key_b}  # a chunk spans trajectories
+    # a pool gets at least one chunk per worker, while each keeps MIN_BATCH requests
+    assert [len(c) for c in split_requests(reqs, 256, parallel=2)] == [155, 155]
+    assert len(split_requests(reqs[:200], 256, parallel=2)) == 2
+    assert len(split_requests(reqs[:100], 256, parallel=2)) == 1  # two runs of 50 would be small
+    assert len(split_requests(reqs, 256, parallel=8)) == 310 // MIN_BATCH
+    assert split_requests([], 256) == []
+    assert all(len(c) <= 40 for c in split_requests(reqs, 40))

@@ -6,6 +6,7 @@ import numpy as np
 
 from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache, content_digest
+from prism_core.campaign.work import LabelWork
 from prism_core.engine.randomization import DRRanges
 from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.scenarios import get_scenario
@@ -24,9 +25,9 @@ class _Counting:
     def nominal(self, seed):
         return self.inner.nominal(seed)
 
-    def label(self, trajectory, key, requests):
-        self.asked += len(requests)
-        return self.inner.label(trajectory, key, requests)
+    def label(self, work):
+        self.asked += len(work)
+        return self.inner.label(work)
 
 
 def test_a_changed_trajectory_under_the_same_key_is_relabeled(tmp_path):
@@ -40,10 +41,10 @@ def test_a_changed_trajectory_under_the_same_key_is_relabeled(tmp_path):
     cached = CachedExecutor(inner, LabelCache(tmp_path, sc.name, sc.version, DRRanges()))
     reqs = [LabelKey(TrajectoryKey.sim(4), i, 100 + i) for i in range(0, len(traj), 20)]
     key = TrajectoryKey.sim(4)
-    first = cached.label(traj, key, reqs)
+    first = cached.label(LabelWork.on(traj, key, reqs))
     assert inner.asked == len(reqs)
-    assert cached.label(traj, key, reqs) == first and inner.asked == len(reqs)  # served from cache
-    again = cached.label(changed, key, reqs)
+    assert cached.label(LabelWork.on(traj, key, reqs)) == first and inner.asked == len(reqs)  # from cache
+    again = cached.label(LabelWork.on(changed, key, reqs))
     assert inner.asked == 2 * len(reqs)  # nothing served from the other trajectory's labels
     assert [a.to_dict() for a in again] != [f.to_dict() for f in first]
 
@@ -53,7 +54,7 @@ def test_labels_of_another_engine_version_are_not_served(tmp_path, monkeypatch):
     traj = sc.nominal(2)
     reqs = [LabelKey(TrajectoryKey.sim(2), i, i) for i in (0, 10)]
     cache = LabelCache(tmp_path, sc.name, sc.version, DRRanges())
-    labels = _Counting().label(traj, TrajectoryKey.sim(2), reqs)
+    labels = _Counting().label(LabelWork.on(traj, TrajectoryKey.sim(2), reqs))
     cache.put_labels(content_digest(traj), list(zip(reqs, labels, strict=True)))
     assert len(cache.get_labels(content_digest(traj), reqs)) == 2
     monkeypatch.setattr("prism_core.campaign.labelcache.physics_tag", lambda: "mujoco-0.0.0")

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from prism_core.campaign.keys import LabelKey
-from prism_core.campaign.run import Executor, nominals
+from prism_core.campaign.run import Executor, label_many, nominals
+from prism_core.campaign.work import LabelWork
 from prism_core.engine.labels import Label
 from prism_core.engine.randomization import DRRanges
 from prism_core.engine.trajectory import Trajectory
@@ -114,6 +115,10 @@ class CachedExecutor:
         self.cache = cache
         self.computed_labels = 0
 
+    @property
+    def workers(self) -> int:
+        return int(getattr(self.inner, "workers", 1))
+
     def nominal(self, seed: int) -> Trajectory:
         path = self.cache.trajectory_path(TrajectoryKey.sim(seed))
         if path.is_file():
@@ -122,26 +127,60 @@ class CachedExecutor:
         traj.save(path)
         return traj
 
+    def _uncached(self, seeds: Sequence[int]) -> list[int]:
+        return [s for s in seeds if not self.cache.trajectory_path(TrajectoryKey.sim(s)).is_file()]
+
+    def prefetch(self, seeds: Sequence[int]) -> None:
+        """Start the runs of the seeds the cache lacks, where the inner executor can."""
+        prefetch = getattr(self.inner, "prefetch", None)
+        if prefetch is not None:
+            prefetch(self._uncached(seeds))
+
     def nominal_many(self, seeds: Sequence[int]) -> Iterator[tuple[int, Trajectory]]:
         """Cached runs first, then the missing ones, in parallel where the inner executor can."""
-        missing = []
+        missing = set(self._uncached(seeds))
         for seed in seeds:
-            path = self.cache.trajectory_path(TrajectoryKey.sim(seed))
-            if path.is_file():
-                yield seed, Trajectory.load(path)
-            else:
-                missing.append(seed)
-        for seed, traj in nominals(self.inner, missing):
+            if seed not in missing:
+                yield seed, Trajectory.load(self.cache.trajectory_path(TrajectoryKey.sim(seed)))
+        for seed, traj in nominals(self.inner, [s for s in seeds if s in missing]):
             traj.save(self.cache.trajectory_path(TrajectoryKey.sim(seed)))
             yield seed, traj
 
-    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
-        content = content_digest(trajectory)
-        have = self.cache.get_labels(content, requests)
-        todo = [r for r in requests if r not in have]
-        if todo:
-            fresh = self.inner.label(trajectory, key, todo)
-            self.cache.put_labels(content, list(zip(todo, fresh, strict=True)))
-            self.computed_labels += len(todo)
-            have.update(zip(todo, fresh, strict=True))
-        return [have[r] for r in requests]
+    def _lookup(self, work: LabelWork) -> tuple[dict[TrajectoryKey, str], dict[LabelKey, Label]]:
+        contents = {k: content_digest(t) for k, t in work.trajectories.items()}
+        have: dict[LabelKey, Label] = {}
+        for key, positions in work.by_trajectory().items():
+            have |= self.cache.get_labels(contents[key], [work.requests[i] for i in positions])
+        return contents, have
+
+    def _keep(self, contents: dict[TrajectoryKey, str], todo: LabelWork, fresh: list[Label]) -> None:
+        for key, positions in todo.by_trajectory().items():
+            self.cache.put_labels(contents[key], [(todo.requests[i], fresh[i]) for i in positions])
+        self.computed_labels += len(todo)
+
+    def label(self, work: LabelWork) -> list[Label]:
+        [(_, labels)] = list(self.label_many([work]))
+        return labels
+
+    def label_many(self, works: Sequence[LabelWork]) -> Iterator[tuple[LabelWork, list[Label]]]:
+        """Each work's cached labels, the rest labeled through the inner executor in one batch per
+        work (side by side where it can), each work given back once all its labels are known."""
+        pending: dict[int, tuple[LabelWork, dict[TrajectoryKey, str], dict[LabelKey, Label]]] = {}
+        todo: list[LabelWork] = []
+        owner: dict[int, int] = {}
+        for i, work in enumerate(works):
+            contents, have = self._lookup(work)
+            missing = [p for p, r in enumerate(work.requests) if r not in have]
+            if not missing:
+                yield work, [have[r] for r in work.requests]
+                continue
+            pending[i] = (work, contents, have)
+            part = work.subset(missing)
+            owner[id(part)] = i
+            todo.append(part)
+        for part, fresh in label_many(self.inner, todo):
+            i = owner[id(part)]
+            work, contents, have = pending.pop(i)
+            self._keep(contents, part, fresh)
+            have.update(zip(part.requests, fresh, strict=True))
+            yield work, [have[r] for r in work.requests]

@@ -19,7 +19,7 @@ from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.results import IterationResult
 from prism_core.campaign.store import CampaignStore
-from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
+from prism_core.campaign.work import LabelWork, label_work, run_nominals, split_requests
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.engine.trajectory_key import TrajectoryKey
@@ -33,10 +33,15 @@ if TYPE_CHECKING:
 
 
 class Executor(Protocol):
+    """What produces trajectories and labels. Executors that can run work side by side also
+    offer ``nominal_many(seeds)`` and ``label_many(works)`` (results in any order) and
+    ``prefetch(seeds)`` (start nominal runs that will be asked for); ``workers`` says how many
+    engine runs they keep going at once (``drive`` cuts label work into at least that many)."""
+
     def nominal(self, seed: int) -> Trajectory: ...
 
-    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
-        """Labels of the requests (all on trajectory ``key``), in order."""
+    def label(self, work: LabelWork) -> list[Label]:
+        """Labels of ``work.requests`` (on any of its trajectories), in order."""
         ...
 
 
@@ -52,14 +57,8 @@ class LocalExecutor:
         [(_, trajectory)] = run_nominals(self.scenario, [seed])
         return trajectory
 
-    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
-        return label_trigger_states(
-            self.scenario,
-            self.config.dr_ranges(),
-            TriggerStates.of_requests(trajectory, key, requests),
-            [r.dr_seed for r in requests],
-            nthread=self.nthread,
-        )
+    def label(self, work: LabelWork) -> list[Label]:
+        return label_work(self.scenario, self.config.dr_ranges(), work, nthread=self.nthread)
 
 
 Trainer = Callable[..., Monitor]
@@ -161,14 +160,20 @@ def drive(
 ) -> Done | None:
     """Run the campaign to the end (or for ``max_actions`` actions, to simulate an interruption).
 
-    Labels are stored chunk by chunk, so an interruption loses at most one chunk of work.
+    Labels are stored chunk by chunk, so an interruption loses at most one chunk of work. At the
+    first nominal runs it asks for, an executor that can (``prefetch``) starts every later seed
+    of the config too: they are fixed by it, and running them side by side keeps all cores busy.
     """
     done_actions = 0
+    prefetched = False
     while max_actions is None or done_actions < max_actions:
         action = planner.next_action(store)
         if isinstance(action, Done):
             return action
         if isinstance(action, NeedTrajectories):
+            if not prefetched:
+                prefetch_later_seeds(executor, planner.cfg, action.seeds)
+                prefetched = True
             for i, (seed, traj) in enumerate(nominals(executor, action.seeds)):
                 store.put_trajectory(TrajectoryKey.sim(seed), traj)
                 if progress:
@@ -183,6 +188,18 @@ def drive(
     return None
 
 
+def prefetch_later_seeds(executor: Executor, config: CampaignConfig, asked: Sequence[int]) -> None:
+    """Hand the executor (if it prefetches) the asked seeds and every simulated seed of the config
+    that comes after them in role order: those the planner asks for in later iterations. Seeds
+    before them are stored already (the planner asks in role order), so none is run twice."""
+    prefetch = getattr(executor, "prefetch", None)
+    if prefetch is None:
+        return
+    seeds = [k.seed for k in config.source_keys() if k.is_sim]
+    last = max((seeds.index(s) for s in asked if s in seeds), default=-1)
+    prefetch(list(dict.fromkeys([*asked, *seeds[last + 1 :]])))
+
+
 def nominals(executor: Executor, seeds: Sequence[int]) -> Iterator[tuple[int, Trajectory]]:
     """(seed, trajectory) pairs, in parallel where the executor can (``nominal_many``), in any order."""
     many = getattr(executor, "nominal_many", None)
@@ -193,6 +210,33 @@ def nominals(executor: Executor, seeds: Sequence[int]) -> Iterator[tuple[int, Tr
             yield seed, executor.nominal(seed)
 
 
+def label_works(
+    store: CampaignStore, requests: Sequence[LabelKey], chunk: int = 256, parallel: int = 1
+) -> list[LabelWork]:
+    """The requests as engine-sized batches across trajectories (``work.split_requests``), each
+    with the stored trajectories it names (each read from the store once)."""
+    trajectories: dict[TrajectoryKey, Trajectory] = {}
+    for key in dict.fromkeys(r.trajectory for r in requests):
+        traj = store.get_trajectory(key)
+        assert traj is not None  # the planner asks for labels only on stored trajectories
+        trajectories[key] = traj
+    works = []
+    for part in split_requests(requests, chunk, parallel):
+        names = dict.fromkeys(r.trajectory for r in part)
+        works.append(LabelWork(part, {k: trajectories[k] for k in names}))
+    return works
+
+
+def label_many(executor: Executor, works: Sequence[LabelWork]) -> Iterator[tuple[LabelWork, list[Label]]]:
+    """(work, its labels) pairs, side by side where the executor can (``label_many``), in any order."""
+    many = getattr(executor, "label_many", None)
+    if many is not None:
+        yield from many(works)
+    else:
+        for work in works:
+            yield work, executor.label(work)
+
+
 def label_requests(
     store: CampaignStore,
     executor: Executor,
@@ -200,18 +244,16 @@ def label_requests(
     chunk: int = 256,
     progress: Progress | None = None,
 ) -> None:
-    """Label the action's requests through the executor, storing them chunk by chunk."""
-    by_traj: dict[TrajectoryKey, list[LabelKey]] = {}
-    for r in action.requests:
-        by_traj.setdefault(r.trajectory, []).append(r)
+    """Label the action's requests through the executor, storing them chunk by chunk.
+
+    The chunks cut across trajectories (the action's requests in order), so the engine runs big
+    batches even when each trajectory contributes a few states (coarse and fine sets)."""
+    works = label_works(store, action.requests, chunk, int(getattr(executor, "workers", 1)))
     done = 0
-    for key, reqs in by_traj.items():
-        traj = store.get_trajectory(key)
-        assert traj is not None  # the planner asks for labels only on stored trajectories
-        for start in range(0, len(reqs), chunk):
-            part = reqs[start : start + chunk]
-            labels = executor.label(traj, key, part)
-            store.put_labels(list(zip(part, labels, strict=True)))
-            done += len(part)
-            if progress:
-                progress(action.purpose, done, len(action.requests))
+    if progress:  # the stage shows at once, also while a pool finishes prefetched nominal runs
+        progress(action.purpose, 0, len(action.requests))
+    for work, labels in label_many(executor, works):
+        store.put_labels(list(zip(work.requests, labels, strict=True)))
+        done += len(work)
+        if progress:
+            progress(action.purpose, done, len(action.requests))

@@ -11,7 +11,9 @@ users (API, trainer) import the campaign package without paying for it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import itertools
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -55,6 +57,80 @@ class TriggerStates:
         return TriggerStates(self.physics[rows], self.controller[rows], [self.refs[int(i)] for i in rows])
 
 
+#: the fewest rollouts one engine run is given when there is more work: below it the engine's
+#: per-period Python (policy call, judge) is shared by too few slots (docs/labeling.md, bench)
+MIN_BATCH = 64
+
+
+@dataclass(frozen=True)
+class LabelWork:
+    """One batch of label requests, across any number of trajectories, in request order, with the
+    trajectories they name: what one engine run labels and one store write keeps."""
+
+    requests: list[LabelKey]
+    trajectories: Mapping[TrajectoryKey, Trajectory]
+
+    def __len__(self) -> int:
+        return len(self.requests)
+
+    @classmethod
+    def on(cls, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> LabelWork:
+        """Requests that all name one trajectory (``key``)."""
+        other = [r for r in requests if r.trajectory != key]
+        if other:
+            raise ValueError(f"a request names trajectory '{other[0].trajectory}', not '{key}'")
+        return cls(list(requests), {key: trajectory})
+
+    def by_trajectory(self) -> dict[TrajectoryKey, list[int]]:
+        """Positions of the requests on each trajectory, in request order."""
+        out: dict[TrajectoryKey, list[int]] = {}
+        for i, r in enumerate(self.requests):
+            out.setdefault(r.trajectory, []).append(i)
+        return out
+
+    def subset(self, positions: Sequence[int]) -> LabelWork:
+        reqs = [self.requests[i] for i in positions]
+        return LabelWork(reqs, {k: self.trajectories[k] for k in dict.fromkeys(r.trajectory for r in reqs)})
+
+    def states(self) -> TriggerStates:
+        """The requested states, row-aligned with ``requests``, gathered from their trajectories."""
+        from prism_core.engine.labeling import StateRef
+
+        physics, controller, refs = [], [], []
+        for r in self.requests:
+            traj = self.trajectories[r.trajectory]
+            i = int(r.state_index)
+            physics.append(traj.physics[i])
+            controller.append(traj.controller[i])
+            refs.append(StateRef(str(r.trajectory), i, traj.phase_names[int(traj.phase[i])]))
+        if not refs:
+            return TriggerStates(np.zeros((0, 0)), np.zeros((0, 0)), [])
+        return TriggerStates(np.stack(physics), np.stack(controller), refs)
+
+    def dr_seeds(self) -> list[int]:
+        return [r.dr_seed for r in self.requests]
+
+
+def split_requests(requests: Sequence[LabelKey], chunk: int, parallel: int = 1) -> list[list[LabelKey]]:
+    """Requests in request order, cut into near-equal chunks of at most ``chunk`` (across
+    trajectories), and into at least ``parallel`` chunks while each keeps ``MIN_BATCH`` requests:
+    no engine run is left with a small tail, and every worker of a pool gets one."""
+    n = len(requests)
+    if n == 0:
+        return []
+    k = max(math.ceil(n / max(1, chunk)), min(parallel, n // MIN_BATCH), 1)
+    bounds = np.linspace(0, n, k + 1).round().astype(int)
+    return [list(requests[a:b]) for a, b in itertools.pairwise(bounds)]
+
+
+def balanced_chunk_size(n: int, chunk: int) -> int:
+    """The chunk size that cuts ``n`` items into as many chunks as ``chunk`` would, near-equal
+    (``ceil(n / ceil(n / chunk))``): the last chunk is never a small tail of the work."""
+    if n <= 0:
+        return max(1, chunk)
+    return math.ceil(n / math.ceil(n / max(1, chunk)))
+
+
 def label_trigger_states(
     scenario: Scenario,
     ranges: DRRanges,
@@ -74,6 +150,21 @@ def label_trigger_states(
     return label_states(
         scenario, states.physics, states.controller, draws, refs=states.refs, nthread=nthread, slots=slots
     )
+
+
+def label_work(
+    scenario: Scenario,
+    ranges: DRRanges,
+    work: LabelWork,
+    *,
+    nthread: int | None = None,
+    slots: int | None = None,
+) -> list[Label]:
+    """``label_trigger_states`` of a ``LabelWork``: one engine run over all its trajectories."""
+    if not len(work):
+        return []
+    states = work.states()
+    return label_trigger_states(scenario, ranges, states, work.dr_seeds(), nthread=nthread, slots=slots)
 
 
 def run_nominals(scenario: Scenario, seeds: Sequence[int]) -> list[tuple[int, Trajectory]]:

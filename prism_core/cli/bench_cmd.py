@@ -24,7 +24,7 @@ app.add_typer(bench_app, name="bench")
 def rollouts_cmd(
     scenario: str = typer.Option("g1_conveyor", "--scenario", help="Scenario to benchmark."),
     states: int = typer.Option(1024, "--states", help="Trigger states (one rollout each)."),
-    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 16..256)."),
+    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 64..256)."),
     nthread: int | None = typer.Option(None, "--nthread", help="Physics threads (default: all cores)."),
     groups: int = typer.Option(1, "--groups", help="1, or 2 to overlap physics with Python work."),
     dr: bool = typer.Option(True, "--dr/--no-dr", help="Domain randomization of the rollouts."),
@@ -119,4 +119,65 @@ def nominal_cmd(
     ]
     for k, v in rows:
         t.add_row(k, v)
+    out.print(t)
+
+
+@bench_app.command(
+    "campaign",
+    epilog=examples(
+        "prism bench campaign --scenario g1_conveyor", "prism bench campaign --iteration 2 --rounds 3 --json"
+    ),
+)
+@friendly_errors
+def campaign_cmd(
+    scenario: str = typer.Option("g1_conveyor", "--scenario", help="Scenario to benchmark."),
+    iteration: int = typer.Option(1, "--iteration", help="Refinement iteration whose labels are measured."),
+    rounds: int = typer.Option(2, "--rounds", help="Times every way labels the iteration, interleaved."),
+    cache: Path | None = typer.Option(
+        None, "--cache", help="Label cache for the set-up (default: the experiments' cache, PRISM_CACHE)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable figures on stdout."),
+) -> None:
+    """Labels per CPU-second of a real refinement iteration: the campaign's path against main's
+    per-trajectory calls and one 64-slot engine run, and the engine against mujoco.rollout."""
+    from prism_core.campaign.bench import run_campaign_bench
+    from prism_core.campaign.config import scenario_config
+    from prism_core.campaign.labelcache import CachedExecutor, LabelCache
+    from prism_core.errors import InputError
+    from prism_core.experiments.common import Session, default_cache_dir
+
+    if rounds < 1:
+        raise InputError(f"--rounds must be >= 1, got {rounds}")
+    sc = get_scenario(scenario)
+    config = scenario_config(sc.name)
+    # the set-up (nominal runs, initial labels) through the experiments' cached pool: unmeasured
+    setup = Session(config, cache or default_cache_dir()).executor
+    assert isinstance(setup, CachedExecutor) and isinstance(setup.cache, LabelCache)
+    with console.status(f"benchmarking {scenario} campaign labeling ...") as status:
+        r = run_campaign_bench(
+            sc, iteration=iteration, rounds=rounds, setup=setup, progress=lambda m: status.update(m)
+        ).to_dict()
+    if as_json:
+        print_json(r)
+        return
+    t = Table(
+        title=f"prism bench campaign: {r['scenario']} v{r['scenario_version']}, iteration {r['iteration']} "
+        f"({r['requests']} labels on {r['trajectories']} trajectories, {r['rounds']} rounds; CPU time)"
+    )
+    for col, just in (("way", "left"), ("labels / CPU-s", "right"), ("steps / CPU-s", "right")):
+        t.add_column(col, justify=just)  # type: ignore[arg-type]
+    names = {
+        "campaign": "campaign path (chunks across trajectories)",
+        "per_trajectory": "per trajectory, as main did (n/8 slots)",
+        "engine_64": "one engine run, 64 slots (the bench's setting)",
+        "mujoco_rollout": "mujoco.rollout, same states and steps (physics only)",
+    }
+    for mode, m in r["modes"].items():
+        t.add_row(names[mode], f"{m['labels_per_cpu_s']:,.1f}", f"{m['steps_per_cpu_s']:,.0f}")
+    shares = ", ".join(f"{k} {v:.0%}" for k, v in r["campaign_shares"].items())
+    t.add_row("  campaign path's engine time", shares, "")
+    t.add_row("[bold]campaign ÷ engine at 64 slots[/]", f"[bold]{r['campaign_over_engine_64']:.3f}[/]", "")
+    t.add_row("  per trajectory ÷ engine at 64 slots", f"{r['per_trajectory_over_engine_64']:.3f}", "")
+    ratio = r["engine_64_over_mujoco_rollout"]
+    t.add_row("[bold]engine ÷ mujoco.rollout (per step)[/]", "", f"[bold]{ratio:.3f}[/]")
     out.print(t)

@@ -47,7 +47,7 @@ def label_cmd(
     repeats: int = typer.Option(1, "--repeats", help="Rollouts per state (V_stop as a fraction)."),
     seed: int = typer.Option(0, "--seed", help="Campaign seed the DR seeds derive from."),
     t_max: float | None = typer.Option(None, "--t-max", help="Rollout horizon, s (default: scenario's)."),
-    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 16..256)."),
+    slots: int | None = typer.Option(None, "--slots", help="Rollouts in flight (default N/8, 64..256)."),
     exclude_nominal_contact: bool = typer.Option(
         True, "--exclude-nominal-contact/--count-nominal-contact",
         help="Leave states that already touch the scene (reason nominal_contact) out of the unsafe ratio.",

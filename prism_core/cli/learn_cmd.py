@@ -74,7 +74,9 @@ SCENARIO = typer.Option(..., "--scenario", help="Scenario name (block_brake, g1_
 OUT = typer.Option(..., "--out", help="Directory for the report (created).")
 CACHE = typer.Option(None, "--cache", help="Label cache directory (default $PRISM_CACHE or ~/.cache/prism).")
 SEED = typer.Option(0, "--seed", help="Campaign seed (DR seeds, monitor init).")
-NTHREAD = typer.Option(None, "--nthread", help="Rollout threads (default: all cores).")
+NTHREAD = typer.Option(
+    None, "--nthread", help="Processes for nominal runs and labels (default: all cores; 1: in-process)."
+)
 N_TRAIN = typer.Option(None, "--n-train", help="Training trajectories (default: per scenario).")
 
 

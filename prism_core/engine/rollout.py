@@ -36,6 +36,9 @@ from prism_core.engine.labels import REASONS, Reason
 from prism_core.engine.randomization import DRDraw
 from prism_core.scenarios.base import FallbackController, Offence, OutcomeJudge, Scenario
 
+MIN_DEFAULT_SLOTS = 64
+MAX_DEFAULT_SLOTS = 256
+
 
 @dataclass
 class Outcome:
@@ -149,9 +152,10 @@ class RolloutEngine:
         self._states = {}
         ctl = self.scenario.fallback()
         judge = self.scenario.judge()
-        # default: an eighth of the job, 16..256; the partly filled batches at the end of a run
-        # (the tail) then stay a small part of it, and a call still has enough sims per thread
-        want = self.slots if self.slots else min(256, max(16, n // 8))
+        # default: an eighth of the job, 64..256; the partly filled batches at the end of a run
+        # (the tail) then stay a small part of it, and a period's Python (policy call, judge)
+        # is shared by enough slots: below 64 labels per CPU-second drop (docs/labeling.md)
+        want = self.slots if self.slots else min(MAX_DEFAULT_SLOTS, max(MIN_DEFAULT_SLOTS, n // 8))
         nslot_total = max(self.groups, min(want, n))
         sizes = [nslot_total // self.groups + (1 if g < nslot_total % self.groups else 0)
                  for g in range(self.groups)]
@@ -257,8 +261,9 @@ class RolloutEngine:
             after = g.state[ids]  # a copy: the rows as the period left them
             for row, item in enumerate(g.item[ids].tolist()):
                 self._states.setdefault(item, []).append(after[row])
-        for b in rec.values():
-            b[bad] = 0  # rows of failed sims hold garbage; keep the judge's arithmetic clean
+        if bad.any():
+            for b in rec.values():
+                b[bad] = 0  # rows of failed sims hold garbage; keep the judge's arithmetic clean
         t = (before[:, None] + np.arange(1, dec + 1)[None, :]) * h
         mem = g.jmem[ids]
         v = ctx.judge.judge(rec, t, mem, ctx.t_max)
@@ -273,7 +278,7 @@ class RolloutEngine:
             sub = np.asarray(v.step, dtype=np.int64)
         else:
             sub = np.rint(dtime / h).astype(np.int64) - before - 1
-        sub = np.clip(sub, 0, dec - 1)
+        sub = np.minimum(np.maximum(sub, 0), dec - 1)  # np.clip's wrapper costs more than this
         # a verdict is kept from the period it is first reached in, also when the judge runs the
         # rollout on past it (``pending``): steps and the offence replay need that period
         pending = np.zeros(n, dtype=bool) if v.pending is None else np.asarray(v.pending, dtype=bool)

@@ -118,12 +118,15 @@ class Trajectory:
             "extra": self.extra,
         }
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, *, compress: bool = True) -> Path:
+        """Write the ``.npz``; ``compress=False`` for a file read back soon and deleted (a
+        process pool's hand-over), where compressing would cost more than it saves."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".part")
+        write = np.savez_compressed if compress else np.savez
         with tmp.open("wb") as fh:
-            np.savez_compressed(
+            write(
                 fh,
                 meta=np.array(json.dumps(self.meta())),
                 time=self.time,

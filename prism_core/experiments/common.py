@@ -17,7 +17,8 @@ from prism_core.campaign.config import CampaignConfig
 from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache
 from prism_core.campaign.planner import CampaignPlanner
-from prism_core.campaign.run import LocalExecutor
+from prism_core.campaign.pool import PoolExecutor, shared_pool
+from prism_core.campaign.run import Executor, LocalExecutor
 from prism_core.campaign.store import CampaignStore, MemoryStore
 from prism_core.engine.trajectory import Trajectory
 from prism_core.engine.trajectory_key import TrajectoryKey
@@ -62,8 +63,17 @@ class Session:
             cache = LabelCache(
                 self.cache_dir, self.scenario.name, self.scenario.version, self.config.dr_ranges()
             )
-            self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
+            self.executor = CachedExecutor(self._engine_executor(), cache)
             self.train = MonitorCache(self.cache_dir / "monitors").train
+
+    def _engine_executor(self) -> Executor:
+        """The processes of this scenario shared by every session (one per core, or ``nthread``):
+        nominal seeds run side by side and ahead of labeling, label batches one per process; one
+        thread means in this process, without workers."""
+        workers = self.nthread or os.cpu_count() or 1
+        if workers == 1:
+            return LocalExecutor(self.scenario, self.config, 1)
+        return PoolExecutor(self.config, shared_pool(self.config.scenario, workers))
 
     def trajectory(self, key: TrajectoryKey) -> Trajectory:
         traj = self.store.get_trajectory(key)

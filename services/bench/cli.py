@@ -248,7 +248,8 @@ def logs_cmd(
         return
     t = Table(
         title=f"prism bench logs: {seconds:g} s G1 log at {rate:g} Hz -> {figures[0].samples} states, "
-        f"{repeats} import(s) per encoding (medians)"
+        f"{repeats} import(s) per encoding, each encoding in an API process of its own (medians; "
+        "memory: the process's warmed-up baseline, its peak, and the growth over the baseline)"
     )
     columns = (
         "enc",
@@ -257,8 +258,9 @@ def logs_cmd(
         "import s",
         "time ×",
         "× file order",
+        "base MiB",
         "peak MiB",
-        "peak/file",
+        "grown MiB",
         "grown/file",
     )
     for col in columns:
@@ -271,8 +273,9 @@ def logs_cmd(
             f"{statistics.median(f.import_s):.1f}",
             f"{f.time_ratio:.2f}",
             f"{f.time_ratio_file_order:.2f}",
+            f"{f.baseline / 2**20:.0f}",
             f"{max(f.rss_peak) / 2**20:.0f}",
-            f"{f.peak_ratio:.2f}",
-            f"{f.growth_ratio:.2f}",
+            f"{f.growth_over_baseline / 2**20:.0f}",
+            f"{f.growth_over_baseline / f.file_bytes:.2f}",
         )
     out.print(t)

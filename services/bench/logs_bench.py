@@ -6,10 +6,14 @@ Hz (29 joints + odometry, as a robot's drivers publish them), written once per e
 writer and cached. A real ``prism api`` process (its own child, on the given database) imports it
 as a client uploads it (``prism upload``: streamed multipart); the time is the request's wall time,
 the memory the API process's peak RSS during the request (``VmHWM`` after resetting it through
-``/proc/<pid>/clear_refs``) beside its RSS before. In the same run, alternating with the imports,
-the parent iterates the file with ``mcap.reader.make_reader(f).iter_messages()`` (its default, log
-time order) and in file order: the machine is shared, so the ratio is the figure to compare. The
-rows an import wrote are deleted before the next one, so every import reads and stores the file.
+``/proc/<pid>/clear_refs``) beside its RSS before. Each encoding is imported by an API process of
+its own (started, warmed up with a short log of that encoding, measured, stopped), so the second
+encoding never inherits the first one's high-water mark, and the growth is reported over that
+process's warmed-up baseline, not as a ratio that includes the API's own memory. In the same
+run, alternating with the imports, the parent iterates the file with
+``mcap.reader.make_reader(f).iter_messages()`` (its default, log time order) and in file order:
+the machine is shared, so the ratio is the figure to compare. The rows an import wrote are
+deleted before the next one, so every import reads and stores the file.
 """
 
 from __future__ import annotations
@@ -46,6 +50,9 @@ class LogFigure:
     import_s: list[float] = field(default_factory=list)  # the upload request, end to end
     rss_before: list[int] = field(default_factory=list)  # bytes, the API process before the request
     rss_peak: list[int] = field(default_factory=list)  # bytes, its peak during the request
+    #: bytes, the encoding's own API process after its warm-up import, before the measured ones
+    baseline: int = 0
+    api_pid: int = 0  # the API process that imported this encoding (one per encoding)
 
     @property
     def time_ratio(self) -> float:
@@ -61,9 +68,20 @@ class LogFigure:
         return max(self.rss_peak) / self.file_bytes
 
     @property
+    def growth(self) -> int:
+        """Bytes the import added to the process's RSS at its peak (over its RSS just before)."""
+        return max(p - b for p, b in zip(self.rss_peak, self.rss_before, strict=True))
+
+    @property
     def growth_ratio(self) -> float:
         """What the import added to the process's RSS at its peak, over the file's size."""
-        return max(p - b for p, b in zip(self.rss_peak, self.rss_before, strict=True)) / self.file_bytes
+        return self.growth / self.file_bytes
+
+    @property
+    def growth_over_baseline(self) -> int:
+        """Bytes the peak rose above the process's warmed-up baseline (the API's own ~225 MB
+        excluded, and no earlier import of another encoding in the same process)."""
+        return max(self.rss_peak) - self.baseline
 
 
 def as_dict(f: LogFigure) -> dict[str, object]:
@@ -73,6 +91,9 @@ def as_dict(f: LogFigure) -> dict[str, object]:
         "time_ratio_file_order": f.time_ratio_file_order,
         "peak_ratio": f.peak_ratio,
         "growth_ratio": f.growth_ratio,
+        "growth_bytes": f.growth,
+        "growth_over_baseline_bytes": f.growth_over_baseline,
+        "growth_over_baseline_ratio": f.growth_over_baseline / f.file_bytes,
     }
 
 
@@ -199,45 +220,63 @@ def run(
     database_url: str | None,
     progress: Callable[[str], object] = lambda message: None,
 ) -> list[LogFigure]:
-    from services.upload_cli import upload
-
     files = {}
     for enc in encodings:
         progress(f"writing the {seconds:g} s {rate:g} Hz {enc} log (once, cached in {workdir}) ...")
         files[enc] = bench_log(workdir, enc, seconds, rate)
-    warm_path, warm_scene = bench_log(workdir, "ros2", 5.0, rate)
     figures: list[LogFigure] = []
     with tempfile.TemporaryDirectory() as tmp:
-        url = database_url or f"sqlite:///{Path(tmp) / 'bench.db'}"
-        biggest = max(p.stat().st_size for p, _ in files.values())
-        progress("starting prism api ...")
-        api = _Api(url, Path(tmp), max(256 << 20, 2 * biggest))
-        try:
-            progress("warming up (the G1 model and policy load on the first upload) ...")
-            upload(warm_path, api.url, SCENARIO, scene=warm_scene, key=KEY, timeout=600)
-            _clear(url)
-            for enc in encodings:
-                path, scene = files[enc]
-                fig = LogFigure(enc, path.stat().st_size, 0, 0)
-                for r in range(repeats):
-                    order = (0, 1) if r % 2 == 0 else (1, 0)
-                    for step in order:
-                        if step == 0:
-                            progress(f"{enc}: the mcap library iterates the file ({r + 1}/{repeats}) ...")
-                            t, fig.messages = _iterate(path, True)
-                            fig.iterate_s.append(t)
-                            fig.iterate_file_order_s.append(_iterate(path, False)[0])
-                        else:
-                            progress(f"{enc}: importing through the API ({r + 1}/{repeats}) ...")
-                            fig.rss_before.append(api.rss())
-                            api.reset_peak()
-                            t0 = time.perf_counter()
-                            body = upload(path, api.url, SCENARIO, scene=scene, key=KEY, timeout=3600)
-                            fig.import_s.append(time.perf_counter() - t0)
-                            fig.rss_peak.append(api.peak())
-                            fig.samples = int(body["n_states"])
-                            _clear(url)
-                figures.append(fig)
-        finally:
-            api.stop()
+        for enc in encodings:
+            figures.append(
+                _measure(enc, files[enc], rate, repeats, workdir, database_url, Path(tmp), progress)
+            )
     return figures
+
+
+def _measure(
+    enc: str,
+    log: tuple[Path, Path],
+    rate: float,
+    repeats: int,
+    workdir: Path,
+    database_url: str | None,
+    tmp: Path,
+    progress: Callable[[str], object],
+) -> LogFigure:
+    """One encoding in an API process of its own: nothing another import left in the process
+    (allocator arenas, a raised high-water mark) counts for this one."""
+    from services.upload_cli import upload
+
+    path, scene = log
+    warm_path, warm_scene = bench_log(workdir, enc, 5.0, rate)
+    run_dir = tmp / enc
+    run_dir.mkdir()
+    url = database_url or f"sqlite:///{run_dir / 'bench.db'}"
+    progress(f"{enc}: starting a prism api of its own ...")
+    api = _Api(url, run_dir, max(256 << 20, 2 * path.stat().st_size))
+    try:
+        progress(f"{enc}: warming up (the G1 model and policy load on the first upload) ...")
+        upload(warm_path, api.url, SCENARIO, scene=warm_scene, key=KEY, timeout=600)
+        _clear(url)
+        fig = LogFigure(enc, path.stat().st_size, 0, 0, baseline=api.rss(), api_pid=api.proc.pid)
+        for r in range(repeats):
+            order = (0, 1) if r % 2 == 0 else (1, 0)
+            for step in order:
+                if step == 0:
+                    progress(f"{enc}: the mcap library iterates the file ({r + 1}/{repeats}) ...")
+                    t, fig.messages = _iterate(path, True)
+                    fig.iterate_s.append(t)
+                    fig.iterate_file_order_s.append(_iterate(path, False)[0])
+                else:
+                    progress(f"{enc}: importing through the API ({r + 1}/{repeats}) ...")
+                    fig.rss_before.append(api.rss())
+                    api.reset_peak()
+                    t0 = time.perf_counter()
+                    body = upload(path, api.url, SCENARIO, scene=scene, key=KEY, timeout=3600)
+                    fig.import_s.append(time.perf_counter() - t0)
+                    fig.rss_peak.append(api.peak())
+                    fig.samples = int(body["n_states"])
+                    _clear(url)
+    finally:
+        api.stop()
+    return fig

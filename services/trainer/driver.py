@@ -24,6 +24,7 @@ from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Trai
 from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import execute_train
+from prism_core.campaign.work import balanced_chunk_size
 from prism_core.errors import PrismError
 from prism_core.scenarios import get_scenario
 from services.campaign_config import load_config
@@ -119,9 +120,11 @@ def step(session: Session, campaign: CampaignRow, planners: Planners, settings: 
 def queue_label_chunks(
     store: SqlCampaignStore, iteration: int, requests: Sequence[LabelKey], size: int
 ) -> int:
-    """Queue label requests as chunks of ``size`` [trigger state id, DR seed] items, in request
-    order (what a worker's job reads back); returns how many items."""
+    """Queue label requests as chunks of at most ``size`` [trigger state id, DR seed] items, in
+    request order across trajectories (what a worker's job reads back, as one engine run), cut
+    near-equal so that no chunk is a small tail; returns how many items."""
     ids = store.state_ids(requests)
     items = [[ids[(r.trajectory, r.state_index)], r.dr_seed] for r in requests]
+    size = balanced_chunk_size(len(items), size)
     new_chunks(store.session, store.campaign.id, iteration, ChunkKind.LABEL, items, size)
     return len(items)

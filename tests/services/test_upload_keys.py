@@ -10,6 +10,7 @@ from svc_helpers import SMALL, auth, make_settings, trajectory_body
 from prism_core.campaign.actions import NeedLabels
 from prism_core.campaign.planner import CampaignPlanner
 from prism_core.campaign.run import LocalExecutor
+from prism_core.campaign.work import LabelWork
 from prism_core.engine.trajectory_key import TrajectoryKey
 from prism_core.scenarios import get_scenario
 from services.api.app import create_app
@@ -55,7 +56,7 @@ def _campaign_on_upload(redis_url: str, tmp_path, name: str, fillers: int) -> tu
             on_upload = [r for r in action.requests if r.trajectory == key][:6]
             assert on_upload, "the upload is the validation set: the first labels include it"
             traj = store.get_trajectory(key)
-            labels = LocalExecutor(sc, cfg, nthread=1).label(traj, key, on_upload)
+            labels = LocalExecutor(sc, cfg, nthread=1).label(LabelWork.on(traj, key, on_upload))
     finally:
         engine.dispose()
     return up["id"], up, list(zip(on_upload, labels, strict=True))

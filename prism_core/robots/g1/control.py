@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 from prism_core.robots.g1 import constants as C
-from prism_core.robots.g1.gravity import UpperBodyGravity
+from prism_core.robots.g1.gravity import UPPER, UPPER_SLOTS, UpperBodyGravity
 from prism_core.robots.g1.model import as_slice, robot_dof_index, robot_qpos_index
 from prism_core.robots.g1.policy import VelocityPolicy, projected_gravity
 
@@ -23,6 +23,9 @@ _JPOS, _JVEL = slice(9, 9 + C.NJ), slice(9 + C.NJ, 9 + 2 * C.NJ)
 _JPOS_ARMS = as_slice(9 + C.ARMS)
 _JVEL_ARMS = as_slice(9 + C.NJ + C.ARMS)
 _LAST = slice(9 + 2 * C.NJ, C.OBS_DIM)
+# the feed-forward is zero on the legs: only the waist and arm targets get it
+_UPPER = UPPER_SLOTS
+_KP_UPPER = C.KP[UPPER]
 
 
 class G1Controller:
@@ -62,5 +65,5 @@ class G1Controller:
         action = self.policy(obs)
         target: np.ndarray = C.DEFAULT_POSE + C.ACTION_SCALE * action
         target[:, _ARMS] = arm_target
-        target += self.gravity.arm_feedforward(qpos) / C.KP
+        target[:, _UPPER] += self.gravity.upper_feedforward(qpos) / _KP_UPPER
         return target, action

@@ -174,7 +174,7 @@ class G1Judge(OutcomeJudge):
         hit = code >= 0
         first = np.where(hit.any(1), np.argmax(hit, axis=1), n - 1)
         verdict = np.where(had, memory[:, _VERDICT], np.where(hit.any(1), code[rows, first], -1)).astype(int)
-        runs_on = np.isin(verdict, self.run_on)
+        runs_on = (verdict[:, None] == self.run_on[None, :]).any(1)  # np.isin sorts: slow on tiny arrays
         # the outcome of a run-on: from the substep after the verdict (or from the start of the period)
         after = (outcome >= 0) & (np.arange(n)[None, :] > np.where(had, -1, first)[:, None])
         out_k = np.argmax(after, axis=1)
