@@ -223,3 +223,44 @@ def test_baselines_never_read_an_uploaded_key_as_a_seed():
 
     with pytest.raises(InputError, match="not in the campaign store"):
         ensure_trajectories(MemoryStore(), _NoSimulation(), [LOG_A])
+
+
+class _Prefetching(LocalExecutor):
+    """Records what drive hands it to prefetch, and what it is asked to run."""
+
+    def __init__(self, scenario, cfg):
+        super().__init__(scenario, cfg, nthread=1)
+        self.prefetched: list[list[int]] = []
+        self.ran: list[int] = []
+
+    def prefetch(self, seeds):
+        self.prefetched.append(list(seeds))
+
+    def nominal(self, seed):
+        self.ran.append(seed)
+        return super().nominal(seed)
+
+
+def test_drive_prefetches_every_later_seed_once_and_never_an_earlier_one(scenario):
+    cfg = CampaignConfig(**SMALL)
+    every = [k.seed for k in cfg.source_keys()]
+    ex = _Prefetching(scenario, cfg)
+    store = MemoryStore()
+    drive(CampaignPlanner(cfg, scenario), store, ex)
+    # at the first nominal runs: all of the config's seeds, the asked ones first
+    assert ex.prefetched == [every] and sorted(ex.ran) == sorted(every)
+
+    # resumed at iteration 1's nominal runs: only its seeds and the later ones
+    resumed = MemoryStore()
+    steps = 0
+    while not any(k.seed in (s.seed for s in cfg.new_keys(1)) for k in resumed.trajectories):
+        drive(CampaignPlanner(cfg, scenario), resumed, LocalExecutor(scenario, cfg, nthread=1), max_actions=1)
+        steps += 1
+        if steps > 50:
+            raise AssertionError("iteration 1 never asked for its trajectories")
+    for key in cfg.new_keys(1) + cfg.new_keys(2):  # as if killed while storing iteration 1's runs
+        resumed.trajectories.pop(key, None)
+    again = _Prefetching(scenario, cfg)
+    drive(CampaignPlanner(cfg, scenario), resumed, again)
+    later = [k.seed for k in cfg.new_keys(1) + cfg.new_keys(2)]
+    assert again.prefetched == [later] and sorted(again.ran) == sorted(later)

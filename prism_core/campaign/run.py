@@ -191,7 +191,9 @@ def drive(
 def prefetch_later_seeds(executor: Executor, config: CampaignConfig, asked: Sequence[int]) -> None:
     """Hand the executor (if it prefetches) the asked seeds and every simulated seed of the config
     that comes after them in role order: those the planner asks for in later iterations. Seeds
-    before them are stored already (the planner asks in role order), so none is run twice."""
+    before them are stored already (the planner asks in role order); only a run interrupted while
+    storing an action's trajectories can have stored some of the later ones, which then run once
+    more in the pool and are never used."""
     prefetch = getattr(executor, "prefetch", None)
     if prefetch is None:
         return
