@@ -325,6 +325,8 @@ def run_campaign_bench(
         [a.purpose for a in actions],
         rounds,
     )
+    # warm: the controller's and judge's first-call costs (model copies compiled on first use)
+    _engine_64(sc, states.physics[:64], states.controller[:64], draws[:64])
     stats = EngineStats()
     replay: _MujocoRollout | None = None
 

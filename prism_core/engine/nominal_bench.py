@@ -111,7 +111,8 @@ def run_nominal_bench(sc: Scenario, seeds: list[int]) -> NominalFigures:
     if not seeds:
         raise InputError("give at least one seed")
     fig = NominalFigures(sc.name, sc.version)
-    sc.nominal(seeds[0])  # warm: the model's compile, the policy's session, the first-call costs
+    warm = sc.nominal(seeds[0])  # warm: the model's compile, the policy's session, the first-call costs
+    _time_controller(sc, warm.physics[:BATCH], warm.controller[:BATCH], BATCH)  # and the batched path's
     for seed in seeds:
         w0, c0 = time.perf_counter(), time.thread_time()
         traj = sc.nominal(seed)
