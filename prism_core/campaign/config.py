@@ -25,7 +25,7 @@ from prism_core.engine.randomization import DRDraw, DRRanges
 from prism_core.engine.trajectory_key import UPLOAD_DIGEST_LEN, UPLOAD_PREFIX, TrajectoryKey
 from prism_core.errors import InputError
 from prism_core.learning.monitor_config import MonitorConfig
-from prism_core.learning.sampling import WindowRule
+from prism_core.learning.sampling import Acquisition, WindowRule
 
 
 def _parse_upload(v: Any) -> TrajectoryKey:
@@ -59,6 +59,7 @@ MAX_SIM_SEED = 2**62  # trajectory seeds are stored in 64-bit columns
 
 Count = Annotated[int, Field(ge=1, le=MAX_TRAJECTORIES)]
 Stride = Annotated[int, Field(ge=1, le=MAX_STRIDE)]
+Weighting = Literal["none", "importance"]
 SimSeed = Annotated[int, Field(ge=0, le=MAX_SIM_SEED)]
 
 
@@ -82,7 +83,12 @@ class CampaignConfig(BaseModel):
     delta: float = Field(0.2, gt=0, lt=1, description="importance region: loss >= (1-δ) quantile")
     beta: float = Field(0.5, ge=0, lt=1, description="fraction of new labels spent on fine windows")
     alpha: float = Field(0.5, gt=0, lt=1, description="decision threshold V̂ >= α")
-    acquisition: Literal["loss", "margin", "ensemble"] = "loss"
+    acquisition: Acquisition = Field(
+        "loss",
+        description="how refinement chooses states: loss (the paper's Alg. 1), margin / ensemble "
+        "(label-free), epistemic (windows where an ensemble disagrees: mutual information), "
+        "uniform (every init_stride-th state of each new trajectory: the baseline as a campaign)",
+    )
     n_val: Count = 3
     n_test: int = Field(3, ge=0, le=MAX_TRAJECTORIES)
     val_stride: Stride = 10
@@ -90,7 +96,32 @@ class CampaignConfig(BaseModel):
     dr: dict[str, tuple[float, float]] = Field(
         default_factory=lambda: {k: (v[0], v[1]) for k, v in DRRanges().to_dict().items()}
     )
-    repeats: int = Field(1, ge=1, le=MAX_REPEATS)
+    repeats: int = Field(1, ge=1, le=MAX_REPEATS, description="rollouts of every chosen training state")
+    val_repeats: int = Field(
+        1,
+        ge=1,
+        le=MAX_REPEATS,
+        description="rollouts of every validation state (independent DR draws): R > 1 gives each "
+        "validation state a V_stop estimate; the paper's residuals use the first `repeats` of them",
+    )
+    test_repeats: int = Field(
+        1, ge=1, le=MAX_REPEATS, description="rollouts of every test state: R > 1 makes V_stop the truth"
+    )
+    max_repeats: int = Field(
+        1,
+        ge=1,
+        le=MAX_REPEATS,
+        description="adaptive repeats: a refinement state whose outcomes disagree (with each other, the "
+        "monitor or its neighbours) is rolled out again, up to this many rollouts (1: off)",
+    )
+    repeat_share: float = Field(
+        0.0, ge=0, le=1, description="share of an iteration's fine budget spent on adaptive repeats"
+    )
+    weighting: Weighting = Field(
+        "none",
+        description="training weights: none (the paper), or importance (p_nom / q per label, so the "
+        "training objective is the nominal distribution's however densely windows sampled)",
+    )
     exclude_nominal_contact: bool = Field(
         True,
         description="leave labels of states that already touch the scene (the task's own contacts, "
@@ -119,8 +150,12 @@ class CampaignConfig(BaseModel):
     def _consistent(self) -> CampaignConfig:
         if self.fine_stride > self.coarse_stride:
             raise ValueError(f"fine_stride ({self.fine_stride}) exceeds coarse_stride ({self.coarse_stride})")
-        if self.acquisition == "ensemble" and self.monitor.members < 2:
-            raise ValueError("acquisition 'ensemble' needs monitor.members >= 2")
+        if self.acquisition in ("ensemble", "epistemic") and self.monitor.members < 2:
+            raise ValueError(f"acquisition '{self.acquisition}' needs monitor.members >= 2")
+        if self.max_repeats < self.repeats:
+            raise ValueError(f"max_repeats ({self.max_repeats}) is below repeats ({self.repeats})")
+        if self.repeat_share > 0 and self.max_repeats == self.repeats:
+            raise ValueError("repeat_share > 0 needs max_repeats above repeats (room to repeat)")
         if self.n_trajectories > MAX_TRAJECTORIES:
             raise ValueError(
                 f"the campaign needs {self.n_trajectories} trajectories (n_val + n_test + n0 + "
@@ -218,14 +253,17 @@ class CampaignConfig(BaseModel):
         total = 0
         for i, n in enumerate(states):
             if i < n_val:
-                total += -(-n // self.val_stride)
+                total += -(-n // self.val_stride) * max(self.repeats, self.val_repeats)
             elif i < n_val + n_test:
-                total += -(-n // self.test_stride)
+                total += -(-n // self.test_stride) * max(self.repeats, self.test_repeats)
             elif i < n_val + n_test + self.n0:
-                total += -(-n // self.init_stride)
+                total += -(-n // self.init_stride) * self.repeats
             else:
-                total += min(n, -(-n // self.coarse_stride) + -(-n // self.fine_stride))
-        return total * self.repeats
+                # coarse grid + every fine-stride state (or, uniform acquisition, the init grid);
+                # each labeled up to max_repeats times when repeated
+                windows = min(n, -(-n // self.coarse_stride) + -(-n // self.fine_stride))
+                total += max(windows, -(-n // self.init_stride)) * self.max_repeats
+        return total
 
 
 def merge_settings(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:

@@ -17,9 +17,14 @@ class IterationResult(BaseModel):
     n_trajectories: int
     n_labels: int
     n_new_labels: int
+    #: rollouts simulated for training so far (labels left out of training too) and distinct states
+    n_rollouts: int | None = None
+    n_states: int | None = None
     n_coarse: int = 0
     n_fine: int = 0
     n_triggers: int = 0
+    #: rollouts this iteration spent on adaptive repeats
+    n_repeats: int = 0
     threshold: float | None = None
     unsafe_ratio: float
     n_test: int
@@ -38,6 +43,17 @@ class IterationResult(BaseModel):
     val_safe_acc: float | None = None
     val_unsafe_acc: float | None = None
     val_auroc: float | None = None
+    #: against V_stop on the repeated test states (``learning.vstop``; only with val_repeats and
+    #: test_repeats > 1): Brier and log-loss of V̂ calibrated on validation, pooled-rollout AUROC,
+    #: and the accuracies at the operating point τ chosen on validation
+    vstop_brier: float | None = None
+    vstop_brier_ci: tuple[float, float] | None = None
+    vstop_logloss: float | None = None
+    vstop_auroc: float | None = None
+    vstop_unsafe_acc: float | None = None
+    vstop_unsafe_acc_ci: tuple[float, float] | None = None
+    vstop_safe_acc: float | None = None
+    vstop_tau: float | None = None
     #: why a metric is missing or weak, e.g. a test set without unsafe labels (never silent nulls)
     warnings: list[str] = Field(default_factory=list)
     #: prism version, git commit, library and scenario versions that computed the row

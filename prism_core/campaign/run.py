@@ -16,13 +16,14 @@ import numpy as np
 from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
 from prism_core.campaign.config import CampaignConfig
 from prism_core.campaign.keys import LabelKey
-from prism_core.campaign.planner import CampaignPlanner
+from prism_core.campaign.planner import CampaignPlanner, TrainingSet
 from prism_core.campaign.results import IterationResult
 from prism_core.campaign.store import CampaignStore
 from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.engine.trajectory_key import TrajectoryKey
+from prism_core.learning import vstop
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.monitor import Monitor, train_monitor
 from prism_core.progress import Progress
@@ -65,6 +66,31 @@ class LocalExecutor:
 Trainer = Callable[..., Monitor]
 
 
+def train_selection(
+    planner: CampaignPlanner,
+    store: CampaignStore,
+    selection: Sequence[LabelKey],
+    *,
+    seed: int,
+    train: Trainer = train_monitor,
+) -> tuple[Monitor, TrainingSet]:
+    """Train a monitor (training seed ``seed``) on the stored labels of ``selection``, as the
+    campaign's config says: one rollout per state as the paper's eq. (4), repeated states by the
+    binomial likelihood of what they showed, with design weights under importance weighting."""
+    cfg = planner.cfg
+    ts = planner.training_set(store, selection)
+    kw: dict[str, Any] = {
+        "feature_names": list(planner.scenario.feature_names()),
+        "scenario": planner.scenario.name,
+        "scenario_version": planner.scenario.version,
+        "config": cfg.monitor_config(seed),
+        "alpha": cfg.alpha,
+    }
+    if ts.single:  # hard labels: exactly the data (and the data hash) of the paper's training
+        return train(ts.x, ts.frac_safe == 1.0, **kw), ts
+    return train(ts.x, ts.frac_safe, counts=ts.counts, weights=ts.weights, **kw), ts
+
+
 def execute_train(
     planner: CampaignPlanner, store: CampaignStore, action: Train, train: Trainer = train_monitor
 ) -> tuple[Monitor, IterationResult]:
@@ -73,34 +99,33 @@ def execute_train(
     ``train`` is ``train_monitor`` or a drop-in with the same result (experiments' monitor cache)."""
     cfg = planner.cfg
     k = action.iteration
-    x, y = planner.xy(store, action.selection)
     monitor = store.get_monitor(k)
     fresh = monitor is None
     if monitor is None:  # else: a restart found it stored without its row; reuse it
-        monitor = train(
-            x,
-            y,
-            feature_names=list(planner.scenario.feature_names()),
-            scenario=planner.scenario.name,
-            scenario_version=planner.scenario.version,
-            config=cfg.monitor_config(cfg.seed + k),
-            alpha=cfg.alpha,
-        )
+        monitor, ts = train_selection(planner, store, action.selection, seed=cfg.seed + k, train=train)
+    else:
+        ts = planner.training_set(store, action.selection)
+    n_unsafe = float((ts.counts * (1 - ts.frac_safe)).sum())
     val_req, test_req, _ = planner.base_requests(store)
     row: dict[str, Any] = {
         "iteration": k,
         "n_trajectories": len(cfg.train_keys(k)),
         # the labels trained on, as the uniform baselines count theirs (excluded ones left out)
-        "n_labels": int(y.size),
+        "n_labels": ts.n_rollouts,
+        # the cost: every rollout simulated for training (excluded ones too), and the states
+        "n_rollouts": len(action.selection),
+        "n_states": int(ts.x.shape[0]),
         "n_new_labels": int(action.stats.get("n_new_labels", len(action.selection))),
         "n_coarse": int(action.stats.get("n_coarse", 0)),
         "n_fine": int(action.stats.get("n_fine", 0)),
         "n_triggers": int(action.stats.get("n_triggers", 0)),
+        "n_repeats": int(action.stats.get("n_repeats", 0)),
         "threshold": action.stats.get("threshold"),
-        "unsafe_ratio": float((~y).mean()) if y.size else 0.0,
+        "unsafe_ratio": n_unsafe / ts.n_rollouts if ts.n_rollouts else 0.0,
         "n_test": len(test_req),
         "provenance": provenance(planner.scenario),
     }
+    y = ts.frac_safe >= 0.5
     x_val, y_val = planner.xy(store, val_req)
     warnings = class_warnings("validation", y_val) + class_warnings("training", y)
     if y_val.size:
@@ -125,12 +150,36 @@ def execute_train(
             "auroc_ci": _interval(m.auroc_ci),
             "ci_method": m.ci_method,
         }
+    if cfg.val_repeats > 1 and cfg.test_repeats > 1:
+        row |= vstop_row(planner, store, monitor)
     result = IterationResult(**row, warnings=warnings)
     if fresh:  # monitor first, row second: a row always has its monitor stored
         monitor.metrics["iteration"] = result.model_dump(mode="json")
         store.put_monitor(k, monitor)
     store.put_iteration(result)
     return monitor, result
+
+
+def vstop_row(planner: CampaignPlanner, store: CampaignStore, monitor: Monitor) -> dict[str, Any]:
+    """The monitor against V_stop on the repeated test states (``learning.vstop``)."""
+    val_truth, test_truth = planner.truth_requests(store)
+    val, test = planner.truth_set(store, val_truth), planner.truth_set(store, test_truth)
+    if not val.size or not test.size:
+        return {}
+    got = vstop.score(
+        monitor.predict_raw(val.x), val, monitor.predict_raw(test.x), test, seed=planner.cfg.seed
+    )
+    v = got.values
+    return {
+        "vstop_brier": v["brier"].estimate,
+        "vstop_brier_ci": _interval((v["brier"].lo, v["brier"].hi)),
+        "vstop_logloss": v["logloss"].estimate,
+        "vstop_auroc": v["auroc"].estimate,
+        "vstop_unsafe_acc": v["unsafe_acc"].estimate,
+        "vstop_unsafe_acc_ci": _interval((v["unsafe_acc"].lo, v["unsafe_acc"].hi)),
+        "vstop_safe_acc": v["safe_acc"].estimate,
+        "vstop_tau": got.tau,
+    }
 
 
 def _interval(ci: tuple[float, float] | None) -> tuple[float, float] | None:

@@ -38,10 +38,15 @@ class MonitorCache:
 
     def key(self, x: np.ndarray, y: np.ndarray, kw: dict[str, Any]) -> str:
         h = hashlib.sha256(self._code.encode())
-        for a in (np.ascontiguousarray(x, dtype="<f8"), np.ascontiguousarray(y, dtype=bool)):
+        # labels as float64: shares of safe rollouts must not collapse to booleans; the arrays
+        # among the keywords (rollout counts, design weights) are hashed by value, never by repr
+        arrays = {k: v for k, v in kw.items() if isinstance(v, np.ndarray)}
+        for a in (x, y, *(arrays[k] for k in sorted(arrays))):
+            a = np.ascontiguousarray(a, dtype="<f8")
             h.update(str(a.shape).encode())
             h.update(a.tobytes())
-        meta = {k: (asdict(v) if k == "config" else v) for k, v in kw.items()}
+        meta = {k: (asdict(v) if k == "config" else v) for k, v in kw.items() if k not in arrays}
+        meta["arrays"] = sorted(arrays)
         h.update(json.dumps(meta, sort_keys=True, default=str).encode())
         return h.hexdigest()
 

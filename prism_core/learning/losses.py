@@ -30,3 +30,29 @@ def bce(v_hat: np.ndarray, y: np.ndarray, eps: float = 1e-7) -> np.ndarray:
     y = np.asarray(y, dtype=np.float64)
     loss: np.ndarray = -(y * np.log(p) + (1 - y) * np.log(1 - p))
     return loss
+
+
+def outcome_targets(
+    frac_safe: np.ndarray, counts: np.ndarray | None = None, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(target, weight) per state of eq. (4) generalised to k safe of n rollouts (``frac_safe`` =
+    k / n, ``counts`` = n) with optional design weights (p_nom / q).
+
+    The binomial likelihood of k of n is the sum of the n per-rollout BCE terms, i.e. n times the
+    BCE with the soft target k / n: so a state's safe mass is a = w·n·k/n and its unsafe mass
+    b = w·n·(1 − k/n), and each class's total is scaled to half the total mass (ω of eq. (4)).
+    Returned per state: target a' / (a' + b') and weight a' + b' (a', b' after the class scaling).
+    With hard labels, one rollout each and no design weights this is exactly (y, ``class_weights``).
+    """
+    y = np.asarray(frac_safe, dtype=np.float64)
+    n = np.ones_like(y) if counts is None else np.asarray(counts, dtype=np.float64)
+    w = np.ones_like(y) if weights is None else np.asarray(weights, dtype=np.float64)
+    a, b = w * n * y, w * n * (1.0 - y)
+    total_a, total_b = float(a.sum()), float(b.sum())
+    total = total_a + total_b
+    w_safe = total / (2 * total_a) if total_a > 0 else 0.0
+    w_unsafe = total / (2 * total_b) if total_b > 0 else 0.0
+    mass = w_safe * a + w_unsafe * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        target = np.where(mass > 0, w_safe * a / np.where(mass > 0, mass, 1.0), y)
+    return target, mass

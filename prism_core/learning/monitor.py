@@ -33,7 +33,7 @@ import torch
 from torch import nn
 
 from prism_core.errors import InputError
-from prism_core.learning.losses import class_weights, smoothed_targets
+from prism_core.learning.losses import outcome_targets, smoothed_targets
 from prism_core.learning.monitor_config import MonitorConfig
 from prism_core.learning.reliability import CalibrationMap
 from prism_core.provenance import provenance
@@ -239,17 +239,17 @@ def _split(y: np.ndarray, holdout: float, rng: np.random.Generator) -> tuple[np.
 
 
 def _fit_net(
-    z: np.ndarray, y: np.ndarray, w: np.ndarray, cfg: MonitorConfig, seed: int
+    z: np.ndarray, target: np.ndarray, w: np.ndarray, cfg: MonitorConfig, seed: int
 ) -> tuple[nn.Sequential, dict[str, float]]:
     rng = np.random.default_rng(seed)
-    tr, ho = _split(y, cfg.holdout, rng)
+    tr, ho = _split(target >= 0.5, cfg.holdout, rng)
     torch.manual_seed(seed)
     net = _mlp(z.shape[1], cfg.hidden)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     zt = torch.as_tensor(z, dtype=torch.float32)
     # smoothed targets in both the training and the held-out loss: early stopping judges the
     # objective being minimised (class weights still follow the hard labels)
-    yt = torch.as_tensor(smoothed_targets(y, cfg.label_smoothing), dtype=torch.float32)
+    yt = torch.as_tensor(smoothed_targets(target, cfg.label_smoothing), dtype=torch.float32)
     wt = torch.as_tensor(w, dtype=torch.float32)
     lossf = nn.BCEWithLogitsLoss(reduction="none")
 
@@ -301,11 +301,27 @@ def train_monitor(
     scenario_version: str,
     config: MonitorConfig | None = None,
     alpha: float = 0.5,
+    counts: np.ndarray | None = None,
+    weights: np.ndarray | None = None,
 ) -> Monitor:
-    """Fit the standardizer and the net(s) on (x, y) (y True = safe); deterministic in config.seed."""
+    """Fit the standardizer and the net(s) on (x, y); deterministic in config.seed.
+
+    ``y`` is True = safe, or (with ``counts``) the share of a state's ``counts`` rollouts that were
+    safe: the binomial likelihood of what was observed. ``weights`` are design weights (p_nom / q).
+    """
     cfg = config or MonitorConfig()
     x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=bool)
+    frac = np.asarray(y, dtype=np.float64)
+    # one rollout per state, unweighted: the paper's eq. (4) exactly (and the same data hash)
+    hard = counts is None and weights is None and bool(np.all((frac == 0) | (frac == 1)))
+    if frac.ndim != 1 or not np.all((frac >= 0) & (frac <= 1)):
+        raise InputError("labels must be one value per state in [0, 1] (1 = safe)")
+    for name, extra in (("counts", counts), ("weights", weights)):
+        if extra is not None and (
+            np.shape(extra) != frac.shape or not np.all(np.isfinite(extra)) or np.any(np.asarray(extra) <= 0)
+        ):
+            raise InputError(f"{name} must be one positive finite value per state")
+    y = frac >= 0.5  # the majority outcome: stratifies the held-out split, counts the classes
     if x.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[1] != len(feature_names):
         raise InputError(
             f"training data must be features (N, {len(feature_names)}) and labels (N,), "
@@ -320,16 +336,18 @@ def train_monitor(
     _deterministic_torch()
     std = Standardizer.fit(x)
     z = std(x)
-    w = class_weights(y)
+    target, w = outcome_targets(frac, counts, weights)
     nets, stats = [], []
     for m in range(cfg.members):
-        net, st = _fit_net(z, y, w, cfg, seed=cfg.seed * 1000 + m)
+        net, st = _fit_net(z, target, w, cfg, seed=cfg.seed * 1000 + m)
         nets.append(net)
         stats.append(st)
+    n_roll = np.ones_like(frac) if counts is None else np.asarray(counts, dtype=np.float64)
     metrics: dict[str, Any] = {
         "n_train": int(x.shape[0]),
-        "data_sha256": training_data_hash(x, y),
-        "n_unsafe": int((~y).sum()),
+        "n_rollouts": round(float(n_roll.sum())),
+        "data_sha256": (training_data_hash(x, y) if hard else training_data_hash(x, frac, n_roll, weights)),
+        "n_unsafe": int((~y).sum()) if hard else round(float((n_roll * (1 - frac)).sum())),
         "epochs": [s["epochs"] for s in stats],
         "holdout_loss": [s["holdout_loss"] for s in stats],
         "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()},
@@ -347,11 +365,18 @@ def train_monitor(
     )
 
 
-def training_data_hash(x: np.ndarray, y: np.ndarray) -> str:
-    """sha256 of the training features (float64, row-major) and labels: names the data in a model card."""
+def training_data_hash(x: np.ndarray, y: np.ndarray, *extra: np.ndarray | None) -> str:
+    """sha256 of the training features (float64, row-major) and labels: names the data in a model card.
+
+    Hard labels hash as booleans (the hash of every monitor trained on one rollout per state);
+    shares of safe rollouts, rollout counts and design weights hash as float64 after them."""
     h = hashlib.sha256(f"{x.shape[0]}x{x.shape[1]}:".encode())
     h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
-    h.update(np.ascontiguousarray(y, dtype=np.bool_).tobytes())
+    if not extra:
+        h.update(np.ascontiguousarray(y, dtype=np.bool_).tobytes())
+        return h.hexdigest()
+    for a in (y, *extra):
+        h.update(b"none" if a is None else np.ascontiguousarray(a, dtype="<f8").tobytes())
     return h.hexdigest()
 
 

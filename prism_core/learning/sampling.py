@@ -39,8 +39,8 @@ import numpy as np
 
 from prism_core.errors import InputError
 
-Acquisition = Literal["loss", "margin", "ensemble"]
-ACQUISITIONS: tuple[str, ...] = ("loss", "margin", "ensemble")
+Acquisition = Literal["loss", "margin", "ensemble", "epistemic", "uniform"]
+ACQUISITIONS: tuple[str, ...] = ("loss", "margin", "ensemble", "epistemic", "uniform")
 
 
 def uniform_indices(n_states: int, stride: int, offset: int = 0) -> np.ndarray:
@@ -94,8 +94,10 @@ def window_candidates(
     trigger_scores: np.ndarray,
     rule: WindowRule,
     exclude: np.ndarray,
+    budget: int | None = None,
 ) -> np.ndarray:
-    """Step 4 + 5: the fine states to label around triggers, budget-limited, sorted."""
+    """Step 4 + 5: the fine states to label around triggers, budget-limited (by default the rule's
+    β budget of the coarse states in ``exclude``), sorted."""
     taken = set(int(i) for i in exclude)
     best: dict[int, tuple[float, int]] = {}  # state -> (-score, distance) of its best trigger
     steps = rule.window // rule.fine_stride
@@ -108,7 +110,8 @@ def window_candidates(
             if s not in best or key < best[s]:
                 best[s] = key
     ranked = sorted(best, key=lambda s: (*best[s], s))
-    budget = rule.fine_budget(len(exclude))
+    if budget is None:
+        budget = rule.fine_budget(len(exclude))
     return np.array(sorted(ranked[:budget]), dtype=np.int64)
 
 
@@ -135,3 +138,91 @@ def class_balanced(y: np.ndarray, seed: int) -> np.ndarray:
     k = min(safe.size, unsafe.size)
     pick = np.concatenate([rng.choice(safe, k, replace=False), rng.choice(unsafe, k, replace=False)])
     return np.sort(pick)
+
+
+def entropy(p: np.ndarray) -> np.ndarray:
+    """Binary entropy in nats, 0 at p = 0 or 1."""
+    q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1 - 1e-12)
+    h: np.ndarray = -(q * np.log(q) + (1 - q) * np.log1p(-q))
+    return h
+
+
+def mutual_information(member_scores: np.ndarray) -> np.ndarray:
+    """What one more outcome at a state would tell about the monitor (BALD): the entropy of the
+    ensemble's mean minus the mean entropy of its members, for (members, N) scores.
+
+    It is large where the members disagree (epistemic uncertainty) and ~0 where they agree, also
+    where they agree on 0.5: a state whose stop is merely a coin flip is not worth a window.
+    """
+    m = np.asarray(member_scores, dtype=np.float64)
+    if m.ndim != 2 or m.shape[0] < 2:
+        raise InputError(f"mutual information needs (members >= 2, N) scores, got shape {m.shape}")
+    mi: np.ndarray = np.maximum(entropy(m.mean(axis=0)) - entropy(m).mean(axis=0), 0.0)
+    return mi
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """What is stored of one trajectory's labeled states: index, rollouts, safe ones, the monitor's
+    V̂ there. Sorted by index, one entry per state."""
+
+    index: np.ndarray
+    n: np.ndarray
+    safe: np.ndarray
+    v_hat: np.ndarray
+
+
+def disagreement(o: Outcomes, window: int) -> np.ndarray:
+    """Per state, how strongly its outcomes disagree: +2 if its own rollouts disagree, +1 if the
+    nearest labeled state on either side within ``window`` states has the other majority outcome,
+    +1 if the monitor predicted the other outcome (|share safe − V̂| > 0.5)."""
+    frac = o.safe / np.maximum(o.n, 1)
+    own = (o.safe > 0) & (o.safe < o.n)
+    major = frac >= 0.5
+    near = np.zeros(o.index.size, dtype=bool)
+    for side in (-1, 1):  # neighbour before / after along the trajectory
+        j = np.arange(o.index.size) + side
+        ok = (j >= 0) & (j < o.index.size)
+        jj = np.clip(j, 0, max(o.index.size - 1, 0))
+        close = ok & (np.abs(o.index[jj] - o.index) <= window)
+        near |= close & (major[jj] != major)
+    monitor = np.abs(frac - o.v_hat) > 0.5
+    score: np.ndarray = 2 * own.astype(np.int64) + near.astype(np.int64) + monitor.astype(np.int64)
+    return score
+
+
+def plan_repeats(
+    outcomes: list[Outcomes], window: int, base: int, cap: int, budget: int
+) -> list[list[tuple[int, int]]]:
+    """One round of adaptive repeats: per trajectory, (state index, target rollouts) pairs.
+
+    A state labeled ``base`` times is topped up (to twice as many, at most ``cap``) if any of its
+    outcomes disagree (``disagreement`` >= 1); a state repeated before only if its own rollouts
+    disagree — consistent outcomes there mean a sharp boundary, not a coin flip. States are taken
+    by disagreement, then by how close their share of safe outcomes is to 1/2, then in trajectory
+    and index order (a total order: the choice is deterministic), until ``budget`` new rollouts
+    are spent.
+    """
+    cands: list[tuple[int, float, int, int, int, int]] = []
+    for t, o in enumerate(outcomes):
+        score = disagreement(o, window)
+        frac = o.safe / np.maximum(o.n, 1)
+        for i in range(o.index.size):
+            n = int(o.n[i])
+            if n >= cap:
+                continue
+            mixed = 0 < int(o.safe[i]) < n
+            if not (mixed or (n <= base and score[i] >= 1)):
+                continue
+            target = min(cap, 2 * n)
+            cands.append((-int(score[i]), abs(float(frac[i]) - 0.5), t, int(o.index[i]), n, target))
+    cands.sort()
+    out: list[list[tuple[int, int]]] = [[] for _ in outcomes]
+    left = budget
+    for _, _, t, idx, n, target in cands:
+        cost = target - n
+        if cost > left:
+            continue
+        out[t].append((idx, target))
+        left -= cost
+    return out

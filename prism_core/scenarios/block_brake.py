@@ -179,8 +179,11 @@ class BlockBrakeScenario(Scenario):
         "test_stride": 1,
     }
 
+    #: the MJCF of the scene (a variant swaps the brake: ``block_brake_random``)
+    xml: ClassVar[str] = _XML
+
     def __init__(self) -> None:
-        self._model = mujoco.MjModel.from_xml_string(_XML)
+        self._model = mujoco.MjModel.from_xml_string(self.xml)
         sl = state_slices(self._model, self.state_spec)
         self._x, self._v, self._ctrl = sl["qpos"].start, sl["qvel"].start, sl["ctrl"].start
 

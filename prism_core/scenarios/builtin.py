@@ -8,6 +8,7 @@ from prism_core.scenarios import register
 
 if TYPE_CHECKING:  # each scenario's module is imported only when it is first asked for
     from prism_core.scenarios.block_brake import BlockBrakeScenario
+    from prism_core.scenarios.block_brake_random import BlockBrakeRandomScenario
     from prism_core.scenarios.g1_conveyor import G1ConveyorScenario
     from prism_core.scenarios.g1_warehouse import G1WarehouseScenario
 
@@ -18,6 +19,12 @@ def _block_brake() -> BlockBrakeScenario:
     return BlockBrakeScenario()
 
 
+def _block_brake_random() -> BlockBrakeRandomScenario:
+    from prism_core.scenarios.block_brake_random import BlockBrakeRandomScenario
+
+    return BlockBrakeRandomScenario()
+
+
 def _g1_conveyor() -> G1ConveyorScenario:
     from prism_core.scenarios.g1_conveyor import G1ConveyorScenario
 
@@ -25,6 +32,7 @@ def _g1_conveyor() -> G1ConveyorScenario:
 
 
 register("block_brake", _block_brake)
+register("block_brake_random", _block_brake_random)
 register("g1_conveyor", _g1_conveyor)
 
 
