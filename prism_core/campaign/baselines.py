@@ -64,6 +64,8 @@ class BaselineResult:
     unsafe_ratio: float
     metrics: Metrics
     monitor: Monitor
+    #: rollouts simulated for its training labels (excluded ones too): the cost it is compared at
+    n_rollouts: int = 0
 
 
 def train_on(
@@ -111,13 +113,13 @@ def uniform_baseline(
     ensure_labels(store, executor, sel, f"baseline {name}")
     _, test, _ = planner.base_requests(store)
     mon, m, n, ratio = train_on(planner, store, sel, test, seed=planner.cfg.seed + 10_000, train=train)
-    return BaselineResult(name, len(keys), n, ratio, m, mon)
+    return BaselineResult(name, len(keys), n, ratio, m, mon, n_rollouts=len(sel))
 
 
 def matched_volume_trajectories(
-    planner: CampaignPlanner, store: CampaignStore, executor: Executor, n_labels: int, stride: int
+    planner: CampaignPlanner, store: CampaignStore, executor: Executor, n_rollouts: int, stride: int
 ) -> int:
-    """The fewest training trajectories whose uniform labels at ``stride`` reach ``n_labels``."""
+    """The fewest training trajectories whose uniform rollouts at ``stride`` reach ``n_rollouts``."""
     train = planner.cfg.roles().train
     total = 0
     for i, key in enumerate(train):
@@ -125,7 +127,7 @@ def matched_volume_trajectories(
         traj = store.get_trajectory(key)
         assert traj is not None
         total += len(uniform_indices(len(traj), stride)) * planner.cfg.repeats
-        if total >= n_labels:
+        if total >= n_rollouts:
             return i + 1
     return len(train)
 

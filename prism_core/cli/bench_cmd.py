@@ -76,3 +76,24 @@ def rollouts_cmd(
     for k, v in rows:
         t.add_row(k, v)
     out.print(t)
+
+
+@bench_app.command(
+    "planning",
+    epilog=examples("prism bench planning", "prism bench planning --iterations 17 --json"),
+)
+@friendly_errors
+def planning_cmd(
+    scenario: str = typer.Option("block_brake", "--scenario", help="Scenario of the campaign planned."),
+    iterations: int = typer.Option(17, "--iterations", help="Refinement iterations K."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable figures on stdout."),
+) -> None:
+    """Planner time per iteration as K grows (the ratio of iteration K's to iteration 1's)."""
+    from prism_core.campaign.plan_bench import planning_times, table
+    from prism_core.errors import InputError
+
+    if iterations < 1:
+        raise InputError(f"--iterations must be >= 1, got {iterations}")
+    with console.status(f"planning a {scenario} campaign of K = {iterations} ..."):
+        r = planning_times(scenario, iterations)
+    print_json(r) if as_json else out.print(table(r), highlight=False)

@@ -10,6 +10,7 @@ from prism_core.cli import nominal_cmd  # noqa: F401
 from prism_core.cli import label_cmd  # noqa: F401
 from prism_core.cli import bench_cmd  # noqa: F401
 from prism_core.cli import learn_cmd  # noqa: F401
+from prism_core.cli import vstop_cmd  # noqa: F401
 from prism_core.cli import logs_cmd  # noqa: F401
 from prism_core.cli import deploy_cmd  # noqa: F401
 from prism_core.cli import replay_cmd  # noqa: F401

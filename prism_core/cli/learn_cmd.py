@@ -160,7 +160,7 @@ def regenerate_cmd(
     out_dir: Path = OUT,
     scenarios: str = typer.Option("g1_conveyor,g1_warehouse", "--scenarios", help="Comma list of scenarios."),
     steps: str = typer.Option(
-        "refine,dr,stride,alpha,overconfidence,real", "--steps", help="Comma list of experiments."
+        "vstop,refine,dr,stride,alpha,overconfidence,real", "--steps", help="Comma list of experiments."
     ),
     campaign_seeds: int = typer.Option(5, "--campaign-seeds", help="Independent campaigns of Table I."),
     iterations: int | None = typer.Option(

@@ -178,6 +178,7 @@ TABLE_I_HEADER = [
     "Sampling",
     "Iter",
     "Total Data",
+    "Rollouts",
     "Unsafe Ratio",
     "Num. Traj.",
     "Safe acc % [95% CI]",
@@ -198,6 +199,7 @@ def iteration_row(name: str, r: Any) -> list[Any]:
         name,
         r.iteration,
         r.n_labels,
+        "—" if r.n_rollouts is None else r.n_rollouts,
         pct(r.unsafe_ratio),
         r.n_trajectories,
         ci_cell(r.safe_acc, r.safe_acc_ci),
@@ -209,7 +211,9 @@ def iteration_row(name: str, r: Any) -> list[Any]:
 
 def baseline_row(b: Any) -> list[Any]:
     """A Table I row of a uniform baseline (a BaselineResult)."""
-    return [b.name, "—", b.n_labels, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)]
+    return [
+        b.name, "—", b.n_labels, b.n_rollouts, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)
+    ]
 
 
 def baseline_dict(b: Any) -> dict[str, Any]:
@@ -218,6 +222,7 @@ def baseline_dict(b: Any) -> dict[str, Any]:
         "name": b.name,
         "n_trajectories": b.n_trajectories,
         "n_labels": b.n_labels,
+        "n_rollouts": b.n_rollouts,
         "unsafe_ratio": b.unsafe_ratio,
         "metrics": b.metrics.to_dict(),
     }

@@ -86,7 +86,9 @@ def _prism_evaluated(sess: Session, rows: list[IterationResult], tag: str) -> li
     for r in rows:
         mon = sess.store.get_monitor(r.iteration)
         assert mon is not None  # drive stores a monitor with its row
-        out.append(_evaluated(sess, f"PRISM ({tag}) {r.iteration}", mon, r.n_labels, r.n_trajectories))
+        # compared at their cost: rollouts simulated for training (rows before rollouts: labels)
+        cost = r.n_rollouts if r.n_rollouts is not None else r.n_labels
+        out.append(_evaluated(sess, f"PRISM ({tag}) {r.iteration}", mon, cost, r.n_trajectories))
     return out
 
 
@@ -103,7 +105,7 @@ def run_campaign(sess: Session, acquisitions: tuple[str, ...], n_compare: bool) 
     rows = run_prism(sess)
     final = rows[-1]
     n_vol = matched_volume_trajectories(
-        sess.planner, sess.store, sess.executor, final.n_labels, config.init_stride
+        sess.planner, sess.store, sess.executor, final.n_rollouts or final.n_labels, config.init_stride
     )
     n_exp = final.n_trajectories
     base_vol = uniform_baseline(
@@ -112,8 +114,8 @@ def run_campaign(sess: Session, acquisitions: tuple[str, ...], n_compare: bool) 
     base_exp = uniform_baseline(
         sess.planner, sess.store, sess.executor, n_exp, config.init_stride, f"{n_exp} Traj.", sess.train
     )
-    ev_vol = _evaluated(sess, "uniform, matched volume", base_vol.monitor, base_vol.n_labels, n_vol)
-    ev_exp = _evaluated(sess, "uniform, full exposure", base_exp.monitor, base_exp.n_labels, n_exp)
+    ev_vol = _evaluated(sess, "uniform, matched volume", base_vol.monitor, base_vol.n_rollouts, n_vol)
+    ev_exp = _evaluated(sess, "uniform, full exposure", base_exp.monitor, base_exp.n_rollouts, n_exp)
     prism = _prism_evaluated(sess, rows, config.acquisition)
     variants: dict[str, tuple[list[IterationResult], list[Evaluated]]] = {}
     for acq in acquisitions if n_compare else ():
@@ -311,7 +313,7 @@ def _ms(e: dict[str, Any], digits: int = 1, scale: float = 100.0) -> str:
 
 SUMMARY_HEADER = [
     "Sampling",
-    "Labels (mean ± sd)",
+    "Rollouts (mean ± sd)",
     "Num. Traj.",
     "Safe acc %",
     "Unsafe acc %",
@@ -353,10 +355,11 @@ def _headline_md(head: dict[str, Any], n_camp: int) -> str:
     d = u["test_difference_at_chosen"]
     lines = [
         "\n## Headline (pre-registered)\n",
-        "Labels PRISM needs to reach the full-exposure uniform baseline, as a fraction of the "
-        "baseline's labels: in each campaign the first iteration whose **validation** metric reaches "
-        "the baseline's validation metric (the test set never chooses), Σ PRISM labels / Σ baseline "
-        f"labels over {n_camp} campaign(s), 95 % interval resampling campaigns and validation "
+        "Rollouts PRISM needs to reach the full-exposure uniform baseline, as a fraction of the "
+        "baseline's rollouts (training rollouts simulated, the real cost; one label each here): in "
+        "each campaign the first iteration whose **validation** metric reaches the baseline's "
+        "validation metric (the test set never chooses), Σ PRISM rollouts / Σ baseline "
+        f"rollouts over {n_camp} campaign(s), 95 % interval resampling campaigns and validation "
         "trajectories jointly (∞: some resampled campaign never reaches it).\n",
         f"- **Unsafe accuracy: ratio {_ratio_text(u)}**; reached in {u['campaigns_reaching']} of "
         f"{n_camp} campaigns ({100 * u['share_of_replicates_reaching']:.0f}% of bootstrap replicates). "
@@ -368,7 +371,7 @@ def _headline_md(head: dict[str, Any], n_camp: int) -> str:
         )
         + ".",
         f"- **AUROC: ratio {_ratio_text(a)}**; reached in {a['campaigns_reaching']} of {n_camp} campaigns.",
-        f"- Equal labels (PRISM's final iteration, {eq['prism_labels']['mean']:.0f} labels, against the "
+        f"- Equal rollouts (PRISM's final iteration, {eq['prism_labels']['mean']:.0f} rollouts, against the "
         f"matched-volume baseline, {eq['baseline_labels']['mean']:.0f}): PRISM − uniform = "
         + ", ".join(
             f"{name} {_diff(eq[m], m)}"
@@ -436,11 +439,11 @@ def _markdown(
             markdown_table(
                 [
                     "acquisition",
-                    "labels",
+                    "rollouts",
                     "Safe acc %",
                     "Unsafe acc %",
                     "AUROC",
-                    "labels-to-reach ratio (Unsafe)",
+                    "rollouts-to-reach ratio (Unsafe)",
                 ],
                 rows,
             ),
@@ -549,7 +552,7 @@ def _curve_figure(
                 capsize=3,
                 label=e["name"],
             )
-        a.set_xlabel("labels in the training buffer")
+        a.set_xlabel("training rollouts")
         a.set_ylabel(title)
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=7)

@@ -1,6 +1,8 @@
 """One command for docs/results/: every table and figure of both G1 scenarios, with versions.
 
-For each scenario: Table I over repeated campaigns with the acquisition comparison, calibration
+For each scenario: the V_stop study (uniform, the paper's loss and the epistemic method at equal
+rollouts against V_stop, ``vstop`` → ``<scenario>_vstop/``, with its pre-registered PLAN.md beside
+it), Table I over repeated campaigns with the acquisition comparison, calibration
 and the risk at the button (``refine`` → ``<scenario>_campaigns/``), Tables II-IV (``dr``,
 ``stride``, ``alpha`` → ``<scenario>_ablations/``), the monitor recipes against overconfidence at
 two seeds (``overconfidence`` → ``<scenario>_overconfidence/`` and its ``seed1/``); for
@@ -24,7 +26,11 @@ from prism_core.campaign.config import scenario_config
 from prism_core.provenance import provenance, summary_line
 
 SCENARIOS = ("g1_conveyor", "g1_warehouse")
-STEPS = ("refine", "dr", "stride", "alpha", "overconfidence", "real")
+STEPS = ("vstop", "refine", "dr", "stride", "alpha", "overconfidence", "real")
+#: the campaigns' first simulated seed (validation, test, then the training streams): seeds no run
+#: before December 2026 used, so nobody tuned on these test trajectories; the V_stop study and
+#: Table I share them (and so their labels and monitors, through the caches)
+CAMPAIGN_SEED_START = 300_000
 #: Table V at the paper's size
 REAL_ITERATIONS = 11
 #: Table V's stand-in robot logs replay the conveyor task; no other scenario has them
@@ -39,6 +45,8 @@ def step_folder(scenario: str, step: str) -> str:
     """Where a step's report lives under ``out`` (the layout of docs/results/)."""
     if step == "refine":
         return f"{scenario}_campaigns"
+    if step == "vstop":
+        return f"{scenario}_vstop"
     if step in ("dr", "stride", "alpha"):
         return f"{scenario}_ablations"
     if step in ("overconfidence", "real"):
@@ -65,6 +73,7 @@ def regenerate(
     from prism_core.experiments.overconfidence import overconfidence
     from prism_core.experiments.real import real
     from prism_core.experiments.refine import refine
+    from prism_core.experiments.vstop import study
 
     for step in steps:
         step_folder("", step)  # an unknown step fails before any work
@@ -92,9 +101,20 @@ def regenerate(
                 continue
             t0 = time.monotonic()
             where = out / step_folder(sc, step)
-            if step == "refine":
+            campaigns = extra | {"iterations": iterations, "sim_seed_start": CAMPAIGN_SEED_START}
+            if step == "vstop":
+                study(
+                    scenario_config(sc, **campaigns),
+                    where,
+                    cache_dir=cache_dir,
+                    campaign_seeds=campaign_seeds,
+                    ablation_campaigns=min(compare_campaigns, campaign_seeds),
+                    nthread=nthread,
+                    progress=progress,
+                )
+            elif step == "refine":
                 refine(
-                    scenario_config(sc, **(extra | {"iterations": iterations})),
+                    scenario_config(sc, **campaigns),
                     where,
                     cache_dir=cache_dir,
                     acquisitions=("loss", "margin", "ensemble"),

@@ -8,8 +8,9 @@ same validation and test states, each rolled out ``TRUTH_REPEATS`` times (``val_
   campaign: its iteration k is the uniform baseline on the first n0 + k·n_i trajectories);
 - ``loss``: the paper's Alg. 1, unchanged (the faithful row);
 - ``epistemic``: windows where the ensemble disagrees (mutual information), adaptive repeats where
-  outcomes disagree, training weighted by p_nom / q;
-- ablations on the first ``ablation_campaigns`` campaigns: epistemic without repeats, without weights.
+  outcomes disagree;
+- ablations on the first ``ablation_campaigns`` campaigns: epistemic without repeats, and with
+  training weighted by p_nom / q (the other cure for the sampling bias; the first is τ on validation).
 
 Every monitor is scored on the test truth set after a temperature fitted on the validation truth set
 (``learning.vstop``); the operating point τ is fixed on validation. The comparisons, fixed before
@@ -52,13 +53,15 @@ if TYPE_CHECKING:
 
 #: rollouts of every validation and test state (the issue's R >= 8)
 TRUTH_REPEATS = 8
-#: the new method's settings, fixed before the G1 runs (tuned on block_brake_random only)
+#: the new method's settings, fixed before the G1 runs (chosen on block_brake_random only: design
+#: weights p_nom / q there raised the final Brier 4x, so they are an ablation, not the default; the
+#: operating point is fixed on validation instead)
 EPISTEMIC: dict[str, Any] = {
     "acquisition": "epistemic",
     "monitor": {"members": 4},
     "max_repeats": 8,
     "repeat_share": 0.3,
-    "weighting": "importance",
+    "weighting": "none",
 }
 METHODS: dict[str, dict[str, Any]] = {
     "uniform": {"acquisition": "uniform"},
@@ -67,7 +70,7 @@ METHODS: dict[str, dict[str, Any]] = {
 }
 ABLATIONS: dict[str, dict[str, Any]] = {
     "epistemic, no repeats": EPISTEMIC | {"max_repeats": 1, "repeat_share": 0.0},
-    "epistemic, unweighted": EPISTEMIC | {"weighting": "none"},
+    "epistemic, importance-weighted": EPISTEMIC | {"weighting": "importance"},
 }
 #: the metrics of the curves and comparisons, and how they read
 HEADLINE = ("brier", "logloss", "auroc", "unsafe_acc", "safe_acc")

@@ -12,7 +12,12 @@ A held-out split (stratified, seeded) stops training when its weighted loss has 
 runs single-threaded with deterministic kernels).
 
 An ensemble of ``members`` nets, each with its own init and shuffling seed, may be trained; V̂ is
-their mean and their spread is the label-free "disagreement" acquisition score of the sampler.
+their mean, their spread the label-free "disagreement" score and their mutual information the
+epistemic one.
+
+Labels may be k safe of n rollouts per state (``counts``): the loss is then the binomial
+likelihood of what was observed, the paper's BCE with the target k / n (``losses.outcome_targets``);
+design weights p_nom / q (``weights``) make the objective that of the nominal distribution.
 
 The saved file (``torch.save`` of plain tensors/str/float only, loadable with weights_only=True)
 holds everything needed to run the monitor: weights, feature names, scenario name and version,
