@@ -57,13 +57,18 @@ def planning_times(scenario: str = "block_brake", iterations: int = 17, **overri
             current = min(action.iteration + 1, iterations)
         else:
             drive(planner, store, executor, max_actions=1)
-    first, last = per_iteration[1], per_iteration[iterations]
+    # iteration k's own refinement varies with what its trajectories hold; average three at each
+    # end so that the ratio reads the growth with K, not one iteration's windows
+    ends = max(1, min(3, iterations // 2))
+    first = sum(per_iteration[1 : 1 + ends]) / ends
+    last = sum(per_iteration[iterations + 1 - ends : iterations + 1]) / ends
     return {
         "scenario": cfg.scenario,
         "iterations": iterations,
         "acquisition": cfg.acquisition,
         "planning_seconds_per_iteration": [round(t, 6) for t in per_iteration],
         "train_call_seconds": [round(t, 6) for t in train_call],
+        "averaged_iterations_at_each_end": ends,
         "ratio_last_to_first": round(last / first, 3) if first > 0 else None,
         "train_call_ratio_last_to_first": (
             round(train_call[iterations] / train_call[1], 3) if train_call[1] > 0 else None
@@ -86,8 +91,9 @@ def table(result: dict[str, Any]) -> str:
             "| k | all calls (ms) | the Train(k) call (ms) |",
             "|---|---|---|",
             *rows,
-            f"ratio K / 1: all calls {result['ratio_last_to_first']}, "
-            f"Train call {result['train_call_ratio_last_to_first']}",
+            f"ratio of the last {result['averaged_iterations_at_each_end']} iterations' planning time "
+            f"to the first {result['averaged_iterations_at_each_end']}': {result['ratio_last_to_first']} "
+            f"(the Train(K) call over the Train(1) call: {result['train_call_ratio_last_to_first']})",
         ]
     )
 

@@ -319,6 +319,10 @@ def report(
     return data
 
 
+def _pct(x: float | None) -> str:
+    return "—" if x is None else f"{100 * x:.1f}"
+
+
 def _mean(xs: list[float | None]) -> float | None:
     ok = [x for x in xs if x is not None and not math.isnan(x)]
     return float(np.mean(ok)) if ok else None
@@ -367,7 +371,10 @@ def _markdown(config: CampaignConfig, data: dict[str, Any], names: list[str]) ->
         "V̂ is each monitor's raw score through a temperature fitted on the validation rollouts. "
         "Brier is to V_stop (the k/n noise term removed), log-loss to V_stop, AUROC over pooled "
         "rollouts; accuracies at the operating point τ that passes 90 % of the validation's safe "
-        "rollouts. Cells: mean over campaigns [95 % interval, campaigns × test trajectories].\n",
+        "rollouts. Cells: mean over campaigns [95 % interval, campaigns × test trajectories]. The "
+        "last column is the paper's single-label metric (first rollout, raw V̂ ≥ α = 0.5): a "
+        "method whose Safe rises and Unsafe falls there against uniform's has drifted toward "
+        "'safe', which τ, fixed on validation, undoes.\n",
         "\n## Final iteration of each method\n",
     ]
     head = [
@@ -380,7 +387,7 @@ def _markdown(config: CampaignConfig, data: dict[str, Any], names: list[str]) ->
         "Unsafe acc % @τ",
         "Safe acc % @τ",
         *(f"Unsafe {k} % @τ" for k in KINDS),
-        "single-label Unsafe % @α",
+        "single-label Safe / Unsafe % @α",
     ]
     rows = []
     for n in names:
@@ -392,7 +399,7 @@ def _markdown(config: CampaignConfig, data: dict[str, Any], names: list[str]) ->
                 f"{e['states']:.0f}",
                 *(_cell(e[m], m) for m in ("brier", "logloss", "auroc", "unsafe_acc", "safe_acc")),
                 *(_cell(e[f"unsafe_acc_{k}"], "unsafe_acc") for k in KINDS),
-                "—" if e["single_label_unsafe_acc"] is None else f"{100 * e['single_label_unsafe_acc']:.1f}",
+                f"{_pct(e['single_label_safe_acc'])} / {_pct(e['single_label_unsafe_acc'])}",
             ]
         )
     parts.append(markdown_table(head, rows))
