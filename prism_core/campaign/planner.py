@@ -65,6 +65,10 @@ from prism_core.learning.sampling import (
 )
 from prism_core.learning.vstop import TruthSet, truth_set_of
 
+#: rounds of adaptive repeats per iteration (each waits for the labels before it): enough to open
+#: states and follow them from 1 to 8 rollouts, and bounded, so an iteration plans in few steps
+MAX_REPEAT_ROUNDS = 6
+
 if TYPE_CHECKING:  # the scenario registry imports MuJoCo; the planner only calls a scenario it is given
     from prism_core.scenarios.base import Scenario
 
@@ -384,8 +388,9 @@ class CampaignPlanner:
         cfg = self.cfg
         reqs = list(chosen)
         left = budget
-        n_states = 0
-        while left > 0:
+        for _ in range(MAX_REPEAT_ROUNDS):
+            if left <= 0:
+                break
             missing = _missing(store, reqs)
             if missing:
                 return Refinement(
@@ -418,7 +423,6 @@ class CampaignPlanner:
                 for i, target in picks:
                     m = asked[(t, i)]
                     new += self.more_rollouts(t, i, m, m + target - have[i])
-                    n_states += 1
             if not new:
                 break
             left -= len(new)
@@ -427,7 +431,6 @@ class CampaignPlanner:
         missing = _missing(store, reqs)
         if missing:
             return Refinement([], stats, blocked_on=NeedLabels(missing, f"iteration {k}: labels and repeats"))
-        stats["n_repeated_states"] = n_states
         return Refinement(reqs, stats)
 
     # -- the state machine --------------------------------------------------------------------

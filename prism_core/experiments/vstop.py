@@ -405,9 +405,10 @@ def _markdown(config: CampaignConfig, data: dict[str, Any], names: list[str]) ->
     parts.append(markdown_table(head, rows))
     parts.append("\n## Equal rollouts: method − uniform (pre-registered)\n")
     parts.append(
-        "Each method's final iteration against uniform's first iteration with at least as many "
-        "training rollouts, paired per campaign on the same test states. Brier and log-loss: lower "
-        "is better (a negative difference favours the method).\n"
+        "Each method's final iteration against uniform at the same number of training rollouts "
+        "(uniform's two iterations around it, interpolated linearly in rollouts), paired per "
+        "campaign on the same test states. Brier and log-loss: lower is better (a negative "
+        "difference favours the method).\n"
     )
     rows = []
     for n, eq in data["equal_rollouts"].items():

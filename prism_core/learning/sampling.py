@@ -196,14 +196,18 @@ def plan_repeats(
 ) -> list[list[tuple[int, int]]]:
     """One round of adaptive repeats: per trajectory, (state index, target rollouts) pairs.
 
-    A state labeled ``base`` times is topped up (to twice as many, at most ``cap``) if any of its
-    outcomes disagree (``disagreement`` >= 1); a state repeated before only if its own rollouts
-    disagree — consistent outcomes there mean a sharp boundary, not a coin flip. States are taken
-    by disagreement, then by how close their share of safe outcomes is to 1/2, then in trajectory
-    and index order (a total order: the choice is deterministic), until ``budget`` new rollouts
-    are spent.
+    A state repeated before whose own rollouts disagree is *followed*: doubled, up to ``cap``, so
+    that a random stop ends with a V_stop estimate rather than a second coin flip. A state labeled
+    ``base`` times is *opened* (doubled) if any of its outcomes disagree (``disagreement`` >= 1);
+    consistent repeats mean a sharp boundary, not a coin flip, and end there. Follow-ups come
+    first; openings are limited to a quarter of the budget's rollouts so that what is opened can be
+    followed (a state with V_stop near 1/2 costs about four rollouts to reach eight). Within each,
+    states go by disagreement, then by how close their share of safe outcomes is to 1/2, then in
+    trajectory and index order (a total order: the choice is deterministic), until ``budget`` new
+    rollouts are spent.
     """
-    cands: list[tuple[int, float, int, int, int, int]] = []
+    follow: list[tuple[int, float, int, int, int, int]] = []
+    opening: list[tuple[int, float, int, int, int, int]] = []
     for t, o in enumerate(outcomes):
         score = disagreement(o, window)
         frac = o.safe / np.maximum(o.n, 1)
@@ -211,18 +215,20 @@ def plan_repeats(
             n = int(o.n[i])
             if n >= cap:
                 continue
-            mixed = 0 < int(o.safe[i]) < n
-            if not (mixed or (n <= base and score[i] >= 1)):
-                continue
-            target = min(cap, 2 * n)
-            cands.append((-int(score[i]), abs(float(frac[i]) - 0.5), t, int(o.index[i]), n, target))
-    cands.sort()
+            entry = (-int(score[i]), abs(float(frac[i]) - 0.5), t, int(o.index[i]), n, min(cap, 2 * n))
+            if n > base and 0 < int(o.safe[i]) < n:
+                follow.append(entry)
+            elif n <= base and score[i] >= 1:
+                opening.append(entry)
     out: list[list[tuple[int, int]]] = [[] for _ in outcomes]
     left = budget
-    for _, _, t, idx, n, target in cands:
-        cost = target - n
-        if cost > left:
-            continue
-        out[t].append((idx, target))
-        left -= cost
+    opened, open_limit = 0, max(1, budget // 4)
+    for group, limited in ((sorted(follow), False), (sorted(opening), True)):
+        for _, _, t, idx, n, target in group:
+            cost = target - n
+            if cost > left or (limited and opened >= open_limit):
+                continue
+            out[t].append((idx, target))
+            left -= cost
+            opened += limited
     return out
