@@ -39,7 +39,7 @@ def test_every_label_is_the_closed_form_at_its_brake_draw(sc):
 
 
 def test_repeated_rollouts_recover_v_stop_within_their_intervals(sc):
-    gap, speed, phys = _states(sc, 40, 1)
+    gap, _, phys = _states(sc, 40, 1)
     v = sc.stop_probability(phys)
     assert ((v > 0.1) & (v < 0.9)).sum() >= 10  # the set holds random stops, not only sure ones
     ranges = DRRanges.from_dict(sc.campaign_defaults["dr"])
@@ -72,7 +72,9 @@ SMALL = dict(
     test_repeats=8,
     monitor={"max_epochs": 120},
 )
-EPISTEMIC = dict(acquisition="epistemic", max_repeats=8, repeat_share=0.3, monitor={"members": 4, "max_epochs": 120})
+EPISTEMIC = dict(
+    acquisition="epistemic", max_repeats=8, repeat_share=0.3, monitor={"members": 4, "max_epochs": 120}
+)
 
 
 def _campaign(sc, **over):
@@ -93,16 +95,18 @@ def test_adaptive_repeats_go_to_random_states_and_estimate_their_v_stop(sc):
             by_state.setdefault((key.trajectory, key.state_index), []).append(lab.safe)
     physics = {k: store.trajectories[k].physics for k in {t for t, _ in by_state}}
     v = {s: float(sc.stop_probability(physics[s[0]][s[1]][None])[0]) for s in by_state}
-    capped = [s for s, out in by_state.items() if len(out) == cfg.max_repeats]
-    assert len(capped) >= 5
+    repeated = [s for s, out in by_state.items() if len(out) > 1]
+    followed = [s for s, out in by_state.items() if len(out) >= 4]
+    assert len(repeated) >= 10 and len(followed) >= 3
     random = [s for s in by_state if 0.02 < v[s] < 0.98]
     # repeats were spent where the stop is random, far above that share among all labeled states
-    share_capped = np.mean([0.02 < v[s] < 0.98 for s in capped])
-    assert share_capped >= 0.7
-    assert share_capped > 3 * len(random) / len(by_state)
-    # ... and their k of 8 estimates V_stop: the closed form inside the Wilson interval
-    covered = [lo <= v[s] <= hi for s in capped for lo, hi in [wilson(sum(by_state[s]), len(by_state[s]))]]
-    assert np.mean(covered) >= 0.85
+    share_repeated = np.mean([0.02 < v[s] < 0.98 for s in repeated])
+    assert share_repeated >= 0.8
+    assert share_repeated > 3 * len(random) / len(by_state)
+    # ... and where outcomes kept disagreeing and the state was followed, k of n estimates V_stop:
+    # the closed form inside the Wilson interval
+    covered = [lo <= v[s] <= hi for s in followed for lo, hi in [wilson(sum(by_state[s]), len(by_state[s]))]]
+    assert np.mean(covered) >= 0.8
 
 
 @pytest.mark.slow

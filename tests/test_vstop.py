@@ -33,7 +33,9 @@ def test_k_of_n_is_the_sum_of_its_rollouts_losses():
     t_agg, w_agg = outcome_targets(k / n, counts=n)
     for p in ([0.9, 0.3, 0.6], [0.2, 0.5, 0.99]):
         rows_p = np.repeat(p, n)
-        assert _weighted_bce(np.array(p), t_agg, w_agg) == pytest.approx(_weighted_bce(rows_p, t_rows, w_rows))
+        assert _weighted_bce(np.array(p), t_agg, w_agg) == pytest.approx(
+            _weighted_bce(rows_p, t_rows, w_rows)
+        )
 
 
 def test_design_weights_balance_the_classes_under_p_nom():
@@ -82,7 +84,9 @@ def test_score_calibrates_on_validation_and_ranks_the_better_monitor_first():
         z = np.log(v / (1 - v) + 1e-9)
         return 1 / (1 + np.exp(-3 * z + 1))
 
-    good = vstop.score(squash(np.clip(v_val, 0.01, 0.99)), val, squash(np.clip(v_test, 0.01, 0.99)), test, n_boot=200)
+    good = vstop.score(
+        squash(np.clip(v_val, 0.01, 0.99)), val, squash(np.clip(v_test, 0.01, 0.99)), test, n_boot=200
+    )
     noisy = np.clip(v_test + rng.normal(0, 0.25, v_test.size), 0.01, 0.99)
     bad = vstop.score(squash(np.clip(v_val, 0.01, 0.99)), val, squash(noisy), test, n_boot=200)
     assert good.values["brier"].estimate < 0.01
