@@ -139,3 +139,30 @@ def test_repeats_go_to_disagreement_within_budget_and_never_past_the_cap():
     assert dict(tight) == {30: 8}  # the mixed state first, and no partial top-ups
     consistent = _outcomes([0], [2], [2], [0.1])  # repeated before, outcomes agree: a sharp boundary
     assert plan_repeats([consistent], window=4, base=1, cap=8, budget=10) == [[]]
+
+
+def test_config_names_what_is_wrong_with_repeat_and_acquisition_settings():
+    from prism_core.campaign.config import CampaignConfig
+
+    with pytest.raises(InputError, match="repeat_share > 0 needs max_repeats"):
+        CampaignConfig.from_dict({"scenario": "block_brake", "repeat_share": 0.3})
+    with pytest.raises(InputError, match="'epistemic' needs monitor.members >= 2"):
+        CampaignConfig.from_dict({"scenario": "block_brake", "acquisition": "epistemic"})
+    with pytest.raises(InputError, match="val_repeats"):
+        CampaignConfig.from_dict({"scenario": "block_brake", "val_repeats": 0})
+    with pytest.raises(InputError, match="weighting"):
+        CampaignConfig.from_dict({"scenario": "block_brake", "weighting": "magic"})
+    # a campaign that repeats every state more often than max_repeats keeps its repeats
+    assert CampaignConfig.from_dict({"scenario": "block_brake", "repeats": 3}).repeat_cap == 3
+
+
+def test_label_bound_counts_the_truth_sets_and_the_repeat_cap():
+    from prism_core.campaign.config import CampaignConfig
+
+    base = {"scenario": "block_brake", "n0": 1, "n_i": 1, "iterations": 1, "n_val": 1, "n_test": 1}
+    lengths = [100, 100, 100, 100]  # val, test, initial, one refinement trajectory
+    plain = CampaignConfig.from_dict(base).label_bound(lengths)
+    truth = CampaignConfig.from_dict(base | {"val_repeats": 8, "test_repeats": 8}).label_bound(lengths)
+    assert truth - plain == 7 * (-(-100 // 10)) * 2  # 7 more rollouts of each validation and test state
+    capped = CampaignConfig.from_dict(base | {"max_repeats": 8, "repeat_share": 0.3}).label_bound(lengths)
+    assert capped > plain

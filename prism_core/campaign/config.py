@@ -152,9 +152,7 @@ class CampaignConfig(BaseModel):
             raise ValueError(f"fine_stride ({self.fine_stride}) exceeds coarse_stride ({self.coarse_stride})")
         if self.acquisition in ("ensemble", "epistemic") and self.monitor.members < 2:
             raise ValueError(f"acquisition '{self.acquisition}' needs monitor.members >= 2")
-        if self.max_repeats < self.repeats:
-            raise ValueError(f"max_repeats ({self.max_repeats}) is below repeats ({self.repeats})")
-        if self.repeat_share > 0 and self.max_repeats == self.repeats:
+        if self.repeat_share > 0 and self.repeat_cap == self.repeats:
             raise ValueError("repeat_share > 0 needs max_repeats above repeats (room to repeat)")
         if self.n_trajectories > MAX_TRAJECTORIES:
             raise ValueError(
@@ -192,6 +190,11 @@ class CampaignConfig(BaseModel):
         return self.model_dump(mode="json")
 
     # -- derived ------------------------------------------------------------------------------
+
+    @property
+    def repeat_cap(self) -> int:
+        """Rollouts a refinement state may get: ``max_repeats``, never below ``repeats``."""
+        return max(self.repeats, self.max_repeats)
 
     @property
     def n_trajectories(self) -> int:
@@ -262,7 +265,7 @@ class CampaignConfig(BaseModel):
                 # coarse grid + every fine-stride state (or, uniform acquisition, the init grid);
                 # each labeled up to max_repeats times when repeated
                 windows = min(n, -(-n // self.coarse_stride) + -(-n // self.fine_stride))
-                total += max(windows, -(-n // self.init_stride)) * self.max_repeats
+                total += max(windows, -(-n // self.init_stride)) * self.repeat_cap
         return total
 
 

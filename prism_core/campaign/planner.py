@@ -304,7 +304,7 @@ class CampaignPlanner:
         window_budget: dict[TrajectoryKey, int] = {}
         for key, coarse in per_traj:
             full = rule.fine_budget(len(coarse)) * cfg.repeats
-            kept = round(cfg.repeat_share * full) if cfg.max_repeats > cfg.repeats else 0
+            kept = round(cfg.repeat_share * full) if cfg.repeat_cap > cfg.repeats else 0
             repeat_budget += kept
             window_budget[key] = (full - kept) // cfg.repeats
         q = math.nan
@@ -413,7 +413,7 @@ class CampaignPlanner:
                         monitor.predict(self.features(store, t)[idx]),
                     )
                 )
-            plan = plan_repeats(outcomes, cfg.window, cfg.repeats, cfg.max_repeats, left)
+            plan = plan_repeats(outcomes, cfg.window, cfg.repeats, cfg.repeat_cap, left)
             # a state's requests so far are its rollouts r = 0..asked-1 (more_rollouts keeps them
             # contiguous), so the next ones start at r = asked: never a DR seed twice
             asked = Counter((key.trajectory, key.state_index) for key in reqs)
