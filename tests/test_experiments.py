@@ -261,6 +261,7 @@ def test_regenerate_writes_the_docs_results_layout_and_times_each_step(tmp_path)
     )
     # the folders docs/results/ holds; Table V has no stand-in logs for block_brake, so no real step
     assert [(s["step"], s["out"]) for s in rec["steps"]] == [
+        ("vstop", "block_brake_vstop"),
         ("refine", "block_brake_campaigns"),
         ("dr", "block_brake_ablations"),
         ("stride", "block_brake_ablations"),
@@ -268,6 +269,8 @@ def test_regenerate_writes_the_docs_results_layout_and_times_each_step(tmp_path)
         ("overconfidence", "block_brake_overconfidence"),
     ]
     for f in (
+        "block_brake_vstop/vstop.json",
+        "block_brake_vstop/vstop_curves.png",
         "block_brake_campaigns/refine.json",
         "block_brake_ablations/dr.md",
         "block_brake_ablations/stride.json",
@@ -278,6 +281,11 @@ def test_regenerate_writes_the_docs_results_layout_and_times_each_step(tmp_path)
         assert (out / f).is_file(), f
     camp = json.loads((out / "block_brake_campaigns/refine.json").read_text())
     assert len(camp["campaigns"]) == 2 and camp["config"]["n_val"] == SMALL["n_val"]
+    # Table I's campaigns are the V_stop study's `loss` campaigns (same seeds, labels, monitors)
+    study = json.loads((out / "block_brake_vstop/vstop.json").read_text())
+    loss0 = study["rows"]["loss/0"]
+    assert [r["n_rollouts"] for r in camp["prism"]] == [r["n_rollouts"] for r in loss0]
+    assert [r["unsafe_acc"] for r in camp["prism"]] == [r["unsafe_acc"] for r in loss0]
     # the second overconfidence seed is its own campaign seed, so its nets differ from the first's
     s0 = json.loads((out / "block_brake_overconfidence/overconfidence.json").read_text())
     s1 = json.loads((out / "block_brake_overconfidence/seed1/overconfidence.json").read_text())
