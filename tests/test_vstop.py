@@ -146,7 +146,7 @@ def test_config_names_what_is_wrong_with_repeat_and_acquisition_settings():
 
     with pytest.raises(InputError, match="repeat_share > 0 needs max_repeats"):
         CampaignConfig.from_dict({"scenario": "block_brake", "repeat_share": 0.3})
-    with pytest.raises(InputError, match="'epistemic' needs monitor.members >= 2"):
+    with pytest.raises(InputError, match=r"'epistemic' needs monitor\.members >= 2"):
         CampaignConfig.from_dict({"scenario": "block_brake", "acquisition": "epistemic"})
     with pytest.raises(InputError, match="val_repeats"):
         CampaignConfig.from_dict({"scenario": "block_brake", "val_repeats": 0})

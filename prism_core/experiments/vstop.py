@@ -314,7 +314,10 @@ def report(
     data["rows"] = rows_out
     data["wall_seconds"] = round(time.monotonic() - started, 1)
     md = _markdown(config, data, names)
-    figures = {"vstop_curves": _curves_figure(curves, names, config)}
+    figures = {
+        "vstop_curves": _curves_figure(curves, names, config),
+        "vstop_reliability": _reliability_figure(by, names, test, config),
+    }
     data["files"] = [str(p) for p in write_report(Path(out), "vstop", data, md, figures)]
     return data
 
@@ -479,4 +482,36 @@ def _curves_figure(
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"V_stop study — {config.scenario}: mean over campaigns, 95 % band")
+    return fig
+
+
+def _reliability_figure(
+    by: dict[tuple[str, int], list[Scored]], names: list[str], test: TruthSet, config: CampaignConfig
+) -> Figure:
+    """Calibrated V̂ of every final monitor against the observed V_stop of the test states, in bins
+    of V̂ (pooled over campaigns): on the diagonal, V̂ says how often the stop is safe."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    edges = np.linspace(0, 1, 11)
+    for n in names:
+        finals = [rows[-1] for (m, _), rows in sorted(by.items()) if m == n]
+        p = np.concatenate([s.p_test for s in finals])
+        v = np.tile(test.v_stop, len(finals))
+        b = np.clip(np.digitize(p, edges) - 1, 0, 9)
+        xs, ys = [], []
+        for i in range(10):
+            if (b == i).sum() >= 5:
+                xs.append(p[b == i].mean())
+                ys.append(v[b == i].mean())
+        ax.plot(xs, ys, "o-", ms=4, label=n)
+    ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls=":")
+    ax.set_xlabel("calibrated V̂ (bin mean)")
+    ax.set_ylabel("observed V_stop (k / n, bin mean)")
+    ax.set_title(f"Final monitors against V_stop — {config.scenario}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     return fig
