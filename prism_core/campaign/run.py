@@ -16,13 +16,14 @@ import numpy as np
 from prism_core.campaign.actions import Done, NeedLabels, NeedTrajectories, Train
 from prism_core.campaign.config import CampaignConfig
 from prism_core.campaign.keys import LabelKey
-from prism_core.campaign.planner import CampaignPlanner
+from prism_core.campaign.planner import CampaignPlanner, TrainingSet
 from prism_core.campaign.results import IterationResult
 from prism_core.campaign.store import CampaignStore
-from prism_core.campaign.work import TriggerStates, label_trigger_states, run_nominals
+from prism_core.campaign.work import LabelWork, label_work, run_nominals, split_requests
 from prism_core.engine.labels import Label
 from prism_core.engine.trajectory import Trajectory
 from prism_core.engine.trajectory_key import TrajectoryKey
+from prism_core.learning import vstop
 from prism_core.learning.metrics import evaluate
 from prism_core.learning.monitor import Monitor, train_monitor
 from prism_core.progress import Progress
@@ -33,10 +34,15 @@ if TYPE_CHECKING:
 
 
 class Executor(Protocol):
+    """What produces trajectories and labels. Executors that can run work side by side also
+    offer ``nominal_many(seeds)`` and ``label_many(works)`` (results in any order) and
+    ``prefetch(seeds)`` (start nominal runs that will be asked for); ``workers`` says how many
+    engine runs they keep going at once (``drive`` cuts label work into at least that many)."""
+
     def nominal(self, seed: int) -> Trajectory: ...
 
-    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
-        """Labels of the requests (all on trajectory ``key``), in order."""
+    def label(self, work: LabelWork) -> list[Label]:
+        """Labels of ``work.requests`` (on any of its trajectories), in order."""
         ...
 
 
@@ -52,17 +58,36 @@ class LocalExecutor:
         [(_, trajectory)] = run_nominals(self.scenario, [seed])
         return trajectory
 
-    def label(self, trajectory: Trajectory, key: TrajectoryKey, requests: Sequence[LabelKey]) -> list[Label]:
-        return label_trigger_states(
-            self.scenario,
-            self.config.dr_ranges(),
-            TriggerStates.of_requests(trajectory, key, requests),
-            [r.dr_seed for r in requests],
-            nthread=self.nthread,
-        )
+    def label(self, work: LabelWork) -> list[Label]:
+        return label_work(self.scenario, self.config.dr_ranges(), work, nthread=self.nthread)
 
 
 Trainer = Callable[..., Monitor]
+
+
+def train_selection(
+    planner: CampaignPlanner,
+    store: CampaignStore,
+    selection: Sequence[LabelKey],
+    *,
+    seed: int,
+    train: Trainer = train_monitor,
+) -> tuple[Monitor, TrainingSet]:
+    """Train a monitor (training seed ``seed``) on the stored labels of ``selection``, as the
+    campaign's config says: one rollout per state as the paper's eq. (4), repeated states by the
+    binomial likelihood of what they showed, with design weights under importance weighting."""
+    cfg = planner.cfg
+    ts = planner.training_set(store, selection)
+    kw: dict[str, Any] = {
+        "feature_names": list(planner.scenario.feature_names()),
+        "scenario": planner.scenario.name,
+        "scenario_version": planner.scenario.version,
+        "config": cfg.monitor_config(seed),
+        "alpha": cfg.alpha,
+    }
+    if ts.single:  # hard labels: exactly the data (and the data hash) of the paper's training
+        return train(ts.x, ts.frac_safe == 1.0, **kw), ts
+    return train(ts.x, ts.frac_safe, counts=ts.counts, weights=ts.weights, **kw), ts
 
 
 def execute_train(
@@ -73,34 +98,33 @@ def execute_train(
     ``train`` is ``train_monitor`` or a drop-in with the same result (experiments' monitor cache)."""
     cfg = planner.cfg
     k = action.iteration
-    x, y = planner.xy(store, action.selection)
     monitor = store.get_monitor(k)
     fresh = monitor is None
     if monitor is None:  # else: a restart found it stored without its row; reuse it
-        monitor = train(
-            x,
-            y,
-            feature_names=list(planner.scenario.feature_names()),
-            scenario=planner.scenario.name,
-            scenario_version=planner.scenario.version,
-            config=cfg.monitor_config(cfg.seed + k),
-            alpha=cfg.alpha,
-        )
+        monitor, ts = train_selection(planner, store, action.selection, seed=cfg.seed + k, train=train)
+    else:
+        ts = planner.training_set(store, action.selection)
+    n_unsafe = float((ts.counts * (1 - ts.frac_safe)).sum())
     val_req, test_req, _ = planner.base_requests(store)
     row: dict[str, Any] = {
         "iteration": k,
         "n_trajectories": len(cfg.train_keys(k)),
         # the labels trained on, as the uniform baselines count theirs (excluded ones left out)
-        "n_labels": int(y.size),
+        "n_labels": ts.n_rollouts,
+        # the cost: every rollout simulated for training (excluded ones too), and the states
+        "n_rollouts": len(action.selection),
+        "n_states": int(ts.x.shape[0]),
         "n_new_labels": int(action.stats.get("n_new_labels", len(action.selection))),
         "n_coarse": int(action.stats.get("n_coarse", 0)),
         "n_fine": int(action.stats.get("n_fine", 0)),
         "n_triggers": int(action.stats.get("n_triggers", 0)),
+        "n_repeats": int(action.stats.get("n_repeats", 0)),
         "threshold": action.stats.get("threshold"),
-        "unsafe_ratio": float((~y).mean()) if y.size else 0.0,
+        "unsafe_ratio": n_unsafe / ts.n_rollouts if ts.n_rollouts else 0.0,
         "n_test": len(test_req),
         "provenance": provenance(planner.scenario),
     }
+    y = ts.frac_safe >= 0.5
     x_val, y_val = planner.xy(store, val_req)
     warnings = class_warnings("validation", y_val) + class_warnings("training", y)
     if y_val.size:
@@ -125,12 +149,36 @@ def execute_train(
             "auroc_ci": _interval(m.auroc_ci),
             "ci_method": m.ci_method,
         }
+    if cfg.val_repeats > 1 and cfg.test_repeats > 1:
+        row |= vstop_row(planner, store, monitor)
     result = IterationResult(**row, warnings=warnings)
     if fresh:  # monitor first, row second: a row always has its monitor stored
         monitor.metrics["iteration"] = result.model_dump(mode="json")
         store.put_monitor(k, monitor)
     store.put_iteration(result)
     return monitor, result
+
+
+def vstop_row(planner: CampaignPlanner, store: CampaignStore, monitor: Monitor) -> dict[str, Any]:
+    """The monitor against V_stop on the repeated test states (``learning.vstop``)."""
+    val_truth, test_truth = planner.truth_requests(store)
+    val, test = planner.truth_set(store, val_truth), planner.truth_set(store, test_truth)
+    if not val.size or not test.size:
+        return {}
+    got = vstop.score(
+        monitor.predict_raw(val.x), val, monitor.predict_raw(test.x), test, seed=planner.cfg.seed
+    )
+    v = got.values
+    return {
+        "vstop_brier": v["brier"].estimate,
+        "vstop_brier_ci": _interval((v["brier"].lo, v["brier"].hi)),
+        "vstop_logloss": v["logloss"].estimate,
+        "vstop_auroc": v["auroc"].estimate,
+        "vstop_unsafe_acc": v["unsafe_acc"].estimate,
+        "vstop_unsafe_acc_ci": _interval((v["unsafe_acc"].lo, v["unsafe_acc"].hi)),
+        "vstop_safe_acc": v["safe_acc"].estimate,
+        "vstop_tau": got.tau,
+    }
 
 
 def _interval(ci: tuple[float, float] | None) -> tuple[float, float] | None:
@@ -161,14 +209,20 @@ def drive(
 ) -> Done | None:
     """Run the campaign to the end (or for ``max_actions`` actions, to simulate an interruption).
 
-    Labels are stored chunk by chunk, so an interruption loses at most one chunk of work.
+    Labels are stored chunk by chunk, so an interruption loses at most one chunk of work. At the
+    first nominal runs it asks for, an executor that can (``prefetch``) starts every later seed
+    of the config too: they are fixed by it, and running them side by side keeps all cores busy.
     """
     done_actions = 0
+    prefetched = False
     while max_actions is None or done_actions < max_actions:
         action = planner.next_action(store)
         if isinstance(action, Done):
             return action
         if isinstance(action, NeedTrajectories):
+            if not prefetched:
+                prefetch_later_seeds(executor, planner.cfg, action.seeds)
+                prefetched = True
             for i, (seed, traj) in enumerate(nominals(executor, action.seeds)):
                 store.put_trajectory(TrajectoryKey.sim(seed), traj)
                 if progress:
@@ -183,6 +237,20 @@ def drive(
     return None
 
 
+def prefetch_later_seeds(executor: Executor, config: CampaignConfig, asked: Sequence[int]) -> None:
+    """Hand the executor (if it prefetches) the asked seeds and every simulated seed of the config
+    that comes after them in role order: those the planner asks for in later iterations. Seeds
+    before them are stored already (the planner asks in role order); only a run interrupted while
+    storing an action's trajectories can have stored some of the later ones, which then run once
+    more in the pool and are never used."""
+    prefetch = getattr(executor, "prefetch", None)
+    if prefetch is None:
+        return
+    seeds = [k.seed for k in config.source_keys() if k.is_sim]
+    last = max((seeds.index(s) for s in asked if s in seeds), default=-1)
+    prefetch(list(dict.fromkeys([*asked, *seeds[last + 1 :]])))
+
+
 def nominals(executor: Executor, seeds: Sequence[int]) -> Iterator[tuple[int, Trajectory]]:
     """(seed, trajectory) pairs, in parallel where the executor can (``nominal_many``), in any order."""
     many = getattr(executor, "nominal_many", None)
@@ -193,6 +261,33 @@ def nominals(executor: Executor, seeds: Sequence[int]) -> Iterator[tuple[int, Tr
             yield seed, executor.nominal(seed)
 
 
+def label_works(
+    store: CampaignStore, requests: Sequence[LabelKey], chunk: int = 256, parallel: int = 1
+) -> list[LabelWork]:
+    """The requests as engine-sized batches across trajectories (``work.split_requests``), each
+    with the stored trajectories it names (each read from the store once)."""
+    trajectories: dict[TrajectoryKey, Trajectory] = {}
+    for key in dict.fromkeys(r.trajectory for r in requests):
+        traj = store.get_trajectory(key)
+        assert traj is not None  # the planner asks for labels only on stored trajectories
+        trajectories[key] = traj
+    works = []
+    for part in split_requests(requests, chunk, parallel):
+        names = dict.fromkeys(r.trajectory for r in part)
+        works.append(LabelWork(part, {k: trajectories[k] for k in names}))
+    return works
+
+
+def label_many(executor: Executor, works: Sequence[LabelWork]) -> Iterator[tuple[LabelWork, list[Label]]]:
+    """(work, its labels) pairs, side by side where the executor can (``label_many``), in any order."""
+    many = getattr(executor, "label_many", None)
+    if many is not None:
+        yield from many(works)
+    else:
+        for work in works:
+            yield work, executor.label(work)
+
+
 def label_requests(
     store: CampaignStore,
     executor: Executor,
@@ -200,18 +295,16 @@ def label_requests(
     chunk: int = 256,
     progress: Progress | None = None,
 ) -> None:
-    """Label the action's requests through the executor, storing them chunk by chunk."""
-    by_traj: dict[TrajectoryKey, list[LabelKey]] = {}
-    for r in action.requests:
-        by_traj.setdefault(r.trajectory, []).append(r)
+    """Label the action's requests through the executor, storing them chunk by chunk.
+
+    The chunks cut across trajectories (the action's requests in order), so the engine runs big
+    batches even when each trajectory contributes a few states (coarse and fine sets)."""
+    works = label_works(store, action.requests, chunk, int(getattr(executor, "workers", 1)))
     done = 0
-    for key, reqs in by_traj.items():
-        traj = store.get_trajectory(key)
-        assert traj is not None  # the planner asks for labels only on stored trajectories
-        for start in range(0, len(reqs), chunk):
-            part = reqs[start : start + chunk]
-            labels = executor.label(traj, key, part)
-            store.put_labels(list(zip(part, labels, strict=True)))
-            done += len(part)
-            if progress:
-                progress(action.purpose, done, len(action.requests))
+    if progress:  # the stage shows at once, also while a pool finishes prefetched nominal runs
+        progress(action.purpose, 0, len(action.requests))
+    for work, labels in label_many(executor, works):
+        store.put_labels(list(zip(work.requests, labels, strict=True)))
+        done += len(work)
+        if progress:
+            progress(action.purpose, done, len(action.requests))

@@ -74,7 +74,9 @@ SCENARIO = typer.Option(..., "--scenario", help="Scenario name (block_brake, g1_
 OUT = typer.Option(..., "--out", help="Directory for the report (created).")
 CACHE = typer.Option(None, "--cache", help="Label cache directory (default $PRISM_CACHE or ~/.cache/prism).")
 SEED = typer.Option(0, "--seed", help="Campaign seed (DR seeds, monitor init).")
-NTHREAD = typer.Option(None, "--nthread", help="Rollout threads (default: all cores).")
+NTHREAD = typer.Option(
+    None, "--nthread", help="Processes for nominal runs and labels (default: all cores; 1: in-process)."
+)
 N_TRAIN = typer.Option(None, "--n-train", help="Training trajectories (default: per scenario).")
 
 
@@ -160,7 +162,7 @@ def regenerate_cmd(
     out_dir: Path = OUT,
     scenarios: str = typer.Option("g1_conveyor,g1_warehouse", "--scenarios", help="Comma list of scenarios."),
     steps: str = typer.Option(
-        "refine,dr,stride,alpha,overconfidence,real", "--steps", help="Comma list of experiments."
+        "vstop,refine,dr,stride,alpha,overconfidence,real", "--steps", help="Comma list of experiments."
     ),
     campaign_seeds: int = typer.Option(5, "--campaign-seeds", help="Independent campaigns of Table I."),
     iterations: int | None = typer.Option(

@@ -17,7 +17,8 @@ from prism_core.campaign.config import CampaignConfig
 from prism_core.campaign.keys import LabelKey
 from prism_core.campaign.labelcache import CachedExecutor, LabelCache
 from prism_core.campaign.planner import CampaignPlanner
-from prism_core.campaign.run import LocalExecutor
+from prism_core.campaign.pool import PoolExecutor, shared_pool
+from prism_core.campaign.run import Executor, LocalExecutor
 from prism_core.campaign.store import CampaignStore, MemoryStore
 from prism_core.engine.trajectory import Trajectory
 from prism_core.engine.trajectory_key import TrajectoryKey
@@ -62,8 +63,17 @@ class Session:
             cache = LabelCache(
                 self.cache_dir, self.scenario.name, self.scenario.version, self.config.dr_ranges()
             )
-            self.executor = CachedExecutor(LocalExecutor(self.scenario, self.config, self.nthread), cache)
+            self.executor = CachedExecutor(self._engine_executor(), cache)
             self.train = MonitorCache(self.cache_dir / "monitors").train
+
+    def _engine_executor(self) -> Executor:
+        """The processes of this scenario shared by every session (one per core, or ``nthread``):
+        nominal seeds run side by side and ahead of labeling, label batches one per process; one
+        thread means in this process, without workers."""
+        workers = self.nthread or os.cpu_count() or 1
+        if workers == 1:
+            return LocalExecutor(self.scenario, self.config, 1)
+        return PoolExecutor(self.config, shared_pool(self.config.scenario, workers))
 
     def trajectory(self, key: TrajectoryKey) -> Trajectory:
         traj = self.store.get_trajectory(key)
@@ -178,6 +188,7 @@ TABLE_I_HEADER = [
     "Sampling",
     "Iter",
     "Total Data",
+    "Rollouts",
     "Unsafe Ratio",
     "Num. Traj.",
     "Safe acc % [95% CI]",
@@ -198,6 +209,7 @@ def iteration_row(name: str, r: Any) -> list[Any]:
         name,
         r.iteration,
         r.n_labels,
+        "—" if r.n_rollouts is None else r.n_rollouts,
         pct(r.unsafe_ratio),
         r.n_trajectories,
         ci_cell(r.safe_acc, r.safe_acc_ci),
@@ -209,7 +221,9 @@ def iteration_row(name: str, r: Any) -> list[Any]:
 
 def baseline_row(b: Any) -> list[Any]:
     """A Table I row of a uniform baseline (a BaselineResult)."""
-    return [b.name, "—", b.n_labels, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)]
+    return [
+        b.name, "—", b.n_labels, b.n_rollouts, pct(b.unsafe_ratio), b.n_trajectories, *acc_cells(b.metrics)
+    ]
 
 
 def baseline_dict(b: Any) -> dict[str, Any]:
@@ -218,6 +232,7 @@ def baseline_dict(b: Any) -> dict[str, Any]:
         "name": b.name,
         "n_trajectories": b.n_trajectories,
         "n_labels": b.n_labels,
+        "n_rollouts": b.n_rollouts,
         "unsafe_ratio": b.unsafe_ratio,
         "metrics": b.metrics.to_dict(),
     }
