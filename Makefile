@@ -51,7 +51,7 @@ test-fast: $(BIN)/.installed
 # workers, campaigns over HTTP, containers killed and restarted; installs and starts docker if missing
 test-compose: $(BIN)/.installed
 	scripts/ensure-docker
-	PRISM_COMPOSE_TEST=1 $(BIN)/python -m pytest -m compose -s tests/services/test_compose_stack.py
+	$(BIN)/python -m pytest -m compose -s tests/services/test_compose_stack.py
 
 # re-resolve every dependency to its newest allowed version with hashes; review and commit the diff
 lock:

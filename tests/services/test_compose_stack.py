@@ -1,8 +1,9 @@
 """The shipped docker-compose.yml run for real: built (offline if need be, scripts/compose-images),
 started with three workers, campaigns driven over HTTP, then broken container by container.
 
-Runs only where a docker engine answers and PRISM_COMPOSE_TEST=1 (`make test-compose` sets it);
-otherwise it skips saying which of the two is missing. Its own project name, env file and API
+Runs wherever a docker engine answers (`make test` and `make test-compose`; `.ci/run` installs and
+starts one from Debian's packages first); without one it skips saying what is missing, and
+PRISM_COMPOSE_TEST=0 opts out on purpose, also saying so. Its own project name, env file and API
 port, so a stack the user runs from this checkout is never touched. Timings are printed (run with
 -s to see them), never asserted."""
 
@@ -58,8 +59,8 @@ def _skip_reason() -> str | None:
         return "no compose: neither docker-compose nor `docker compose` is installed"
     if subprocess.run(["docker", "info"], capture_output=True).returncode != 0:
         return "no container engine: `docker info` fails (is dockerd running?)"
-    if os.environ.get("PRISM_COMPOSE_TEST") != "1":
-        return "the compose stack test runs with PRISM_COMPOSE_TEST=1 (`make test-compose`), ~15 min"
+    if os.environ.get("PRISM_COMPOSE_TEST") == "0":
+        return "PRISM_COMPOSE_TEST=0 opts out of the compose stack test (~6 min warm, ~20 min cold)"
     return None
 
 
