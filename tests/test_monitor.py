@@ -1,5 +1,7 @@
 """Monitor: learns a known boundary, is deterministic, saves/loads, exports an equal ONNX graph."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -159,3 +161,50 @@ def test_smoothed_targets_keep_hard_labels_at_zero():
     y = np.array([True, False, True])
     assert smoothed_targets(y, 0.0).tolist() == [1.0, 0.0, 1.0]
     assert np.allclose(smoothed_targets(y, 0.1), [0.95, 0.05, 0.95])
+
+
+def _separable(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 3))
+    return x, x[:, 0] + 0.5 * x[:, 1] > -0.8  # a half-plane: unsafe on one side, a margin-free line
+
+
+def test_training_curves_per_member_follow_early_stopping(tmp_path):
+    x, y = _separable(600, 4)
+    cfg = MonitorConfig(seed=3, members=2, max_epochs=60, patience=5)
+    mon = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg)
+    m = mon.metrics
+    curves = m["curves"]
+    assert len(curves["train_loss"]) == len(curves["holdout_loss"]) == len(m["best_epoch"]) == 2
+    for i in range(2):
+        train, held = curves["train_loss"][i], curves["holdout_loss"][i]
+        epochs, best = int(m["epochs"][i]), m["best_epoch"][i]
+        assert len(train) == len(held) == epochs <= cfg.max_epochs
+        assert 1 <= best <= epochs
+        # the kept weights are those of the held-out minimum (up to the 1e-6 an epoch must improve
+        # by), and that minimum is the reported holdout_loss
+        assert held[best - 1] == pytest.approx(m["holdout_loss"][i], rel=1e-5)
+        assert min(held) >= held[best - 1] - 1e-5
+        assert all(v > held[best - 1] - 1e-6 for v in held[: best - 1])
+        # on a separable set the objective falls: the last epoch fits better than the first
+        assert train[0] > train[-1] and all(v > 0 for v in train)
+        # stopping came after `patience` epochs without improvement, or at the budget
+        assert epochs - best == cfg.patience or epochs == cfg.max_epochs
+    # plain lists of floats, in the file too; the same data and seed give the same curves
+    assert all(isinstance(v, float) for v in curves["train_loss"][0] + curves["holdout_loss"][0])
+    back = Monitor.load(mon.save(tmp_path / "m.pt"))
+    assert back.metrics["curves"] == curves and back.metrics["best_epoch"] == m["best_epoch"]
+    again = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg)
+    assert again.metrics["curves"] == curves
+    other = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=replace(cfg, seed=4))
+    assert other.metrics["curves"] != curves
+
+
+def test_without_a_held_out_split_the_curve_covers_the_whole_budget():
+    x, y = _separable(40, 5)
+    y[:] = True
+    y[:3] = False  # too few unsafe states for a held-out split: no early stopping
+    cfg = MonitorConfig(seed=0, max_epochs=7)
+    mon = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg)
+    assert len(mon.metrics["curves"]["train_loss"][0]) == 7 == mon.metrics["epochs"][0]
+    assert mon.metrics["curves"]["holdout_loss"] == [[]] and mon.metrics["best_epoch"] == [0]

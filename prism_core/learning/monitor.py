@@ -245,7 +245,7 @@ def _split(y: np.ndarray, holdout: float, rng: np.random.Generator) -> tuple[np.
 
 def _fit_net(
     z: np.ndarray, target: np.ndarray, w: np.ndarray, cfg: MonitorConfig, seed: int
-) -> tuple[nn.Sequential, dict[str, float]]:
+) -> tuple[nn.Sequential, dict[str, Any]]:
     rng = np.random.default_rng(seed)
     tr, ho = _split(target >= 0.5, cfg.holdout, rng)
     torch.manual_seed(seed)
@@ -267,19 +267,28 @@ def _fit_net(
 
     best, best_state, best_epoch, since = math.inf, None, 0, 0
     epoch = 0
+    train_curve: list[float] = []
+    holdout_curve: list[float] = []
     for epoch in range(1, cfg.max_epochs + 1):
         net.train()
         order = tr[rng.permutation(tr.size)]
+        # the epoch's training loss: the weighted objective over all its batches, as they were fitted
+        loss_sum, weight_sum = 0.0, 0.0
         for start in range(0, order.size, cfg.batch_size):
             b = torch.as_tensor(order[start : start + cfg.batch_size])
             opt.zero_grad()
-            loss = (lossf(net(zt[b]).squeeze(1), yt[b]) * wt[b]).sum() / wt[b].sum()
+            wsum = wt[b].sum()
+            loss = (lossf(net(zt[b]).squeeze(1), yt[b]) * wt[b]).sum() / wsum
             loss.backward()
             opt.step()
+            loss_sum += float(loss.detach()) * float(wsum)
+            weight_sum += float(wsum)
+        train_curve.append(_curve_value(loss_sum / weight_sum))
         net.eval()
         val = held_out_loss()
         if ho.size == 0:  # nothing to stop on: train the full budget
             continue
+        holdout_curve.append(_curve_value(val))
         if val < best - 1e-6:
             best, best_epoch, since = val, epoch, 0
             best_state = {k: v.clone() for k, v in net.state_dict().items()}
@@ -294,7 +303,14 @@ def _fit_net(
         "epochs": float(epoch),
         "best_epoch": float(best_epoch),
         "holdout_loss": float(best) if math.isfinite(best) else math.nan,
+        "train_curve": train_curve,
+        "holdout_curve": holdout_curve,
     }
+
+
+def _curve_value(loss: float) -> float:
+    # 6 significant digits: a curve stays a few hundred bytes per member in JSON and monitor files
+    return float(f"{loss:.6g}")
 
 
 def train_monitor(
@@ -355,6 +371,8 @@ def train_monitor(
         "n_unsafe": int((~y).sum()) if hard else round(float((n_roll * (1 - frac)).sum())),
         "epochs": [s["epochs"] for s in stats],
         "holdout_loss": [s["holdout_loss"] for s in stats],
+        "best_epoch": [int(s["best_epoch"]) for s in stats],
+        "curves": training_curves(stats),
         "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()},
     }
     return Monitor(
@@ -368,6 +386,19 @@ def train_monitor(
         metrics=metrics,
         provenance=provenance() | {"scenario": scenario, "scenario_version": scenario_version},
     )
+
+
+def training_curves(stats: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-epoch losses of each ensemble member, as plain lists (index i is epoch i + 1).
+
+    ``train_loss``: the weighted objective over the epoch's batches; ``holdout_loss``: the weighted
+    loss on the held-out split after the epoch (empty for a member trained without one, see
+    ``_split``). The epoch whose weights were kept is the metrics' ``best_epoch`` (0: no held-out
+    split)."""
+    return {
+        "train_loss": [list(s["train_curve"]) for s in stats],
+        "holdout_loss": [list(s["holdout_curve"]) for s in stats],
+    }
 
 
 def training_data_hash(x: np.ndarray, y: np.ndarray, *extra: np.ndarray | None) -> str:

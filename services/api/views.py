@@ -3,14 +3,16 @@ each router stays short; the SQL is in ``services.store``."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from sqlalchemy.orm import Session
 
 from services.api.errors import NotFound
-from services.api.schemas import CampaignOut, TrajectoryOut
+from services.api.schemas import CampaignOut, MemberCurve, TrainingCurvesOut, TrajectoryOut
 from services.store import campaigns
 from services.store.counters import Totals
 from services.store.models import CampaignRow, MonitorRow, ScenarioRow, TrajectoryRow
-from services.store.monitors import monitor_row
+from services.store.monitors import monitor_metrics, monitor_row
 from services.store.scenarios import scenario_of
 
 
@@ -76,3 +78,33 @@ def monitor_of(session: Session, campaign_id: int, iteration: int | None) -> Mon
         which = f"for iteration {iteration}" if iteration is not None else "yet"
         raise NotFound(f"campaign {campaign_id} has no monitor {which}")
     return row
+
+
+def training_curves_of(session: Session, campaign_id: int, iteration: int | None) -> TrainingCurvesOut:
+    """The per-epoch losses of the campaign's monitor of ``iteration`` (the latest when None), read
+    from its metrics alone; the same 404s as ``monitor_of``."""
+    found = monitor_metrics(session, campaign_id, iteration)
+    if found is None:
+        get_campaign(session, campaign_id)  # which 404: the campaign's or the monitor's
+        which = f"for iteration {iteration}" if iteration is not None else "yet"
+        raise NotFound(f"campaign {campaign_id} has no monitor {which}")
+    k, metrics = found
+    return TrainingCurvesOut(campaign_id=campaign_id, iteration=k, members=_member_curves(metrics))
+
+
+def _member_curves(m: dict[str, Any]) -> list[MemberCurve]:
+    curves = m.get("curves")
+    if not isinstance(curves, dict):  # trained before the curves were recorded
+        return []
+    return [
+        MemberCurve(
+            epochs=round(epochs),
+            best_epoch=int(best),
+            best_holdout_loss=loss,
+            train_loss=train,
+            holdout_loss=held,
+        )
+        for epochs, best, loss, train, held in zip(
+            m["epochs"], m["best_epoch"], m["holdout_loss"], curves["train_loss"], curves["holdout_loss"], strict=True
+        )
+    ]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -34,3 +36,18 @@ def latest_onnx(session: Session, campaign_id: int) -> bytes | None:
         .order_by(MonitorRow.iteration.desc())
         .limit(1)
     )
+
+
+def monitor_metrics(
+    session: Session, campaign_id: int, iteration: int | None = None
+) -> tuple[int, dict[str, Any]] | None:
+    """(iteration, metrics) of the campaign's monitor of ``iteration`` or its latest, without reading
+    its ONNX graph or checkpoint (None: no such monitor)."""
+    q = select(MonitorRow.iteration, MonitorRow.metrics).where(MonitorRow.campaign_id == campaign_id)
+    q = (
+        q.where(MonitorRow.iteration == iteration)
+        if iteration is not None
+        else q.order_by(MonitorRow.iteration.desc())
+    )
+    found = session.execute(q.limit(1)).first()
+    return (int(found.iteration), dict(found.metrics or {})) if found is not None else None

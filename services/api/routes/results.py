@@ -1,4 +1,4 @@
-"""/v1/campaigns/{id}/labels|monitor|score: what a campaign has learned so far."""
+"""/v1/campaigns/{id}/labels|monitor|monitor/card|monitor/curves|score: what a campaign has learned so far."""
 
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ from services.api.bodies import ScoreIn, score_example
 from services.api.deps import IdPath, IterQuery, ReadKey, SessionDep
 from services.api.errors import Conflict, responses
 from services.api.pagination import AfterId, PageDep
-from services.api.schemas import MAX_ID, MAX_ITERATION, LabelPage, ScoreOut
+from services.api.schemas import MAX_ID, MAX_ITERATION, LabelPage, ScoreOut, TrainingCurvesOut
 from services.api.strict_json import StrictJsonRoute
-from services.api.views import get_campaign, monitor_of, require_campaign
+from services.api.views import get_campaign, monitor_of, require_campaign, training_curves_of
 from services.store.counters import totals
 from services.store.labels import label_page
 from services.store.models import MonitorRow
@@ -140,6 +140,17 @@ def get_monitor_card(campaign_id: IdPath, session: SessionDep, iteration: IterQu
     except InputError as exc:
         raise Conflict(str(exc)) from None
     return model_card(mon, layout) | {"iteration": row.iteration}
+
+
+@router.get(
+    "/{campaign_id}/monitor/curves",
+    response_model=TrainingCurvesOut,
+    dependencies=[ReadKey],
+    responses=responses(404),
+    summary="The monitor's training and held-out loss per epoch, per ensemble member, with its best epoch",
+)
+def get_monitor_curves(campaign_id: IdPath, session: SessionDep, iteration: IterQuery = None) -> TrainingCurvesOut:
+    return training_curves_of(session, campaign_id, iteration)
 
 
 def _deployable(session: Session, campaign_id: int, row: MonitorRow) -> bytes:
