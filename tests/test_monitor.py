@@ -170,8 +170,9 @@ def _separable(n: int, seed: int):
 
 
 def test_training_curves_per_member_follow_early_stopping(tmp_path):
-    x, y = _separable(600, 4)
-    cfg = MonitorConfig(seed=3, members=2, max_epochs=60, patience=5)
+    x, y = _separable(300, 4)
+    y ^= np.random.default_rng(0).random(y.size) < 0.1  # label noise: the held-out loss turns up
+    cfg = MonitorConfig(seed=3, members=2, max_epochs=100, patience=5)
     mon = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg)
     m = mon.metrics
     curves = m["curves"]
@@ -186,10 +187,9 @@ def test_training_curves_per_member_follow_early_stopping(tmp_path):
         assert held[best - 1] == pytest.approx(m["holdout_loss"][i], rel=1e-5)
         assert min(held) >= held[best - 1] - 1e-5
         assert all(v > held[best - 1] - 1e-6 for v in held[: best - 1])
-        # on a separable set the objective falls: the last epoch fits better than the first
         assert train[0] > train[-1] and all(v > 0 for v in train)
-        # stopping came after `patience` epochs without improvement, or at the budget
-        assert epochs - best == cfg.patience or epochs == cfg.max_epochs
+        # early stopping ended it `patience` epochs after the best, well before the budget
+        assert epochs - best == cfg.patience and epochs < cfg.max_epochs
     # plain lists of floats, in the file too; the same data and seed give the same curves
     assert all(isinstance(v, float) for v in curves["train_loss"][0] + curves["holdout_loss"][0])
     back = Monitor.load(mon.save(tmp_path / "m.pt"))
@@ -208,3 +208,14 @@ def test_without_a_held_out_split_the_curve_covers_the_whole_budget():
     mon = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg)
     assert len(mon.metrics["curves"]["train_loss"][0]) == 7 == mon.metrics["epochs"][0]
     assert mon.metrics["curves"]["holdout_loss"] == [[]] and mon.metrics["best_epoch"] == [0]
+
+
+def test_on_separable_data_the_training_loss_falls():
+    x, y = _separable(600, 4)
+    cfg = MonitorConfig(seed=1, max_epochs=15)
+    mon = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg)
+    train = mon.metrics["curves"]["train_loss"][0]
+    held = mon.metrics["curves"]["holdout_loss"][0]
+    assert len(train) == 15 == len(held)  # still improving at the budget: no early stop
+    assert train[0] > 2 * train[-1] and held[0] > held[-1]
+    assert sum(b < a for a, b in zip(train, train[1:], strict=False)) >= 12  # falling nearly every epoch
