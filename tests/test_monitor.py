@@ -1,5 +1,6 @@
 """Monitor: learns a known boundary, is deterministic, saves/loads, exports an equal ONNX graph."""
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -196,7 +197,8 @@ def test_training_curves_per_member_follow_early_stopping(tmp_path):
     assert back.metrics["curves"] == curves and back.metrics["best_epoch"] == m["best_epoch"]
     again = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg)
     assert again.metrics["curves"] == curves
-    other = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=replace(cfg, seed=4))
+    cfg4 = replace(cfg, seed=4)
+    other = train_monitor(x, y, feature_names=NAMES, scenario="toy", scenario_version="1", config=cfg4)
     assert other.metrics["curves"] != curves
 
 
@@ -218,4 +220,4 @@ def test_on_separable_data_the_training_loss_falls():
     held = mon.metrics["curves"]["holdout_loss"][0]
     assert len(train) == 15 == len(held)  # still improving at the budget: no early stop
     assert train[0] > 2 * train[-1] and held[0] > held[-1]
-    assert sum(b < a for a, b in zip(train, train[1:], strict=False)) >= 12  # falling nearly every epoch
+    assert sum(b < a for a, b in itertools.pairwise(train)) >= 12  # falling nearly every epoch

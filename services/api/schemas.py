@@ -235,9 +235,13 @@ class MemberCurve(BaseModel):
     """One ensemble member's training, per epoch (index i is epoch i + 1)."""
 
     epochs: int = Field(description="epochs run (early stopping ends it before max_epochs)")
-    best_epoch: int = Field(description="the epoch whose weights were kept; 0: no held-out split, none stopped on")
+    best_epoch: int = Field(
+        description="the epoch whose weights were kept; 0: no held-out split, nothing to stop on"
+    )
     best_holdout_loss: float | None = Field(description="the held-out loss at best_epoch")
-    train_loss: list[float | None] = Field(description="the weighted training objective over each epoch's batches")
+    train_loss: list[float | None] = Field(
+        description="the weighted training objective over each epoch's batches"
+    )
     holdout_loss: list[float | None] = Field(
         description="the weighted loss on the held-out split after each epoch; empty without a held-out split"
     )

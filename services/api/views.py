@@ -105,6 +105,11 @@ def _member_curves(m: dict[str, Any]) -> list[MemberCurve]:
             holdout_loss=held,
         )
         for epochs, best, loss, train, held in zip(
-            m["epochs"], m["best_epoch"], m["holdout_loss"], curves["train_loss"], curves["holdout_loss"], strict=True
+            m["epochs"],
+            m["best_epoch"],
+            m["holdout_loss"],
+            curves["train_loss"],
+            curves["holdout_loss"],
+            strict=True,
         )
     ]

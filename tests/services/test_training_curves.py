@@ -72,16 +72,17 @@ def test_a_trained_monitors_curves_reach_the_api(client, settings):
             assert member["best_epoch"] == m["best_epoch"][i]
             assert all(isinstance(v, float) and v > 0 for v in member["train_loss"])
             if member["holdout_loss"]:  # a held-out split: the kept epoch is its minimum
-                best = member["best_epoch"]
-                assert member["holdout_loss"][best - 1] == pytest.approx(member["best_holdout_loss"], rel=1e-5)
-                assert min(member["holdout_loss"]) >= member["best_holdout_loss"] - 1e-5
+                best, loss = member["best_epoch"], member["best_holdout_loss"]
+                assert member["holdout_loss"][best - 1] == pytest.approx(loss, rel=1e-5)
+                assert min(member["holdout_loss"]) >= loss - 1e-5
             else:
                 assert member["best_epoch"] == 0 and member["epochs"] == 25
     assert got == body  # without ?iteration, the latest
     assert all(len(m["holdout_loss"]) == m["epochs"] for m in body["members"])  # SEEDS give a split
 
     missing = client.get(f"/v1/campaigns/{cid}/monitor/curves?iteration=7", headers=auth(READ))
-    assert missing.status_code == 404 and missing.json()["detail"] == f"campaign {cid} has no monitor for iteration 7"
+    assert missing.status_code == 404
+    assert missing.json()["detail"] == f"campaign {cid} has no monitor for iteration 7"
     assert client.get("/v1/campaigns/99999/monitor/curves", headers=auth(READ)).json() == {
         "detail": "campaign 99999 not found"
     }

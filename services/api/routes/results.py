@@ -149,7 +149,9 @@ def get_monitor_card(campaign_id: IdPath, session: SessionDep, iteration: IterQu
     responses=responses(404),
     summary="The monitor's training and held-out loss per epoch, per ensemble member, with its best epoch",
 )
-def get_monitor_curves(campaign_id: IdPath, session: SessionDep, iteration: IterQuery = None) -> TrainingCurvesOut:
+def get_monitor_curves(
+    campaign_id: IdPath, session: SessionDep, iteration: IterQuery = None
+) -> TrainingCurvesOut:
     return training_curves_of(session, campaign_id, iteration)
 
 
