@@ -13,7 +13,9 @@ import typer
 from prism_core.cli import app, console, examples, friendly_errors, print_json, say, scenario_help
 from prism_core.cli.nominal_cmd import parse_seeds
 from prism_core.cli.progress import stage_progress
+from prism_core.cli.training_curves import curve_lines, curve_summary
 from prism_core.errors import InputError
+from prism_core.finite import finite_or_none
 
 if TYPE_CHECKING:  # the campaign layer and torch are imported only by the commands that use them
     import numpy as np
@@ -495,7 +497,13 @@ def train_cmd(
         pick = class_balanced(y, seed)
         x, y = x[pick], y[pick]
     mon = train_monitor(x, y, **monitor_args(sess.scenario, config, alpha))
-    summary: dict[str, Any] = {"monitor": str(out_path), "n_train": int(y.size), "n_unsafe": int((~y).sum())}
+    summary: dict[str, Any] = {
+        "monitor": str(out_path),
+        "n_train": int(y.size),
+        "n_unsafe": int((~y).sum()),
+        # per member: the losses per epoch (also in the monitor file's metrics["curves"])
+        "training": finite_or_none(curve_summary(mon.metrics)),
+    }
     if val_seeds is None:
         console.print(
             "no validation seeds (--val-seeds): the calibration map stays identity, V̂ is the raw score"
@@ -533,6 +541,8 @@ def _print_trained(s: dict[str, Any], scenario: str) -> None:
         f"wrote {s['monitor']}: trained on {s['n_train']} labeled states, {s['n_unsafe']} unsafe; "
         f"V̂ is {scale}",
     )
+    for line in curve_lines(s["training"]):
+        say(f"  {line}")
     if "onnx" in s:
         say(f"wrote {s['onnx']} (largest difference from torch {s['onnx_max_abs_diff']:.2e})")
     if "reliability_png" in s:
