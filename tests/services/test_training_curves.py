@@ -3,6 +3,12 @@ GET /v1/campaigns/{id}/monitor/curves, on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
@@ -89,6 +95,53 @@ def test_a_trained_monitors_curves_reach_the_api(client, settings):
     assert client.get(f"/v1/campaigns/{cid}/monitor/curves").status_code == 401
     bad = client.get(f"/v1/campaigns/{cid}/monitor/curves?iteration=-1", headers=auth(READ))
     assert bad.status_code == 422
+
+
+def _dashboard_view(client, body: dict[str, Any], tmp: Path) -> Any:
+    """The dashboard's training-curve view model of ``body``: the served /ui/curves.js run by node
+    (the browser tests need Chromium; this needs only the module the page imports)."""
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not installed: the dashboard's curves.js is not run")
+    module = tmp / "curves.mjs"
+    served = client.get("/ui/curves.js")
+    assert served.status_code == 200 and "javascript" in served.headers["content-type"]
+    module.write_bytes(served.content)
+    script = (
+        f"import {{ trainingView }} from {json.dumps(module.as_uri())};"
+        "let s = ''; process.stdin.on('data', (d) => { s += d; });"
+        "process.stdin.on('end', () => console.log(JSON.stringify(trainingView(JSON.parse(s)))));"
+    )
+    run = subprocess.run(
+        [node, "--input-type=module", "-e", script], input=json.dumps(body), capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    return json.loads(run.stdout)
+
+
+def test_the_dashboard_draws_train_and_held_out_loss_with_the_best_epoch(client, settings, tmp_path):
+    cid = _campaign(client)
+    drive_in_process(settings)
+    body = client.get(f"/v1/campaigns/{cid}/monitor/curves", headers=auth(READ)).json()
+    view = _dashboard_view(client, body, tmp_path)
+    members = body["members"]
+    assert [s["name"] for s in view["series"]] == [
+        f"{kind} loss (member {i})" for i in range(len(members)) for kind in ("training", "held-out")
+    ]
+    for i, m in enumerate(members):
+        train, held = view["series"][2 * i], view["series"][2 * i + 1]
+        assert train["points"] == [[e + 1, v] for e, v in enumerate(m["train_loss"])]
+        assert held["points"] == [[e + 1, v] for e, v in enumerate(m["holdout_loss"])] and held["dash"]
+        assert view["marks"][i] == {
+            "x": m["best_epoch"],
+            "y": m["best_holdout_loss"],
+            "label": f"best epoch {m['best_epoch']} (member {i})",
+        }
+    top = max(v for s in view["series"] for _, v in s["points"])
+    assert top <= view["yMax"] <= 2.5 * top  # every point inside the axis, none squeezed flat
+    assert view["summary"].startswith("monitor of iteration 1: member 0: ")
+    # a monitor without curves: no figure (the page says why)
+    assert _dashboard_view(client, {"campaign_id": cid, "iteration": 0, "members": []}, tmp_path) is None
 
 
 def test_a_monitor_stored_before_curves_existed_has_no_members(client, settings):

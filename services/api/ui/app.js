@@ -2,6 +2,8 @@
 // The API key is asked for once and kept in sessionStorage (this tab only); every data request
 // sends it as a Bearer token, so a page without a key shows nothing but the key form.
 
+import { trainingView } from "./curves.js";
+
 const KEY = "prism-key";
 const POLL_MS = Number(new URLSearchParams(location.search).get("poll") || 2000);
 const view = document.getElementById("view");
@@ -193,6 +195,7 @@ async function showCampaign(id) {
   const table1 = el("table", { id: "table1" });
   const table1Notes = el("div", { id: "table1-notes" });
   const curve = el("div", { id: "refine-curve" });
+  const training = el("div", { id: "training-curve" });
   const byPhase = el("div", { id: "by-phase" });
   const fig3 = el("div", { id: "fig3" });
   const fig4 = el("div", { id: "fig4" });
@@ -210,6 +213,7 @@ async function showCampaign(id) {
     el("h2", {}, "Table I: the monitor after each iteration"), table1, table1Notes,
     el("div", { class: "figs" },
       el("div", {}, el("h2", {}, "Refinement curve"), curve),
+      el("div", {}, el("h2", {}, "Training curve of the latest monitor"), training),
       el("div", {}, el("h2", {}, "Labels by phase and reason"), byPhase),
       el("div", {}, el("h2", {}, "Spatial map of the test labels (Fig. 4)"), fig4)),
     el("h2", {}, "V̂ along the test trajectories, with the true labels (Fig. 3)"), fig3,
@@ -245,6 +249,7 @@ async function showCampaign(id) {
       drawByPhase(byPhase, f.by_phase_reason, phaseOrder(f));
       drawFig3(fig3, f);
       drawFig4(fig4, f);
+      await drawTraining(training, id);
       await drawLabels(labels, id, replay);
     }
   });
@@ -300,13 +305,14 @@ function drawTable1Notes(box, d, contacts) {
 const PHASE_COLOURS = ["#ece3cf", "#d9ead3", "#e3e3e3", "#f3e9b8", "#d5e8e0", "#eadfd0", "#dde6c4"];
 const phaseColour = (i) => PHASE_COLOURS[i % PHASE_COLOURS.length];
 
-// a line chart: series [{name, colour, points: [[x, y]]}], y in [0, 1]
-function lineChart(series, { width = 560, height = 200, xLabel = "", yLabel = "", alpha = null, bands = [], ticks = [] } = {}) {
+// a line chart: series [{name, colour, points: [[x, y]], dash?}], y in [0, yMax]; marks: dashed
+// vertical lines [{x, y, label}] with a dot at (x, y)
+function lineChart(series, { width = 560, height = 200, xLabel = "", yLabel = "", alpha = null, bands = [], ticks = [], yMax = 1, marks = [] } = {}) {
   const pad = { l: 42, r: 12, t: 10, b: 30 };
   const xs = series.flatMap((s) => s.points.map((p) => p[0])).concat(bands.flatMap((b) => [b.start, b.end]));
   const x0 = Math.min(...xs), x1 = Math.max(...xs) || 1;
   const X = (x) => pad.l + ((x - x0) / ((x1 - x0) || 1)) * (width - pad.l - pad.r);
-  const Y = (y) => height - pad.b - y * (height - pad.t - pad.b);
+  const Y = (y) => height - pad.b - (y / yMax) * (height - pad.t - pad.b);
   const g = svg("svg", { width, height, viewBox: `0 0 ${width} ${height}`, class: "chart" });
   const names = [...new Set(bands.map((b) => b.phase))];
   for (const b of bands) {
@@ -314,26 +320,45 @@ function lineChart(series, { width = 560, height = 200, xLabel = "", yLabel = ""
       svg("title", {}, b.phase)));
   }
   g.append(svg("line", { x1: pad.l, x2: width - pad.r, y1: Y(0), y2: Y(0), stroke: "#999" }));
-  g.append(svg("line", { x1: pad.l, x2: pad.l, y1: Y(0), y2: Y(1), stroke: "#999" }));
-  for (const y of [0, 0.5, 1]) g.append(svg("text", { x: pad.l - 6, y: Y(y) + 4, "text-anchor": "end" }, y));
+  g.append(svg("line", { x1: pad.l, x2: pad.l, y1: Y(0), y2: Y(yMax), stroke: "#999" }));
+  for (const y of [0, yMax / 2, yMax]) g.append(svg("text", { x: pad.l - 6, y: Y(y) + 4, "text-anchor": "end" }, +y.toPrecision(2)));
   g.append(svg("text", { x: X(x0), y: height - 8 }, fmt(x0)), svg("text", { x: X(x1), y: height - 8, "text-anchor": "end" }, fmt(x1)));
   g.append(svg("text", { x: (width + pad.l) / 2, y: height - 8, "text-anchor": "middle" }, xLabel));
   g.append(svg("text", { x: 4, y: pad.t + 8 }, yLabel));
   if (alpha !== null) g.append(svg("line", { x1: pad.l, x2: width - pad.r, y1: Y(alpha), y2: Y(alpha), stroke: "#777", "stroke-dasharray": "4 3" }));
   for (const s of series) {
     if (!s.points.length) continue;
-    g.append(svg("polyline", { points: s.points.map((p) => `${X(p[0])},${Y(p[1])}`).join(" "), fill: "none", stroke: s.colour, "stroke-width": 1.5 }));
+    g.append(svg("polyline", { points: s.points.map((p) => `${X(p[0])},${Y(p[1])}`).join(" "), fill: "none", stroke: s.colour, "stroke-width": 1.5, ...(s.dash ? { "stroke-dasharray": s.dash } : {}) }));
     if (s.dots) for (const p of s.points) g.append(svg("circle", { cx: X(p[0]), cy: Y(p[1]), r: 3, fill: s.colour }));
+  }
+  for (const m of marks) {
+    g.append(svg("line", { x1: X(m.x), x2: X(m.x), y1: Y(0), y2: Y(yMax), stroke: "#777", "stroke-dasharray": "2 3", class: "mark" }, svg("title", {}, m.label)));
+    if (typeof m.y === "number") g.append(svg("circle", { cx: X(m.x), cy: Y(m.y), r: 3.5, fill: "none", stroke: "#222", class: "mark-dot" }, svg("title", {}, m.label)));
   }
   for (const t of ticks) {
     const y = t.safe ? Y(1.02) : Y(-0.02);
     g.append(svg("line", { x1: X(t.t), x2: X(t.t), y1: y - 4, y2: y + 4, stroke: t.safe ? "var(--safe)" : "var(--unsafe)" }, svg("title", {}, t.reason)));
   }
-  const legend = el("div", { class: "muted legend" }, series.map((s) => el("span", { style: `color:${s.colour}` }, `— ${s.name}`)));
+  const legend = el("div", { class: "muted legend" }, series.map((s) => el("span", { style: `color:${s.colour}` }, `${s.dash ? "- -" : "—"} ${s.name}`)),
+    marks.length ? el("span", {}, "┆ best epoch (the weights kept)") : "");
   const phases = names.length ? el("div", { class: "muted legend phase-legend" },
     names.map((n, i) => el("span", {}, el("span", { class: "swatch", style: `background:${phaseColour(i)}` }), n)),
     ticks.length ? [el("span", { class: "safe" }, "| safe label"), el("span", { class: "unsafe" }, "| unsafe label")] : []) : "";
   return el("div", {}, g, legend, phases);
+}
+
+// train vs held-out loss per epoch of the latest monitor, early stopping's kept epoch marked
+async function drawTraining(box, id) {
+  let c;
+  try { c = await json(`/v1/campaigns/${id}/monitor/curves`); } catch (e) {
+    if (e.status !== 404) throw e;
+    box.replaceChildren(el("p", { class: "muted" }, "no monitor trained yet"));
+    return;
+  }
+  const v = trainingView(c);
+  if (!v) { box.replaceChildren(el("p", { class: "muted" }, `the monitor of iteration ${c.iteration} was trained before per-epoch curves were recorded`)); return; }
+  box.replaceChildren(lineChart(v.series, { xLabel: "epoch", yLabel: "loss", yMax: v.yMax, marks: v.marks }),
+    el("p", { class: "muted", id: "training-summary" }, v.summary));
 }
 
 function drawRefinement(box, rows) {
