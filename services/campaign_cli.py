@@ -28,8 +28,11 @@ class CoordinatorError(PrismError):
     """The coordinator could not be reached, refused the key, or answered with an error."""
 
 
-def get_json(url: str, path: str, key: str | None, params: dict[str, Any] | None = None) -> Any:
-    """GET ``path`` from the coordinator at ``url``; any failure becomes one clear error (exit 2)."""
+def get_json(
+    url: str, path: str, key: str | None, params: dict[str, Any] | None = None, *, missing_ok: bool = False
+) -> Any:
+    """GET ``path`` from the coordinator at ``url``; any failure becomes one clear error (exit 2),
+    but a 404 is None with ``missing_ok``."""
     import httpx
 
     if not key:
@@ -50,6 +53,8 @@ def get_json(url: str, path: str, key: str | None, params: dict[str, Any] | None
         raise CoordinatorError(
             f"the coordinator at {url} refused the API key ({r.status_code}): {_detail(r)}"
         )
+    if r.status_code == 404 and missing_ok:
+        return None
     if r.status_code >= 400:
         raise CoordinatorError(f"{path}: {r.status_code} {_detail(r)}")
     return r.json()
@@ -117,7 +122,7 @@ def list_cmd(
 
 @campaign_app.command(
     "status",
-    help="One campaign of a coordinator: status, counters and its per-iteration rows.",
+    help="One campaign of a coordinator: status, counters, its latest monitor's epochs, per-iteration rows.",
     epilog=examples("prism campaign status 3", "prism campaign status 3 --json"),
 )
 @friendly_errors
@@ -131,6 +136,7 @@ def status_cmd(
     if as_json:
         print_json(c)
         return
+    curves = get_json(url, f"/v1/campaigns/{campaign_id}/monitor/curves", key, missing_ok=True)
     head = Table(title=f"campaign {c['id']} {c['name']}", show_header=False)
     head.add_column("field")
     head.add_column("value")
@@ -142,6 +148,7 @@ def status_cmd(
         ("chunks q/s/f/failed", _chunks(c["chunks"])),
         ("updated", c["updated_at"][:19]),
         ("error", c["error"] or "-"),
+        ("monitor", _monitor_cell(curves)),
     ):
         head.add_row(field, value)
     out.print(head)
@@ -156,6 +163,22 @@ def status_cmd(
         for row in rows:
             table.add_row(*(_cell(row.get(col)) for col in cols))
         out.print(table)
+
+
+def _monitor_cell(curves: dict[str, Any] | None) -> str:
+    """The latest monitor's training in a few words: epochs run and the epoch early stopping kept."""
+    if curves is None:
+        return "none yet"
+    head = f"iteration {curves['iteration']}"
+    members = curves["members"]
+    if not members:
+        return f"{head} (trained before per-epoch curves were recorded)"
+    parts = [
+        f"{m['epochs']} epochs, "
+        + (f"best epoch {m['best_epoch']}" if m["best_epoch"] else "no held-out split")
+        for m in members
+    ]
+    return f"{head}: " + "; ".join(parts if len(parts) == 1 else [f"#{i} {p}" for i, p in enumerate(parts)])
 
 
 def _cell(v: Any) -> str:

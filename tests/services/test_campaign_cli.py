@@ -11,8 +11,13 @@ import sys
 
 import httpx
 import pytest
+from monitor_fixtures import block_brake_monitor
 from svc_helpers import READ, WRITE
 from svc_procs import ROOT, Proc, api_ready, free_port, service_env, wait_until
+
+from prism_core.finite import finite_or_none
+from services.store.db import make_engine, session_factory
+from services.store.models import MonitorRow
 
 pytestmark = pytest.mark.services
 
@@ -33,7 +38,7 @@ def api(tmp_path_factory, redis_url):
             timeout=60,
         )
         assert r.status_code == 201, r.text
-        yield base, r.json()["id"]
+        yield base, r.json()["id"], data / "prism.db"
     finally:
         proc.stop()
 
@@ -55,7 +60,7 @@ def prism(*args: str, key: str | None = READ) -> subprocess.CompletedProcess[str
 
 
 def test_list_shows_the_campaign_with_its_counters(api):
-    base, cid = api
+    base, cid, _ = api
     r = prism("list", "--url", base)
     assert r.returncode == 0, r.stderr
     row = next(line for line in r.stdout.splitlines() if "cli-listed" in line)
@@ -66,16 +71,42 @@ def test_list_shows_the_campaign_with_its_counters(api):
 
 
 def test_status_shows_one_campaign_and_json_matches_the_api(api):
-    base, cid = api
+    base, cid, _ = api
     r = prism("status", str(cid), "--url", base)
     assert r.returncode == 0, r.stderr
     assert f"campaign {cid} cli-listed" in r.stdout and "block_brake (v" in r.stdout
     body = json.loads(prism("status", str(cid), "--url", base, "--json").stdout)
     assert body["id"] == cid and body["name"] == "cli-listed" and "chunks" in body
+    assert "none yet" in next(line for line in r.stdout.splitlines() if "monitor" in line)
+
+
+def test_status_names_the_latest_monitors_epochs_and_best_epoch(api):
+    base, _, db = api
+    r = httpx.post(
+        base + "/v1/campaigns",
+        headers={"Authorization": f"Bearer {WRITE}"},
+        json={"scenario": "block_brake", "name": "cli-trained"},
+        timeout=60,
+    )
+    cid = r.json()["id"]
+    # a real monitor's metrics, stored as the campaign store stores them (seeds with unsafe states)
+    mon = block_brake_monitor((0, 1, 8, 27), max_epochs=60)
+    engine = make_engine(f"sqlite:///{db}")
+    with session_factory(engine)() as s:
+        metrics = finite_or_none(dict(mon.metrics))
+        s.add(MonitorRow(campaign_id=cid, iteration=0, onnx=b"", model=b"", metrics=metrics))
+        s.commit()
+    engine.dispose()
+    epochs, best = round(mon.metrics["epochs"][0]), mon.metrics["best_epoch"][0]
+    assert 0 < best <= epochs <= 60
+    out = prism("status", str(cid), "--url", base)
+    assert out.returncode == 0, out.stderr
+    line = next(x for x in out.stdout.splitlines() if "monitor" in x)
+    assert f"iteration 0: {epochs} epochs, best epoch {best}" in line
 
 
 def test_unknown_id_refused_key_and_unreachable_api_exit_2(api):
-    base, _ = api
+    base, _, _ = api
     missing = prism("status", "999999", "--url", base)
     assert missing.returncode == 2 and "404" in missing.stderr
     refused = prism("list", "--url", base, key="not-a-key")
