@@ -46,6 +46,13 @@ def _labels(db: Path) -> dict[tuple[str, int, int], tuple[bool, str]]:
     return {(k, i, d): (bool(safe), reason) for k, i, d, safe, reason in rows}
 
 
+def _curves(db: Path) -> dict[int, dict]:
+    """Each stored monitor's per-epoch losses (the monitors row's metrics JSON)."""
+    with sqlite3.connect(db) as con:
+        rows = con.execute("SELECT iteration, metrics FROM monitors").fetchall()
+    return {k: json.loads(m)["curves"] for k, m in rows}
+
+
 def _run_to_end(db: Path, cwd: Path) -> dict:
     proc = _prism(*ARGS, "--db", str(db), "--json", cwd=cwd)
     stdout, stderr = proc.communicate(timeout=600)
@@ -78,6 +85,10 @@ def test_killed_campaign_resumes_without_relabeling(tmp_path: Path) -> None:
     assert _labels(db) == _labels(fresh_db)
     assert [r["n_labels"] for r in resumed["iterations"]] == [r["n_labels"] for r in fresh["iterations"]]
     assert len(resumed["iterations"]) == 3
+    # the embedded runtime keeps each monitor's training curves, the same after a kill and resume
+    curves = _curves(db)
+    assert sorted(curves) == [0, 1, 2] and curves == _curves(fresh_db)
+    assert all(len(c["train_loss"][0]) >= 1 for c in curves.values())
 
     again = _run_to_end(db, tmp_path)  # a finished campaign: rerunning computes nothing
     assert again["labels_computed"] == 0
