@@ -136,6 +136,10 @@ def test_a_campaign_page_follows_its_campaign_and_plays_a_label_replay(stack, pa
     expect(page.locator("#status")).to_have_text("done", timeout=WAIT_MS)
     expect(page.locator("#table1 tbody tr")).to_have_count(2)  # iterations 0 and 1, as they arrived
     expect(page.locator("#refine-curve svg")).to_have_count(1)
+    # the latest monitor's training curve: train and held-out loss per epoch, the kept epoch marked
+    expect(page.locator("#training-curve svg polyline").first).to_be_visible()
+    expect(page.locator("#training-curve .legend")).to_contain_text("training loss")
+    expect(page.locator("#training-summary")).to_contain_text("monitor of iteration 1:")
     expect(page.locator("#by-phase-table")).to_be_visible()
     expect(page.locator("#fig3 svg polyline")).to_have_count(1)
     expect(page.locator("#fig4-canvas")).to_be_visible()
