@@ -21,7 +21,7 @@ def test_prism_train_writes_and_prints_the_training_curves(tmp_path):
     res = runner.invoke(app, [*TRAIN, "--cache", cache, "--out", str(m), "--json"])
     assert res.exit_code == 0, res.output
     (member,) = json.loads(res.stdout[res.stdout.index("{") :])["training"]
-    train, held = member["train_curve"], member["holdout_curve"]
+    train, held = member["train_loss"], member["holdout_loss"]
     assert member["epochs"] == len(train) == len(held) and 1 <= member["best_epoch"] <= member["epochs"]
     assert held[member["best_epoch"] - 1] == min(held) and train[0] > train[-1]
     # the file carries the same curves as its metadata

@@ -13,9 +13,10 @@ import typer
 from prism_core.cli import app, console, examples, friendly_errors, print_json, say, scenario_help
 from prism_core.cli.nominal_cmd import parse_seeds
 from prism_core.cli.progress import stage_progress
-from prism_core.cli.training_curves import curve_lines, curve_summary
+from prism_core.cli.training_curves import curve_lines
 from prism_core.errors import InputError
 from prism_core.finite import finite_or_none
+from prism_core.learning.curves import member_curves
 
 if TYPE_CHECKING:  # the campaign layer and torch are imported only by the commands that use them
     import numpy as np
@@ -502,7 +503,7 @@ def train_cmd(
         "n_train": int(y.size),
         "n_unsafe": int((~y).sum()),
         # per member: the losses per epoch (also in the monitor file's metrics["curves"])
-        "training": finite_or_none(curve_summary(mon.metrics)),
+        "training": finite_or_none(member_curves(mon.metrics)),
     }
     if val_seeds is None:
         console.print(

@@ -1,4 +1,4 @@
-"""A monitor's per-epoch losses (``metrics["curves"]``, see ``learning.monitor.training_curves``) as
+"""A monitor's per-epoch losses (``learning.curves.member_curves``) as
 a few lines of text: one per ensemble member, with a sparkline of each curve."""
 
 from __future__ import annotations
@@ -28,39 +28,15 @@ def sparkline(values: list[float], width: int = WIDTH) -> str:
     return "".join(BARS[i] for i in idx)
 
 
-def curve_summary(metrics: dict[str, Any]) -> list[dict[str, Any]]:
-    """Per member: epochs, best epoch, the best held-out loss and both curves (empty: none recorded)."""
-    curves = metrics.get("curves")
-    if not isinstance(curves, dict):
-        return []
-    return [
-        {
-            "epochs": round(epochs),
-            "best_epoch": int(best),
-            "holdout_loss": loss,
-            "train_curve": train,
-            "holdout_curve": held,
-        }
-        for epochs, best, loss, train, held in zip(
-            metrics["epochs"],
-            metrics["best_epoch"],
-            metrics["holdout_loss"],
-            curves["train_loss"],
-            curves["holdout_loss"],
-            strict=True,
-        )
-    ]
-
-
 def curve_lines(members: list[dict[str, Any]]) -> list[str]:
-    """One line per ensemble member of ``curve_summary``: epochs, the kept epoch and both curves
-    first → last."""
+    """One line per ensemble member of ``learning.curves.member_curves``: epochs, the kept epoch
+    and both curves first → last."""
     lines = []
     for i, m in enumerate(members):
-        train, held = m["train_curve"], m["holdout_curve"]
+        train, held = m["train_loss"], m["holdout_loss"]
         head = f"member {i}: {m['epochs']} epochs, "
         if held:
-            head += f"best epoch {m['best_epoch']} (held-out loss {m['holdout_loss']:.4f})"
+            head += f"best epoch {m['best_epoch']} (held-out loss {m['best_holdout_loss']:.4f})"
         else:
             head += "no held-out split (too few of a class): the full epoch budget, no early stopping"
         line = f"{head}; train loss {train[0]:.4f} {sparkline(train)} {train[-1]:.4f}"

@@ -3,10 +3,9 @@ each router stays short; the SQL is in ``services.store``."""
 
 from __future__ import annotations
 
-from typing import Any
-
 from sqlalchemy.orm import Session
 
+from prism_core.learning.curves import member_curves
 from services.api.errors import NotFound
 from services.api.schemas import CampaignOut, MemberCurve, TrainingCurvesOut, TrajectoryOut
 from services.store import campaigns
@@ -75,9 +74,13 @@ def monitor_of(session: Session, campaign_id: int, iteration: int | None) -> Mon
     camp = get_campaign(session, campaign_id)
     row = monitor_row(session, camp.id, iteration)
     if row is None:
-        which = f"for iteration {iteration}" if iteration is not None else "yet"
-        raise NotFound(f"campaign {campaign_id} has no monitor {which}")
+        raise _no_monitor(campaign_id, iteration)
     return row
+
+
+def _no_monitor(campaign_id: int, iteration: int | None) -> NotFound:
+    which = f"for iteration {iteration}" if iteration is not None else "yet"
+    return NotFound(f"campaign {campaign_id} has no monitor {which}")
 
 
 def training_curves_of(session: Session, campaign_id: int, iteration: int | None) -> TrainingCurvesOut:
@@ -85,31 +88,9 @@ def training_curves_of(session: Session, campaign_id: int, iteration: int | None
     from its metrics alone; the same 404s as ``monitor_of``."""
     found = monitor_metrics(session, campaign_id, iteration)
     if found is None:
-        get_campaign(session, campaign_id)  # which 404: the campaign's or the monitor's
-        which = f"for iteration {iteration}" if iteration is not None else "yet"
-        raise NotFound(f"campaign {campaign_id} has no monitor {which}")
+        require_campaign(session, campaign_id)  # which 404: the campaign's or the monitor's
+        raise _no_monitor(campaign_id, iteration)
     k, metrics = found
-    return TrainingCurvesOut(campaign_id=campaign_id, iteration=k, members=_member_curves(metrics))
-
-
-def _member_curves(m: dict[str, Any]) -> list[MemberCurve]:
-    curves = m.get("curves")
-    if not isinstance(curves, dict):  # trained before the curves were recorded
-        return []
-    return [
-        MemberCurve(
-            epochs=round(epochs),
-            best_epoch=int(best),
-            best_holdout_loss=loss,
-            train_loss=train,
-            holdout_loss=held,
-        )
-        for epochs, best, loss, train, held in zip(
-            m["epochs"],
-            m["best_epoch"],
-            m["holdout_loss"],
-            curves["train_loss"],
-            curves["holdout_loss"],
-            strict=True,
-        )
-    ]
+    return TrainingCurvesOut(
+        campaign_id=campaign_id, iteration=k, members=[MemberCurve(**m) for m in member_curves(metrics)]
+    )
