@@ -156,13 +156,22 @@ def status_cmd(
         out.print(f"warning: {w}", highlight=False, soft_wrap=True)
     rows = c.get("iterations") or []
     if rows:
-        cols = list(rows[0])
-        table = Table(title="iterations")
-        for col in cols:
-            table.add_column(col)
-        for row in rows:
-            table.add_row(*(_cell(row.get(col)) for col in cols))
-        out.print(table)
+        out.print(iteration_table(rows))
+
+
+def iteration_table(rows: list[dict[str, Any]]) -> Table:
+    """Table I's columns of the iteration rows, not all ~37 of a row: at 80 columns (a pipe, a
+    log) those rendered as empty slivers."""
+    cols = [col for col in ITERATION_COLUMNS if col in rows[0]]
+    table = Table(title="iterations (every column: --json)")
+    for col in cols:
+        table.add_column(col)
+    for row in rows:
+        table.add_row(*(_cell(row.get(col)) for col in cols))
+    return table
+
+
+ITERATION_COLUMNS = ("k", "n_labels", "n_rollouts", "unsafe_ratio", "safe_acc", "unsafe_acc", "auroc")
 
 
 def _monitor_cell(curves: dict[str, Any] | None) -> str:

@@ -12,10 +12,12 @@ import sys
 import httpx
 import pytest
 from monitor_fixtures import block_brake_monitor
+from rich.console import Console
 from svc_helpers import READ, WRITE
 from svc_procs import ROOT, Proc, api_ready, free_port, service_env, wait_until
 
 from prism_core.finite import finite_or_none
+from services.campaign_cli import iteration_table
 from services.store.db import make_engine, session_factory
 from services.store.models import MonitorRow
 
@@ -116,3 +118,16 @@ def test_unknown_id_refused_key_and_unreachable_api_exit_2(api):
     down = prism("list", "--url", f"http://127.0.0.1:{free_port()}")
     assert down.returncode == 2 and "cannot reach the coordinator" in down.stderr
     assert "Traceback" not in down.stderr + refused.stderr + missing.stderr
+
+
+def test_the_iterations_table_fits_80_columns_with_table_1s_names():
+    """A stored iteration row has ~37 fields; all of them at 80 columns were slivers with no names."""
+    row = {name: 0.5 for name in ("safe_acc", "unsafe_acc", "auroc", "unsafe_ratio", "vstop_brier")}
+    row |= {f"extra_field_{i}": i for i in range(30)} | {"k": 1, "n_labels": 145, "n_rollouts": 146}
+    console = Console(width=80, record=True)
+    console.print(iteration_table([row]))
+    text = console.export_text()
+    assert max(len(line) for line in text.splitlines()) <= 80
+    for name in ("k", "n_labels", "n_rollouts", "unsafe_ratio", "safe_acc", "unsafe_acc", "auroc"):
+        assert f" {name} " in text, text
+    assert "145" in text and "extra_field" not in text and "--json" in text
